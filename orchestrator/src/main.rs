@@ -1,0 +1,183 @@
+//! `it2track`: simulate, inspect and benchmark the IT2 fuzzy-PID tracking loop.
+
+mod bench;
+mod report;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use it2track_services::fuzzy::FisConfig;
+use it2track_services::scenario::{load_gain_file, Scenario, DEFAULT_SCENARIO};
+use it2track_services::sim::simulate;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "it2track",
+    version,
+    about = "Interval type-2 fuzzy PID trajectory tracking for a differential-drive robot"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one scenario in-process and print its MSEs beside the paper's.
+    Sim {
+        /// Scenario file, or the name of an embedded one (paper/star, paper/infinity,
+        /// paper/infinity-aligned, paper/star-robust, paper/infinity-robust).
+        #[arg(long, default_value = DEFAULT_SCENARIO)]
+        config: String,
+        /// Gain-set file replacing the scenario's gains.
+        #[arg(long)]
+        gains: Option<PathBuf>,
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Directory for the per-tick CSV (default runs/sim-<scenario>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Evaluate one IT2 block of the default controller at (E, DE), or dump its surface.
+    Fis {
+        /// The inputs, as E,DE (each clamped to [-1, 1]).
+        #[arg(long, value_parser = parse_pair, allow_hyphen_values = true, required_unless_present = "surface")]
+        input: Option<(f64, f64)>,
+        /// Print the control surface on an N x N grid as CSV (e, de, crisp, c_l, c_r).
+        #[arg(long, conflicts_with = "input")]
+        surface: Option<usize>,
+        /// Block options from this scenario's controller instead of the defaults.
+        #[arg(long)]
+        config: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Measure the speed of the maths and print JSON.
+    Bench(bench::BenchArgs),
+}
+
+fn parse_pair(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| format!("expected E,DE (two numbers separated by a comma), got {s:?}"))?;
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("{v:?} is not a number"))
+            .and_then(|x| {
+                if x.is_finite() {
+                    Ok(x)
+                } else {
+                    Err(format!("{v:?} is not finite"))
+                }
+            })
+    };
+    Ok((parse(a)?, parse(b)?))
+}
+
+/// Loads a scenario and applies a `--gains` override.
+pub fn load_scenario(config: &str, gains: Option<&PathBuf>) -> Result<Scenario> {
+    let scenario = Scenario::load(config)?;
+    let scenario = match gains {
+        Some(path) => {
+            let file = load_gain_file(path)?;
+            let values = file.gains().map_err(anyhow::Error::msg)?;
+            scenario
+                .with_gains(values, file.reducer().map(str::to_string))
+                .map_err(anyhow::Error::msg)?
+        }
+        None => scenario,
+    };
+    if let Some(warning) = scenario.reducer_warning() {
+        eprintln!("{warning}");
+    }
+    Ok(scenario)
+}
+
+fn run_sim(config: &str, gains: Option<&PathBuf>, json: bool, out: Option<PathBuf>) -> Result<()> {
+    let scenario = load_scenario(config, gains)?;
+    let mut records = Vec::with_capacity(scenario.steps as usize);
+    let result = simulate(&scenario, |r| records.push(*r)).map_err(anyhow::Error::msg)?;
+    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("sim-{}", scenario.name)));
+    report::write_csv(&dir, &records, scenario.period)
+        .with_context(|| format!("writing {}", dir.display()))?;
+    if json {
+        println!("{}", report::json(&scenario, &result));
+    } else {
+        print!("{}", report::table(&scenario, &result));
+        println!("per-tick log: {}", dir.join("ticks.csv").display());
+    }
+    Ok(())
+}
+
+fn fis_config(config: Option<&str>) -> Result<FisConfig> {
+    let Some(config) = config else {
+        return Ok(FisConfig::default());
+    };
+    match Scenario::load(config)?.controller {
+        it2track_services::scenario::ControllerSpec::It2Pid { fis, .. } => Ok(fis),
+        _ => bail!("{config}: controller: not an it2-pid controller, it has no fuzzy blocks"),
+    }
+}
+
+fn run_fis(
+    input: Option<(f64, f64)>,
+    surface: Option<usize>,
+    config: Option<&str>,
+    json: bool,
+) -> Result<()> {
+    let mut fis = fis_config(config)?.build().map_err(anyhow::Error::msg)?;
+    if let Some(n) = surface {
+        if !(2..=1001).contains(&n) {
+            bail!("--surface: N must be between 2 and 1001 (got {n})");
+        }
+        println!("e,de,crisp,c_l,c_r");
+        for i in 0..n {
+            for j in 0..n {
+                let e = -1.0 + 2.0 * i as f64 / (n - 1) as f64;
+                let de = -1.0 + 2.0 * j as f64 / (n - 1) as f64;
+                let out = fis.evaluate(e, de);
+                println!("{e},{de},{},{},{}", out.crisp, out.c_l, out.c_r);
+            }
+        }
+        return Ok(());
+    }
+    let (e, de) = input.context("--input E,DE is required")?;
+    let out = fis.evaluate(e, de);
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"e": e, "de": de, "crisp": out.crisp, "c_l": out.c_l, "c_r": out.c_r})
+        );
+    } else {
+        println!(
+            "E = {e}, DE = {de}: crisp {:.12}, [c_l, c_r] = [{:.12}, {:.12}]",
+            out.crisp, out.c_l, out.c_r
+        );
+    }
+    Ok(())
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let outcome = match cli.command {
+        Command::Sim {
+            config,
+            gains,
+            json,
+            out,
+        } => run_sim(&config, gains.as_ref(), json, out),
+        Command::Fis {
+            input,
+            surface,
+            config,
+            json,
+        } => run_fis(input, surface, config.as_deref(), json),
+        Command::Bench(args) => bench::run(args),
+    };
+    if let Err(e) = outcome {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

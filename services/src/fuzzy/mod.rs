@@ -1,0 +1,124 @@
+//! Interval type-2 fuzzy sets and systems.
+
+pub mod reduce;
+pub mod sets;
+pub mod system;
+
+pub use reduce::{Reduced, TypeReducer};
+pub use sets::{Interval, It2Set};
+pub use system::{diagonal_rules, table_i_rules, FisOutput, FisSpec, It2Fis, Rule, TNorm, TABLE_I};
+
+use serde::{Deserialize, Serialize};
+
+/// Shape of the seven sets NB..PB.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SetShape {
+    GaussianUncertainCentre,
+    GaussianUncertainWidth,
+    Triangular,
+}
+
+/// Which rules of Table I the blocks use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RuleBase {
+    /// The 7 main-diagonal rules (the paper's choice).
+    Diagonal,
+    /// All 49 rules of Table I.
+    TableI,
+}
+
+/// Options of the controller's fuzzy blocks; the defaults are the reconstruction's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FisConfig {
+    pub shape: SetShape,
+    /// Gaussian width (0.1415: neighbouring type-1 sets cross at 0.5).
+    pub sigma: f64,
+    /// Half-width of the centre interval of `gaussian-uncertain-centre` sets; 0 is type-1.
+    pub centre_spread: f64,
+    /// Half-width of the sigma interval of `gaussian-uncertain-width` sets; 0 is type-1.
+    pub sigma_spread: f64,
+    /// How far the lower triangle of `triangular` sets shrinks towards the peak; 0 is type-1.
+    pub triangle_shrink: f64,
+    /// Height of the lower triangle of `triangular` sets.
+    pub triangle_lower_height: f64,
+    pub rules: RuleBase,
+    pub tnorm: TNorm,
+    pub reducer: TypeReducer,
+    /// Points of the discretised output universe [-1, 1].
+    pub grid_points: usize,
+}
+
+impl Default for FisConfig {
+    fn default() -> Self {
+        FisConfig {
+            shape: SetShape::GaussianUncertainCentre,
+            sigma: 0.1415,
+            centre_spread: 0.1,
+            sigma_spread: 0.03,
+            triangle_shrink: 0.3,
+            triangle_lower_height: 1.0,
+            rules: RuleBase::Diagonal,
+            tnorm: TNorm::Min,
+            reducer: TypeReducer::CentroidKm,
+            grid_points: 101,
+        }
+    }
+}
+
+impl FisConfig {
+    /// The seven sets on [-1, 1] with centres `-1 + i/3`.
+    pub fn sets(&self) -> Vec<It2Set> {
+        (0..7)
+            .map(|i| {
+                let c = -1.0 + i as f64 / 3.0;
+                match self.shape {
+                    SetShape::GaussianUncertainCentre => It2Set::GaussianUncertainCentre {
+                        centre_low: c - self.centre_spread,
+                        centre_high: c + self.centre_spread,
+                        sigma: self.sigma,
+                    },
+                    SetShape::GaussianUncertainWidth => It2Set::GaussianUncertainWidth {
+                        centre: c,
+                        sigma_low: self.sigma - self.sigma_spread,
+                        sigma_high: self.sigma + self.sigma_spread,
+                    },
+                    SetShape::Triangular => It2Set::Triangular {
+                        left: c - 1.0 / 3.0,
+                        peak: c,
+                        right: c + 1.0 / 3.0,
+                        shrink: self.triangle_shrink,
+                        lower_height: self.triangle_lower_height,
+                    },
+                }
+            })
+            .collect()
+    }
+
+    pub fn spec(&self) -> FisSpec {
+        FisSpec {
+            input_sets: self.sets(),
+            output_sets: self.sets(),
+            rules: match self.rules {
+                RuleBase::Diagonal => diagonal_rules(),
+                RuleBase::TableI => table_i_rules(),
+            },
+            tnorm: self.tnorm,
+            reducer: self.reducer,
+            universe: (-1.0, 1.0),
+            grid_points: self.grid_points,
+        }
+    }
+
+    pub fn build(&self) -> Result<It2Fis, String> {
+        if self.grid_points > 100_000 {
+            return Err(format!(
+                "grid_points must be at most 100000 (got {})",
+                self.grid_points
+            ));
+        }
+        It2Fis::new(self.spec())
+    }
+}

@@ -1,0 +1,268 @@
+//! Interval type-2 membership functions.
+
+use serde::{Deserialize, Serialize};
+
+/// A membership interval `[lower, upper]` with `0 <= lower <= upper <= 1`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Interval {
+    pub lower: f64,
+    pub upper: f64,
+}
+
+impl Interval {
+    pub const ZERO: Interval = Interval {
+        lower: 0.0,
+        upper: 0.0,
+    };
+}
+
+/// An interval type-2 fuzzy set on the real line.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum It2Set {
+    /// Gaussian whose centre lies anywhere in `[centre_low, centre_high]` (paper eqs. 34/35).
+    GaussianUncertainCentre {
+        centre_low: f64,
+        centre_high: f64,
+        sigma: f64,
+    },
+    /// Gaussian whose width lies anywhere in `[sigma_low, sigma_high]` (paper eqs. 32/33).
+    GaussianUncertainWidth {
+        centre: f64,
+        sigma_low: f64,
+        sigma_high: f64,
+    },
+    /// Triangle `left..peak..right` as the upper membership; the lower one is the same
+    /// triangle shrunk towards the peak by `shrink` (0 = no footprint) and scaled to `lower_height`.
+    Triangular {
+        left: f64,
+        peak: f64,
+        right: f64,
+        shrink: f64,
+        lower_height: f64,
+    },
+}
+
+fn gaussian(x: f64, centre: f64, sigma: f64) -> f64 {
+    let z = (x - centre) / sigma;
+    (-0.5 * z * z).exp()
+}
+
+fn triangle(x: f64, left: f64, peak: f64, right: f64) -> f64 {
+    if x < left || x > right {
+        0.0
+    } else if x <= peak {
+        if peak > left {
+            (x - left) / (peak - left)
+        } else {
+            1.0
+        }
+    } else if right > peak {
+        (right - x) / (right - peak)
+    } else {
+        1.0
+    }
+}
+
+impl It2Set {
+    /// The membership interval of `x`.
+    pub fn membership(&self, x: f64) -> Interval {
+        match *self {
+            It2Set::GaussianUncertainCentre {
+                centre_low,
+                centre_high,
+                sigma,
+            } => {
+                let upper = if x < centre_low {
+                    gaussian(x, centre_low, sigma)
+                } else if x > centre_high {
+                    gaussian(x, centre_high, sigma)
+                } else {
+                    1.0
+                };
+                let lower = if x <= 0.5 * (centre_low + centre_high) {
+                    gaussian(x, centre_high, sigma)
+                } else {
+                    gaussian(x, centre_low, sigma)
+                };
+                Interval { lower, upper }
+            }
+            It2Set::GaussianUncertainWidth {
+                centre,
+                sigma_low,
+                sigma_high,
+            } => Interval {
+                lower: gaussian(x, centre, sigma_low),
+                upper: gaussian(x, centre, sigma_high),
+            },
+            It2Set::Triangular {
+                left,
+                peak,
+                right,
+                shrink,
+                lower_height,
+            } => {
+                let upper = triangle(x, left, peak, right);
+                let lower_left = left + shrink * (peak - left);
+                let lower_right = right - shrink * (right - peak);
+                let lower = lower_height * triangle(x, lower_left, peak, lower_right);
+                Interval {
+                    lower: lower.min(upper),
+                    upper,
+                }
+            }
+        }
+    }
+
+    /// A point where the upper membership is 1, used to order sets.
+    pub fn centre(&self) -> f64 {
+        match *self {
+            It2Set::GaussianUncertainCentre {
+                centre_low,
+                centre_high,
+                ..
+            } => 0.5 * (centre_low + centre_high),
+            It2Set::GaussianUncertainWidth { centre, .. } => centre,
+            It2Set::Triangular { peak, .. } => peak,
+        }
+    }
+
+    /// Checks the parameters; the message names the offending one.
+    pub fn validate(&self) -> Result<(), String> {
+        let finite = |name: &str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} must be finite (got {v})"))
+            }
+        };
+        match *self {
+            It2Set::GaussianUncertainCentre {
+                centre_low,
+                centre_high,
+                sigma,
+            } => {
+                finite("centre_low", centre_low)?;
+                finite("centre_high", centre_high)?;
+                if centre_low > centre_high {
+                    return Err(format!(
+                        "centre_low ({centre_low}) must not exceed centre_high ({centre_high})"
+                    ));
+                }
+                if !(sigma > 0.0 && sigma.is_finite()) {
+                    return Err(format!("sigma must be positive (got {sigma})"));
+                }
+            }
+            It2Set::GaussianUncertainWidth {
+                centre,
+                sigma_low,
+                sigma_high,
+            } => {
+                finite("centre", centre)?;
+                if !(sigma_low > 0.0 && sigma_low <= sigma_high && sigma_high.is_finite()) {
+                    return Err(format!(
+                        "need 0 < sigma_low <= sigma_high (got {sigma_low}, {sigma_high})"
+                    ));
+                }
+            }
+            It2Set::Triangular {
+                left,
+                peak,
+                right,
+                shrink,
+                lower_height,
+            } => {
+                for (name, v) in [("left", left), ("peak", peak), ("right", right)] {
+                    finite(name, v)?;
+                }
+                if !(left <= peak && peak <= right && left < right) {
+                    return Err(format!(
+                        "need left <= peak <= right and left < right (got {left}, {peak}, {right})"
+                    ));
+                }
+                if !(0.0..=1.0).contains(&shrink) {
+                    return Err(format!("shrink must lie in [0, 1] (got {shrink})"));
+                }
+                if !(0.0..=1.0).contains(&lower_height) {
+                    return Err(format!(
+                        "lower_height must lie in [0, 1] (got {lower_height})"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uncertain_centre_follows_eqs_34_35() {
+        let set = It2Set::GaussianUncertainCentre {
+            centre_low: -0.1,
+            centre_high: 0.1,
+            sigma: 0.2,
+        };
+        let inside = set.membership(0.05);
+        assert_eq!(inside.upper, 1.0);
+        assert_eq!(inside.lower, gaussian(0.05, -0.1, 0.2));
+        // The tie at the midpoint takes the first branch of eq. 35.
+        assert_eq!(set.membership(0.0).lower, gaussian(0.0, 0.1, 0.2));
+        let left = set.membership(-0.5);
+        assert_eq!(left.upper, gaussian(-0.5, -0.1, 0.2));
+        assert_eq!(left.lower, gaussian(-0.5, 0.1, 0.2));
+    }
+
+    #[test]
+    fn uncertain_width_brackets_the_narrow_gaussian() {
+        let set = It2Set::GaussianUncertainWidth {
+            centre: 0.0,
+            sigma_low: 0.1,
+            sigma_high: 0.3,
+        };
+        let m = set.membership(0.2);
+        assert!(m.lower < m.upper);
+        assert_eq!(
+            set.membership(0.0),
+            Interval {
+                lower: 1.0,
+                upper: 1.0
+            }
+        );
+    }
+
+    #[test]
+    fn triangular_lower_never_exceeds_upper() {
+        let set = It2Set::Triangular {
+            left: -1.0,
+            peak: 0.0,
+            right: 1.0,
+            shrink: 0.5,
+            lower_height: 0.8,
+        };
+        for i in 0..=40 {
+            let m = set.membership(-1.0 + i as f64 * 0.05);
+            assert!(m.lower <= m.upper && m.upper <= 1.0 && m.lower >= 0.0);
+        }
+        assert_eq!(
+            set.membership(0.0),
+            Interval {
+                lower: 0.8,
+                upper: 1.0
+            }
+        );
+        assert_eq!(set.membership(-0.75).lower, 0.0);
+    }
+
+    #[test]
+    fn validation_names_the_parameter() {
+        let bad = It2Set::GaussianUncertainCentre {
+            centre_low: 0.2,
+            centre_high: 0.1,
+            sigma: 0.1,
+        };
+        assert!(bad.validate().unwrap_err().contains("centre_low"));
+    }
+}

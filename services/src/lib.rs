@@ -1,0 +1,15 @@
+//! The logic of every it2track service as plain step functions, and the in-process
+//! simulator that composes them.
+
+// `!(a > b)` is used on purpose: it is true for NaN, which must be rejected.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod controller;
+pub mod disturbance;
+pub mod fuzzy;
+pub mod gains;
+pub mod metrics;
+pub mod plant;
+pub mod scenario;
+pub mod sim;
+pub mod trajectory;

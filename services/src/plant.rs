@@ -1,0 +1,195 @@
+//! Differential-drive kinematics (paper eqs. 23-25) and its step function.
+
+use it2track_types::{Pose, WheelCommand};
+use serde::{Deserialize, Serialize};
+
+/// How one sampling period is integrated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integration {
+    /// Eqs. 23-25 in the order that reproduces Table III: heading first, then the
+    /// position along the new heading.
+    EulerNewHeading,
+    /// Position along the old heading, then the heading (the textbook forward Euler).
+    EulerOldHeading,
+    /// Exact integration of a constant-velocity arc over the period.
+    ExactArc,
+}
+
+/// The robot's physical model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// Half the distance between the wheels, L (m); the paper's 2L is 0.2 m.
+    pub half_wheelbase: f64,
+    pub integration: Integration,
+    /// Wheel speeds are clipped to +-this (m/s); absent means unlimited.
+    pub max_wheel_speed: Option<f64>,
+    /// Actual/nominal scale of each wheel's speed (wheel-radius mismatch), right and left.
+    pub wheel_scale: [f64; 2],
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        PlantConfig {
+            half_wheelbase: 0.1,
+            integration: Integration::EulerNewHeading,
+            max_wheel_speed: None,
+            wheel_scale: [1.0, 1.0],
+        }
+    }
+}
+
+impl PlantConfig {
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !(self.half_wheelbase > 0.0 && self.half_wheelbase.is_finite()) {
+            return Err((
+                "half_wheelbase",
+                format!("must be positive (got {})", self.half_wheelbase),
+            ));
+        }
+        if let Some(limit) = self.max_wheel_speed {
+            if !(limit > 0.0) {
+                return Err(("max_wheel_speed", format!("must be positive (got {limit})")));
+            }
+        }
+        if !self.wheel_scale.iter().all(|s| *s > 0.0 && s.is_finite()) {
+            return Err((
+                "wheel_scale",
+                format!("entries must be positive (got {:?})", self.wheel_scale),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The wheel speeds the plant actually applies: limited, then scaled.
+    pub fn applied(&self, command: WheelCommand) -> WheelCommand {
+        let limit = self.max_wheel_speed.unwrap_or(f64::INFINITY);
+        WheelCommand {
+            right: command.right.clamp(-limit, limit) * self.wheel_scale[0],
+            left: command.left.clamp(-limit, limit) * self.wheel_scale[1],
+        }
+    }
+
+    /// Advances `pose` by one period `dt` under `command`. Note the paper's sign
+    /// convention: `omega = (v_L - v_R) / 2L`.
+    pub fn step(&self, pose: Pose, command: WheelCommand, dt: f64) -> Pose {
+        let wheels = self.applied(command);
+        let v = 0.5 * (wheels.left + wheels.right);
+        let omega = (wheels.left - wheels.right) / (2.0 * self.half_wheelbase);
+        let theta = pose.theta + omega * dt;
+        match self.integration {
+            Integration::EulerNewHeading => Pose {
+                x: pose.x + v * theta.cos() * dt,
+                y: pose.y + v * theta.sin() * dt,
+                theta,
+            },
+            Integration::EulerOldHeading => Pose {
+                x: pose.x + v * pose.theta.cos() * dt,
+                y: pose.y + v * pose.theta.sin() * dt,
+                theta,
+            },
+            Integration::ExactArc => {
+                let turn = omega * dt;
+                if turn.abs() < 1e-9 {
+                    let mid = pose.theta + 0.5 * turn;
+                    Pose {
+                        x: pose.x + v * mid.cos() * dt,
+                        y: pose.y + v * mid.sin() * dt,
+                        theta,
+                    }
+                } else {
+                    let radius = v / omega;
+                    Pose {
+                        x: pose.x + radius * (theta.sin() - pose.theta.sin()),
+                        y: pose.y - radius * (theta.cos() - pose.theta.cos()),
+                        theta,
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const START: Pose = Pose {
+        x: 1.0,
+        y: 2.0,
+        theta: 0.3,
+    };
+
+    #[test]
+    fn equal_wheels_drive_straight() {
+        let plant = PlantConfig::default();
+        let next = plant.step(
+            START,
+            WheelCommand {
+                right: 0.5,
+                left: 0.5,
+            },
+            0.1,
+        );
+        assert_eq!(next.theta, 0.3);
+        assert!((next.x - (1.0 + 0.05 * 0.3f64.cos())).abs() < 1e-15);
+    }
+
+    #[test]
+    fn faster_left_wheel_turns_positive_in_the_paper_convention() {
+        let plant = PlantConfig::default();
+        let next = plant.step(
+            START,
+            WheelCommand {
+                right: 0.0,
+                left: 0.2,
+            },
+            0.1,
+        );
+        assert!((next.theta - (0.3 + 0.2 / 0.2 * 0.1)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn exact_arc_stays_on_the_circle() {
+        let plant = PlantConfig {
+            integration: Integration::ExactArc,
+            ..PlantConfig::default()
+        };
+        // v = 0.15, omega = 0.5 rad/s: radius 0.3 about the centre left of the robot.
+        let mut pose = Pose {
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+        };
+        let command = WheelCommand {
+            right: 0.1,
+            left: 0.2,
+        };
+        for _ in 0..37 {
+            pose = plant.step(pose, command, 0.1);
+        }
+        let r = (pose.x.powi(2) + (pose.y - 0.3).powi(2)).sqrt();
+        assert!((r - 0.3).abs() < 1e-12, "{r}");
+    }
+
+    #[test]
+    fn wheel_limit_and_scale_apply() {
+        let plant = PlantConfig {
+            max_wheel_speed: Some(1.0),
+            wheel_scale: [0.5, 1.0],
+            ..PlantConfig::default()
+        };
+        let applied = plant.applied(WheelCommand {
+            right: 3.0,
+            left: -4.0,
+        });
+        assert_eq!(
+            applied,
+            WheelCommand {
+                right: 0.5,
+                left: -1.0
+            }
+        );
+    }
+}

@@ -1,0 +1,424 @@
+//! Scenario files (TOML): parsing, validation and the embedded paper experiments.
+
+use crate::controller::{Controller, DerivativeStart, It2Pid, KanayamaGains};
+use crate::disturbance::DisturbanceConfig;
+use crate::fuzzy::FisConfig;
+use crate::gains::{GainFile, Gains};
+use crate::metrics::Mse;
+use crate::plant::PlantConfig;
+use crate::trajectory::{Reference, Trajectory};
+use it2track_types::Pose;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A problem with a config file, naming the file, the key and what is wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}: {key}: {problem}")]
+pub struct ConfigError {
+    pub file: String,
+    pub key: String,
+    pub problem: String,
+}
+
+/// Scenario files compiled into the binary, by name.
+pub const EMBEDDED_SCENARIOS: [(&str, &str); 5] = [
+    ("paper/star", include_str!("../../configs/paper/star.toml")),
+    (
+        "paper/infinity",
+        include_str!("../../configs/paper/infinity.toml"),
+    ),
+    (
+        "paper/infinity-aligned",
+        include_str!("../../configs/paper/infinity-aligned.toml"),
+    ),
+    (
+        "paper/star-robust",
+        include_str!("../../configs/paper/star-robust.toml"),
+    ),
+    (
+        "paper/infinity-robust",
+        include_str!("../../configs/paper/infinity-robust.toml"),
+    ),
+];
+
+/// Gain sets compiled into the binary, by name.
+pub const EMBEDDED_GAINS: [(&str, &str); 1] =
+    [("table2", include_str!("../../configs/gains/table2.toml"))];
+
+/// The scenario `it2track` runs when none is named.
+pub const DEFAULT_SCENARIO: &str = "paper/star";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSection {
+    pub name: String,
+    pub steps: u64,
+    #[serde(default = "default_period")]
+    pub period: f64,
+    /// `[x, y, theta]` at tick 0.
+    pub initial_pose: [f64; 3],
+    /// The episode stops as diverged once the position error exceeds this (m).
+    #[serde(default = "default_divergence_limit")]
+    pub divergence_limit: f64,
+}
+
+fn default_period() -> f64 {
+    0.1
+}
+
+fn default_divergence_limit() -> f64 {
+    10.0
+}
+
+/// A gain set: the name of an embedded one or a file path (relative to the scenario
+/// file), or the 24 gains inline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum GainsRef {
+    Named(String),
+    Inline(BTreeMap<String, f64>),
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ControllerSection {
+    It2Pid {
+        gains: GainsRef,
+        #[serde(default)]
+        fis: FisConfig,
+        #[serde(default = "default_derivative_start")]
+        derivative_start: DerivativeStart,
+    },
+    Kanayama {
+        #[serde(default)]
+        gains: KanayamaGains,
+    },
+}
+
+fn default_derivative_start() -> DerivativeStart {
+    DerivativeStart::Zero
+}
+
+/// The paper's reported values for this experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperValues {
+    pub source: String,
+    pub mse: Mse,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    pub scenario: ScenarioSection,
+    pub trajectory: Trajectory,
+    #[serde(default)]
+    pub plant: PlantConfig,
+    pub controller: ControllerSection,
+    #[serde(default)]
+    pub disturbance: DisturbanceConfig,
+    pub paper: Option<PaperValues>,
+}
+
+/// The controller with its gains resolved.
+#[allow(clippy::large_enum_variant)] // built once per episode
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControllerSpec {
+    It2Pid {
+        gains: Gains,
+        fis: FisConfig,
+        derivative_start: DerivativeStart,
+    },
+    Kanayama(KanayamaGains),
+}
+
+/// A validated scenario, ready to simulate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    pub name: String,
+    /// Where it came from: a path, or `embedded:NAME`.
+    pub source: String,
+    pub steps: u64,
+    pub period: f64,
+    pub initial_pose: Pose,
+    pub divergence_limit: f64,
+    pub trajectory: Trajectory,
+    pub plant: PlantConfig,
+    pub controller: ControllerSpec,
+    pub disturbance: DisturbanceConfig,
+    pub paper: Option<PaperValues>,
+    /// The reducer recorded in the gain file's provenance, if any.
+    pub gains_reducer: Option<String>,
+}
+
+/// Where relative references in a config resolve.
+#[derive(Debug, Clone)]
+enum Origin {
+    File(PathBuf),
+    Embedded(String),
+}
+
+impl Origin {
+    fn label(&self) -> String {
+        match self {
+            Origin::File(p) => p.display().to_string(),
+            Origin::Embedded(n) => format!("embedded:{n}"),
+        }
+    }
+}
+
+fn error(file: &str, key: &str, problem: impl Into<String>) -> ConfigError {
+    ConfigError {
+        file: file.to_string(),
+        key: key.to_string(),
+        problem: problem.into(),
+    }
+}
+
+fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| {
+        let key = e.message().split('`').nth(1).unwrap_or("").to_string();
+        let location = e
+            .span()
+            .map(|s| {
+                let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+                format!("line {line}: ")
+            })
+            .unwrap_or_default();
+        error(
+            file,
+            if key.is_empty() { "toml" } else { &key },
+            format!("{location}{}", e.message().trim()),
+        )
+    })
+}
+
+/// Loads a gain-set file from disk.
+pub fn load_gain_file(path: &Path) -> Result<GainFile, ConfigError> {
+    let label = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| error(&label, "file", format!("cannot read: {e}")))?;
+    let file: GainFile = parse_toml(&text, &label)?;
+    file.gains().map_err(|p| {
+        let (key, problem) = p.split_once(": ").unwrap_or(("gains", &p));
+        error(&label, key, problem)
+    })?;
+    Ok(file)
+}
+
+fn resolve_gains(reference: &GainsRef, origin: &Origin) -> Result<(GainFile, String), ConfigError> {
+    let label = origin.label();
+    match reference {
+        GainsRef::Inline(map) => Ok((
+            GainFile {
+                provenance: toml::Table::new(),
+                gains: map.clone(),
+            },
+            label,
+        )),
+        GainsRef::Named(name) => {
+            if let Some((_, text)) = EMBEDDED_GAINS.iter().find(|(n, _)| n == name) {
+                let embedded = format!("embedded:gains/{name}");
+                return Ok((parse_toml(text, &embedded)?, embedded));
+            }
+            let path = match origin {
+                Origin::File(p) => p.parent().unwrap_or(Path::new(".")).join(name),
+                Origin::Embedded(_) => PathBuf::from(name),
+            };
+            if !path.exists() {
+                let known: Vec<&str> = EMBEDDED_GAINS.iter().map(|(n, _)| *n).collect();
+                return Err(error(
+                    &label,
+                    "controller.gains",
+                    format!(
+                        "no gain file {} and no embedded gain set named {name:?} (embedded: {})",
+                        path.display(),
+                        known.join(", ")
+                    ),
+                ));
+            }
+            let file = load_gain_file(&path)?;
+            Ok((file, path.display().to_string()))
+        }
+    }
+}
+
+impl Scenario {
+    /// Reads a scenario from `path`, or from the embedded scenario of that name when no
+    /// such file exists.
+    pub fn load(path_or_name: &str) -> Result<Scenario, ConfigError> {
+        let path = Path::new(path_or_name);
+        if path.exists() {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| error(path_or_name, "file", format!("cannot read: {e}")))?;
+            return Scenario::parse(&text, Origin::File(path.to_path_buf()));
+        }
+        match EMBEDDED_SCENARIOS.iter().find(|(n, _)| *n == path_or_name) {
+            Some((name, text)) => Scenario::parse(text, Origin::Embedded(name.to_string())),
+            None => {
+                let known: Vec<&str> = EMBEDDED_SCENARIOS.iter().map(|(n, _)| *n).collect();
+                Err(error(
+                    path_or_name,
+                    "file",
+                    format!(
+                        "no such file, and no embedded scenario of that name (embedded: {})",
+                        known.join(", ")
+                    ),
+                ))
+            }
+        }
+    }
+
+    /// Parses scenario text; relative gain paths resolve against the working directory.
+    pub fn from_toml(text: &str, label: &str) -> Result<Scenario, ConfigError> {
+        Scenario::parse(text, Origin::Embedded(label.to_string()))
+    }
+
+    fn parse(text: &str, origin: Origin) -> Result<Scenario, ConfigError> {
+        let label = origin.label();
+        let file: ScenarioFile = parse_toml(text, &label)?;
+        let fail = |key: &str, problem: String| error(&label, key, problem);
+        let s = &file.scenario;
+        if s.steps == 0 || s.steps > 10_000_000 {
+            return Err(fail(
+                "scenario.steps",
+                format!("must be between 1 and 10000000 (got {})", s.steps),
+            ));
+        }
+        if !(s.period > 0.0 && s.period <= 10.0) {
+            return Err(fail(
+                "scenario.period",
+                format!("must be in (0, 10] seconds (got {})", s.period),
+            ));
+        }
+        if !s.initial_pose.iter().all(|v| v.is_finite()) {
+            return Err(fail(
+                "scenario.initial_pose",
+                format!("must be finite (got {:?})", s.initial_pose),
+            ));
+        }
+        if !(s.divergence_limit > 0.0) {
+            return Err(fail(
+                "scenario.divergence_limit",
+                format!("must be positive (got {})", s.divergence_limit),
+            ));
+        }
+        file.trajectory
+            .validate()
+            .map_err(|p| fail("trajectory", p))?;
+        file.plant
+            .validate()
+            .map_err(|(k, p)| fail(&format!("plant.{k}"), p))?;
+        file.disturbance
+            .validate()
+            .map_err(|(k, p)| fail(&format!("disturbance.{k}"), p))?;
+        let (controller, gains_reducer) = match &file.controller {
+            ControllerSection::It2Pid {
+                gains,
+                fis,
+                derivative_start,
+            } => {
+                fis.build().map_err(|p| fail("controller.fis", p))?;
+                let (gain_file, gain_label) = resolve_gains(gains, &origin)?;
+                let values = gain_file
+                    .gains()
+                    .map_err(|p| error(&gain_label, "gains", p))?;
+                (
+                    ControllerSpec::It2Pid {
+                        gains: values,
+                        fis: *fis,
+                        derivative_start: *derivative_start,
+                    },
+                    gain_file.reducer().map(str::to_string),
+                )
+            }
+            ControllerSection::Kanayama { gains } => {
+                let g = gains;
+                if ![g.k_x, g.k_y, g.k_theta].iter().all(|v| v.is_finite())
+                    || !(g.half_wheelbase > 0.0)
+                {
+                    return Err(fail(
+                        "controller.gains",
+                        format!("gains must be finite and half_wheelbase positive (got {g:?})"),
+                    ));
+                }
+                (ControllerSpec::Kanayama(*g), None)
+            }
+        };
+        let [x, y, theta] = s.initial_pose;
+        Ok(Scenario {
+            name: s.name.clone(),
+            source: label,
+            steps: s.steps,
+            period: s.period,
+            initial_pose: Pose { x, y, theta },
+            divergence_limit: s.divergence_limit,
+            trajectory: file.trajectory,
+            plant: file.plant,
+            controller,
+            disturbance: file.disturbance,
+            paper: file.paper,
+            gains_reducer,
+        })
+    }
+
+    /// Replaces the IT2 controller's gains (from `--gains`).
+    pub fn with_gains(mut self, gains: Gains, reducer: Option<String>) -> Result<Scenario, String> {
+        match &mut self.controller {
+            ControllerSpec::It2Pid { gains: g, .. } => {
+                *g = gains;
+                self.gains_reducer = reducer;
+                Ok(self)
+            }
+            ControllerSpec::Kanayama(_) => {
+                Err("this scenario's controller is kanayama, which takes no gain file".into())
+            }
+        }
+    }
+
+    /// A warning when the gains were tuned under another type reducer.
+    pub fn reducer_warning(&self) -> Option<String> {
+        let (ControllerSpec::It2Pid { fis, .. }, Some(tuned)) =
+            (&self.controller, &self.gains_reducer)
+        else {
+            return None;
+        };
+        (tuned != fis.reducer.name()).then(|| {
+            format!(
+                "warning: the gains were tuned under reducer {tuned} but the scenario uses {}; gains do not carry over between reducers",
+                fis.reducer.name()
+            )
+        })
+    }
+
+    pub fn reference(&self) -> Reference {
+        Reference::new(
+            &self.trajectory,
+            self.period,
+            self.steps as usize,
+            self.initial_pose.theta,
+        )
+    }
+
+    pub fn controller(&self) -> Result<Controller, String> {
+        Ok(match &self.controller {
+            ControllerSpec::It2Pid {
+                gains,
+                fis,
+                derivative_start,
+            } => Controller::It2Pid(Box::new(It2Pid::new(
+                *gains,
+                fis,
+                self.period,
+                *derivative_start,
+            )?)),
+            ControllerSpec::Kanayama(g) => Controller::Kanayama(*g),
+        })
+    }
+
+    pub fn is_divergent(&self, reference: &Pose, pose: &Pose) -> bool {
+        !pose.is_finite()
+            || (reference.x - pose.x).hypot(reference.y - pose.y) > self.divergence_limit
+    }
+}

@@ -1,0 +1,136 @@
+//! The `it2track` command line, run as a user runs it.
+
+use serde_json::Value;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+pub fn it2track(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .args(args)
+        .output()
+        .expect("it2track runs")
+}
+
+pub fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("it2track-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stdout_json(output: &Output) -> Value {
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("one JSON object")
+}
+
+#[test]
+fn sim_json_has_the_documented_keys_and_writes_the_csv() {
+    let dir = scratch_dir("sim");
+    let out = dir.to_str().unwrap();
+    let json = stdout_json(&it2track(&[
+        "sim",
+        "--config",
+        "paper/star",
+        "--json",
+        "--out",
+        out,
+    ]));
+    for key in [
+        "scenario",
+        "steps",
+        "mse",
+        "mse_global",
+        "max_error",
+        "diverged",
+        "final_pose",
+    ] {
+        assert!(json.get(key).is_some(), "missing {key} in {json}");
+    }
+    assert_eq!(json["scenario"], "star");
+    assert_eq!(json["steps"], 600);
+    let mse = &json["mse"];
+    let sum = ["x", "y", "theta"]
+        .iter()
+        .map(|k| mse[k].as_f64().unwrap())
+        .sum::<f64>();
+    assert!((sum - mse["path"].as_f64().unwrap()).abs() < 1e-18);
+    let csv = std::fs::read_to_string(dir.join("ticks.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 601);
+    assert!(lines[0].starts_with("tick,time,ref_x"));
+    // The CSV's errors reproduce the printed MSE.
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let col = header.iter().position(|h| *h == "error_x").unwrap();
+    let mse_x = lines[1..]
+        .iter()
+        .map(|l| {
+            l.split(',')
+                .nth(col)
+                .unwrap()
+                .parse::<f64>()
+                .unwrap()
+                .powi(2)
+        })
+        .sum::<f64>()
+        / 600.0;
+    assert!((mse_x / mse["x"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn sim_table_shows_the_paper_values() {
+    let dir = scratch_dir("table");
+    let output = it2track(&[
+        "sim",
+        "--config",
+        "paper/infinity-aligned",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(output.status.success());
+    let text = String::from_utf8(output.stdout).unwrap();
+    assert!(
+        text.contains("Table III, path 1") && text.contains("5.0333e-7"),
+        "{text}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn fis_prints_the_block_output() {
+    let json = stdout_json(&it2track(&["fis", "--input", "-0.5,0.2", "--json"]));
+    assert!((json["crisp"].as_f64().unwrap() - 0.150392932868).abs() < 1e-9);
+    assert!((json["c_l"].as_f64().unwrap() - -0.462447384152).abs() < 1e-9);
+    assert!((json["c_r"].as_f64().unwrap() - 0.763233249888).abs() < 1e-9);
+    let surface = it2track(&["fis", "--surface", "5"]);
+    assert!(surface.status.success());
+    assert_eq!(
+        String::from_utf8(surface.stdout).unwrap().lines().count(),
+        26
+    );
+}
+
+#[test]
+fn bad_input_gives_a_clear_error_and_no_panic() {
+    let cases: [(&[&str], &str); 5] = [
+        (&["fis", "--input", "0.5"], "E,DE"),
+        (&["fis", "--input", "x,0.1"], "not a number"),
+        (&["fis", "--input", "nan,0.1"], "not finite"),
+        (&["sim", "--config", "does/not/exist.toml"], "no such file"),
+        (
+            &["sim", "--gains", "missing-gains.toml"],
+            "missing-gains.toml",
+        ),
+    ];
+    for (args, expected) in cases {
+        let output = it2track(args);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{args:?} succeeded");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}

@@ -1,0 +1,178 @@
+//! Bad scenario and gain files: each gets an error naming the file, the key and the problem.
+
+use it2track_services::scenario::Scenario;
+
+const BASE: &str = include_str!("../../configs/paper/star.toml");
+
+/// Applies `edit` to the star scenario and returns the error text.
+fn error_of(edit: impl Fn(&str) -> String) -> String {
+    match Scenario::from_toml(&edit(BASE), "bad.toml") {
+        Ok(_) => panic!("the edited config was accepted:\n{}", edit(BASE)),
+        Err(e) => e.to_string(),
+    }
+}
+
+fn assert_names(message: &str, parts: &[&str]) {
+    for part in parts {
+        assert!(
+            message.contains(part),
+            "{message:?} does not mention {part:?}"
+        );
+    }
+    assert!(
+        message.starts_with("embedded:bad.toml: "),
+        "{message:?} does not name the file"
+    );
+}
+
+#[test]
+fn the_base_config_is_valid() {
+    Scenario::from_toml(BASE, "bad.toml").unwrap();
+}
+
+#[test]
+fn malformed_toml_names_the_line() {
+    let e = error_of(|s| s.replace("steps = 600", "steps = = 600"));
+    assert_names(&e, &["line 4"]);
+}
+
+#[test]
+fn unknown_keys_are_rejected() {
+    assert_names(
+        &error_of(|s| s.replace("steps = 600", "steps = 600\nstepz = 3")),
+        &["stepz"],
+    );
+    assert_names(&error_of(|s| format!("{s}\n[extra]\na = 1\n")), &["extra"]);
+    assert_names(
+        &error_of(|s| s.replace("kind = \"star\"", "kind = \"star\"\nradius = 2.0")),
+        &["radius"],
+    );
+}
+
+#[test]
+fn unknown_names_list_the_choices() {
+    assert_names(
+        &error_of(|s| s.replace("kind = \"star\"", "kind = \"spiral\"")),
+        &["spiral", "infinity"],
+    );
+    assert_names(
+        &error_of(|s| {
+            format!("{s}\n[controller.fis]\nreducer = \"fastest\"\n").replace("[paper]", "[paper_]")
+        }),
+        &["fastest"],
+    );
+}
+
+#[test]
+fn out_of_range_values_are_rejected() {
+    let cases: [(&str, &str, &str); 8] = [
+        ("steps = 600", "steps = 0", "scenario.steps"),
+        (
+            "steps = 600",
+            "steps = 600\nperiod = -0.1",
+            "scenario.period",
+        ),
+        (
+            "steps = 600",
+            "steps = 600\nperiod = 0.0",
+            "scenario.period",
+        ),
+        (
+            "[0.0, 0.0, -4.1243]",
+            "[0.0, nan, -4.1243]",
+            "scenario.initial_pose",
+        ),
+        (
+            "kind = \"star\"",
+            "kind = \"star\"\nperiod_x = 0.0",
+            "period_x",
+        ),
+        (
+            "[controller]",
+            "[plant]\nhalf_wheelbase = 0.0\n\n[controller]",
+            "plant.half_wheelbase",
+        ),
+        (
+            "[controller]",
+            "[disturbance]\nwheel_noise_std = -1.0\n\n[controller]",
+            "disturbance.wheel_noise_std",
+        ),
+        (
+            "[controller]",
+            "[plant]\nmax_wheel_speed = -2.0\n\n[controller]",
+            "plant.max_wheel_speed",
+        ),
+    ];
+    for (from, to, key) in cases {
+        assert_names(&error_of(|s| s.replace(from, to)), &[key]);
+    }
+}
+
+#[test]
+fn bad_fuzzy_options_are_rejected() {
+    fn with_fis(fis: &'static str) -> impl Fn(&str) -> String {
+        move |s| s.replace("[paper]", &format!("[controller.fis]\n{fis}\n\n[paper]"))
+    }
+    assert_names(
+        &error_of(with_fis("grid_points = 1")),
+        &["controller.fis", "grid_points"],
+    );
+    assert_names(
+        &error_of(with_fis("sigma = -0.1")),
+        &["controller.fis", "sigma"],
+    );
+    assert_names(
+        &error_of(with_fis("centre_spread = -0.2")),
+        &["controller.fis", "centre_low"],
+    );
+}
+
+#[test]
+fn bad_waypoints_are_rejected() {
+    let e = error_of(|s| {
+        s.replace(
+            "kind = \"star\"",
+            "kind = \"waypoints\"\npoints = [[0.0, 0.0, 0.0], [0.0, 1.0, 1.0]]",
+        )
+    });
+    assert_names(&e, &["trajectory", "points[1]"]);
+}
+
+#[test]
+fn bad_gain_sets_are_rejected() {
+    let missing = error_of(|s| s.replace("gains = \"table2\"", "gains = \"no/such/gains.toml\""));
+    assert_names(&missing, &["controller.gains", "no/such/gains.toml"]);
+    let inline = "[controller.gains]\nk_px1 = 1.0";
+    let partial = error_of(|s| {
+        s.replace("gains = \"table2\"", "")
+            .replace("[paper]", &format!("{inline}\n\n[paper]"))
+    });
+    assert_names(&partial, &["gains", "k_dx1", "missing"]);
+    let dir = std::env::temp_dir().join(format!("it2track-gains-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("nan.toml");
+    let text = include_str!("../../configs/gains/table2.toml").replace("k_x = 1.1452", "k_x = nan");
+    std::fs::write(&file, text).unwrap();
+    let e = error_of(|s| {
+        s.replace(
+            "gains = \"table2\"",
+            &format!("gains = {:?}", file.display().to_string()),
+        )
+    });
+    assert!(
+        e.contains("nan.toml") && e.contains("gains.k_x") && e.contains("finite"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_missing_file_is_named() {
+    let e = Scenario::load("configs/paper/nope.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("configs/paper/nope.toml") && e.contains("no such file"),
+        "{e}"
+    );
+}

@@ -1,0 +1,76 @@
+//! The reconstruction's numeric fixtures (shared/paper/RECONSTRUCTION.md).
+
+use it2track_services::fuzzy::FisConfig;
+use it2track_services::scenario::Scenario;
+use it2track_services::sim::simulate;
+
+/// `(E, DE, crisp, c_l, c_r)` of one IT2 block under the default options.
+const BLOCK: [[f64; 5]; 5] = [
+    [0.0, 0.0, 0.0, -0.205797349287, 0.205797349287],
+    [0.3, 0.3, -0.285936682783, -0.481232818615, -0.090640546951],
+    [-0.5, 0.2, 0.150392932868, -0.462447384152, 0.763233249888],
+    [0.7, -0.4, -0.114460541841, -0.926746410813, 0.697825327131],
+    [1.0, 1.0, -0.800898943776, -0.921409648666, -0.680388238886],
+];
+
+#[test]
+fn one_block_matches_the_fixture_table() {
+    let mut fis = FisConfig::default().build().unwrap();
+    for [e, de, crisp, c_l, c_r] in BLOCK {
+        let out = fis.evaluate(e, de);
+        // The fixtures are printed to 12 decimals.
+        for (got, want) in [(out.crisp, crisp), (out.c_l, c_l), (out.c_r, c_r)] {
+            assert!((got - want).abs() < 1e-9, "({e}, {de}): {got} vs {want}");
+        }
+    }
+}
+
+fn path_mse(name: &str) -> (f64, f64) {
+    let scenario = Scenario::load(name).unwrap();
+    let result = simulate(&scenario, |_| {}).unwrap();
+    assert!(!result.diverged, "{name} diverged");
+    (result.metrics.mse.path, scenario.paper.unwrap().mse.path)
+}
+
+#[test]
+fn table_ii_gains_land_within_3x_of_table_iii() {
+    for name in ["paper/star", "paper/infinity-aligned"] {
+        let (ours, paper) = path_mse(name);
+        assert!(
+            ours / paper < 3.0 && paper / ours < 3.0,
+            "{name}: {ours} vs paper {paper}"
+        );
+    }
+}
+
+#[test]
+fn closed_loop_matches_the_independent_reconstruction() {
+    // RECONSTRUCTION.md: star about 6.2e-5, aligned infinity about 1.1e-6, printed
+    // infinity start about 3.6e-3 (a looser match: its start-up transient is sensitive).
+    for (name, expected, tolerance) in [
+        ("paper/star", 6.2e-5, 0.02),
+        ("paper/infinity-aligned", 1.1e-6, 0.05),
+        ("paper/infinity", 3.6e-3, 0.3),
+    ] {
+        let (ours, _) = path_mse(name);
+        assert!(
+            (ours / expected - 1.0).abs() < tolerance,
+            "{name}: {ours} vs {expected}"
+        );
+    }
+}
+
+#[test]
+fn simulation_is_deterministic_with_noise() {
+    let text = include_str!("../../configs/paper/star-robust.toml").replace(
+        "[disturbance]",
+        "[disturbance]\nseed = 9\nwheel_noise_std = 0.02\npose_noise_std = [0.001, 0.001, 0.002]",
+    );
+    let scenario = Scenario::from_toml(&text, "noisy-star").unwrap();
+    let a = simulate(&scenario, |_| {}).unwrap();
+    let b = simulate(&scenario, |_| {}).unwrap();
+    assert_eq!(a.metrics.mse.path.to_bits(), b.metrics.mse.path.to_bits());
+    assert_eq!(a.final_pose, b.final_pose);
+    let clean = simulate(&Scenario::load("paper/star-robust").unwrap(), |_| {}).unwrap();
+    assert_ne!(a.metrics.mse.path, clean.metrics.mse.path);
+}

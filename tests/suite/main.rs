@@ -1,0 +1,8 @@
+//! The it2track test suite: the maths against fixtures and an independent library,
+//! properties, bad input, and the command line end to end.
+
+mod cli;
+mod config_errors;
+mod fixtures;
+mod properties;
+mod pyit2fls;
