@@ -1,6 +1,7 @@
 //! `it2track`: simulate, inspect and benchmark the IT2 fuzzy-PID tracking loop.
 
 mod bench;
+mod pipeline;
 mod report;
 
 use anyhow::{bail, Context, Result};
@@ -53,6 +54,40 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run one scenario through the multi-process pipeline (five services on iceoryx2).
+    Run {
+        /// Scenario file, or the name of an embedded one.
+        #[arg(long, default_value = DEFAULT_SCENARIO)]
+        config: String,
+        /// Gain-set file replacing the scenario's gains.
+        #[arg(long)]
+        gains: Option<PathBuf>,
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Run directory (default runs/<scenario>-<pid>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Pace ticks at the scenario period instead of lockstep.
+        #[arg(long)]
+        realtime: bool,
+        /// Tick period in milliseconds for a paced run (implies --realtime).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+        tick_ms: Option<u64>,
+    },
+    /// Run one service process (started by `run`; not for direct use).
+    #[command(hide = true)]
+    Service {
+        name: String,
+        #[arg(long)]
+        config: String,
+        #[arg(long)]
+        gains: Option<PathBuf>,
+        #[arg(long)]
+        run_dir: PathBuf,
+        #[arg(long)]
+        iox_config: PathBuf,
+    },
     /// Measure the speed of the maths and print JSON.
     Bench(bench::BenchArgs),
 }
@@ -100,8 +135,8 @@ fn run_sim(config: &str, gains: Option<&PathBuf>, json: bool, out: Option<PathBu
     let mut records = Vec::with_capacity(scenario.steps as usize);
     let result = simulate(&scenario, |r| records.push(*r)).map_err(anyhow::Error::msg)?;
     let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("sim-{}", scenario.name)));
-    report::write_csv(&dir, &records, scenario.period)
-        .with_context(|| format!("writing {}", dir.display()))?;
+    it2track_services::log::write_csv(&dir, &records, scenario.period)
+        .map_err(anyhow::Error::msg)?;
     if json {
         println!("{}", report::json(&scenario, &result));
     } else {
@@ -174,6 +209,36 @@ fn main() {
             config,
             json,
         } => run_fis(input, surface, config.as_deref(), json),
+        Command::Run {
+            config,
+            gains,
+            json,
+            out,
+            realtime,
+            tick_ms,
+        } => pipeline::run(pipeline::RunOptions {
+            config,
+            gains,
+            json,
+            out,
+            realtime,
+            tick_ms,
+        }),
+        Command::Service {
+            name,
+            config,
+            gains,
+            run_dir,
+            iox_config,
+        } => load_scenario(&config, gains.as_ref()).and_then(|scenario| {
+            let args = it2track_services::processes::ServiceArgs {
+                scenario,
+                run_dir,
+                iox_config,
+            };
+            it2track_services::processes::run_service(&name, args)
+                .map_err(|e| anyhow::anyhow!("service {name}: {e}"))
+        }),
         Command::Bench(args) => bench::run(args),
     };
     if let Err(e) = outcome {

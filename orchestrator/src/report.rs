@@ -2,9 +2,8 @@
 
 use it2track_services::metrics::Mse;
 use it2track_services::scenario::{ControllerSpec, Scenario};
-use it2track_services::sim::{EpisodeResult, TickRecord};
+use it2track_services::sim::EpisodeResult;
 use serde_json::{json, Value};
-use std::path::Path;
 
 /// A short description of the controller a scenario runs.
 pub fn controller_label(scenario: &Scenario) -> String {
@@ -77,72 +76,4 @@ pub fn json(scenario: &Scenario, result: &EpisodeResult) -> Value {
         "final_pose": {"x": p.x, "y": p.y, "theta": p.theta},
         "paper": scenario.paper.as_ref().map(|p| json!({"source": p.source, "mse": p.mse})),
     })
-}
-
-pub const CSV_HEADER: [&str; 23] = [
-    "tick",
-    "time",
-    "ref_x",
-    "ref_y",
-    "ref_theta",
-    "ref_v",
-    "ref_omega",
-    "x",
-    "y",
-    "theta",
-    "measured_x",
-    "measured_y",
-    "measured_theta",
-    "error_x",
-    "error_y",
-    "error_theta",
-    "u_x",
-    "u_y",
-    "u_theta",
-    "command_right",
-    "command_left",
-    "applied_right",
-    "applied_left",
-];
-
-pub fn csv_row(record: &TickRecord, period: f64) -> [String; 23] {
-    let r = record;
-    let c = &r.controller;
-    [
-        r.tick.to_string(),
-        (r.tick as f64 * period).to_string(),
-        r.reference.pose.x.to_string(),
-        r.reference.pose.y.to_string(),
-        r.reference.pose.theta.to_string(),
-        r.reference.v.to_string(),
-        r.reference.omega.to_string(),
-        r.pose.x.to_string(),
-        r.pose.y.to_string(),
-        r.pose.theta.to_string(),
-        r.measured.x.to_string(),
-        r.measured.y.to_string(),
-        r.measured.theta.to_string(),
-        r.error.x.to_string(),
-        r.error.y.to_string(),
-        r.error.theta.to_string(),
-        c.signals[0].to_string(),
-        c.signals[1].to_string(),
-        c.signals[2].to_string(),
-        c.command.right.to_string(),
-        c.command.left.to_string(),
-        r.applied.right.to_string(),
-        r.applied.left.to_string(),
-    ]
-}
-
-/// Writes the per-tick records as `ticks.csv` under `dir`.
-pub fn write_csv(dir: &Path, records: &[TickRecord], period: f64) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    let mut writer = csv::Writer::from_path(dir.join("ticks.csv"))?;
-    writer.write_record(CSV_HEADER)?;
-    for r in records {
-        writer.write_record(csv_row(r, period))?;
-    }
-    writer.flush()?;
-    Ok(())
 }

@@ -7,7 +7,7 @@ use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
 use crate::scenario::Scenario;
 use crate::trajectory::Reference;
 use it2track_types::{Pose, ReferenceSample, TrackingError, WheelCommand};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Everything that happened at one tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -26,11 +26,11 @@ pub struct TickRecord {
     pub applied: WheelCommand,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeResult {
     pub metrics: EpisodeMetrics,
-    /// The episode stopped because the robot left the divergence limit or the state
-    /// stopped being finite.
+    /// The episode stopped because, at the start of a tick, the robot was beyond the
+    /// divergence limit or its state was not finite.
     pub diverged: bool,
     pub final_pose: Pose,
 }
@@ -68,6 +68,10 @@ impl Episode {
         }
         let tick = self.tick;
         let reference = self.reference.sample(tick as usize);
+        if self.scenario.is_divergent(&reference.pose, &self.pose) {
+            self.diverged = true;
+            return None;
+        }
         let measured = self.disturbance.measure(tick, self.pose);
         let controller = self.controller.step(&reference, &measured);
         let applied = self.disturbance.disturb_command(tick, controller.command);
@@ -79,9 +83,6 @@ impl Episode {
             .plant
             .step(pose, applied, self.scenario.period);
         self.tick += 1;
-        if self.scenario.is_divergent(&reference.pose, &self.pose) {
-            self.diverged = true;
-        }
         Some(TickRecord {
             tick,
             reference,

@@ -3,11 +3,15 @@
 //! Units: metres, radians, seconds, metres per second. Frames: `x`, `y`, `theta` are in the
 //! global (inertial) frame; `theta` is unwrapped (continuous, not folded into (-pi, pi]).
 
+pub mod messages;
+
+use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// Robot pose in the global frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
+#[type_name("it2track::Pose")]
 pub struct Pose {
     pub x: f64,
     pub y: f64,
@@ -22,8 +26,9 @@ impl Pose {
 
 /// One sample of the reference trajectory with the feed-forward velocities that carry
 /// the reference from this tick to the next.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
+#[type_name("it2track::ReferenceSample")]
 pub struct ReferenceSample {
     pub pose: Pose,
     /// Linear velocity, m/s.
@@ -33,8 +38,9 @@ pub struct ReferenceSample {
 }
 
 /// Linear wheel velocities, m/s.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
+#[type_name("it2track::WheelCommand")]
 pub struct WheelCommand {
     pub right: f64,
     pub left: f64,
@@ -52,8 +58,9 @@ impl WheelCommand {
 }
 
 /// Tracking error in the robot (Kanayama) frame: along-track, cross-track, heading.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
+#[type_name("it2track::TrackingError")]
 pub struct TrackingError {
     pub x: f64,
     pub y: f64,

@@ -4,5 +4,6 @@
 mod cli;
 mod config_errors;
 mod fixtures;
+mod pipeline;
 mod properties;
 mod pyit2fls;

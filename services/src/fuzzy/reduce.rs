@@ -128,13 +128,25 @@ pub fn endpoints_at(x: &[f64], lower: &[f64], upper: &[f64], l: usize, r: usize)
 }
 
 fn finish(x: &[f64], lower: &[f64], upper: &[f64], l: usize, r: usize) -> Reduced {
-    let (mut l, mut r) = (l, r);
+    let mut l = l;
     let (mut c_l, mut c_r) = endpoints_at(x, lower, upper, l, r);
     if near_switch(x, c_l, l) {
-        (l, c_l) = polish(l, c_l, |k| endpoints_at(x, lower, upper, k, r).0, |a, b| a < b, x.len());
+        (l, c_l) = polish(
+            l,
+            c_l,
+            |k| endpoints_at(x, lower, upper, k, r).0,
+            |a, b| a < b,
+            x.len(),
+        );
     }
     if near_switch(x, c_r, r) {
-        (r, c_r) = polish(r, c_r, |k| endpoints_at(x, lower, upper, l, k).1, |a, b| a > b, x.len());
+        (_, c_r) = polish(
+            r,
+            c_r,
+            |k| endpoints_at(x, lower, upper, l, k).1,
+            |a, b| a > b,
+            x.len(),
+        );
     }
     Reduced {
         crisp: 0.5 * (c_l + c_r),

@@ -1,0 +1,367 @@
+//! `it2track run`: the orchestrator. It isolates the run in its own iceoryx2 prefix,
+//! starts the five service processes, drives the clock and collects the result.
+
+use anyhow::{anyhow, bail, Context, Result};
+use iceoryx2::prelude::*;
+use it2track_services::ipc::{Input, Output, Runtime};
+use it2track_services::processes::{RESULT_FILE, SERVICES};
+use it2track_services::scenario::Scenario;
+use it2track_services::sim::EpisodeResult;
+use it2track_types::messages::{open_topic, tick_kind, topics, Tick, TickDone};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// How long a service may take to connect, and a tick to complete.
+const START_TIMEOUT: Duration = Duration::from_secs(20);
+const TICK_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Prefix of every iceoryx2 resource of a run of this orchestrator process.
+fn prefix_for(pid: u32) -> String {
+    format!("it2t{pid}_")
+}
+
+pub struct RunOptions {
+    pub config: String,
+    pub gains: Option<PathBuf>,
+    pub json: bool,
+    pub out: Option<PathBuf>,
+    pub realtime: bool,
+    pub tick_ms: Option<u64>,
+}
+
+/// Subscribers each topic must have before tick 0.
+fn expected_subscribers() -> [(&'static str, usize); 7] {
+    [
+        (topics::TICK, 5),
+        (topics::REFERENCE, 2),
+        (topics::POSE, 2),
+        (topics::MEASURED_POSE, 2),
+        (topics::CONTROL, 2),
+        (topics::WHEELS, 2),
+        (topics::TICK_DONE, 1),
+    ]
+}
+
+/// Removes the leftovers of runs whose orchestrator no longer exists.
+fn clean_stale_runs() {
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().to_string();
+        let Some(pid) = name
+            .strip_prefix("it2t")
+            .and_then(|rest| rest.split('_').next())
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+    if let Ok(roots) = std::fs::read_dir(std::env::temp_dir().join("it2track-iox")) {
+        for root in roots.flatten() {
+            let pid = root.file_name().to_string_lossy().parse::<u32>().ok();
+            if pid.is_some_and(|p| !Path::new(&format!("/proc/{p}")).exists()) {
+                let _ = std::fs::remove_dir_all(root.path());
+            }
+        }
+    }
+}
+
+/// The run's iceoryx2 resources: a prefix and a root path nobody else uses.
+struct Isolation {
+    prefix: String,
+    root: PathBuf,
+    config_file: PathBuf,
+}
+
+impl Isolation {
+    fn create(run_dir: &Path) -> Result<Isolation> {
+        let pid = std::process::id();
+        let prefix = prefix_for(pid);
+        let root = std::env::temp_dir()
+            .join("it2track-iox")
+            .join(pid.to_string());
+        std::fs::create_dir_all(&root)?;
+        let config_file = run_dir.join("iceoryx2.toml");
+        std::fs::write(
+            &config_file,
+            format!(
+                "[global]\nprefix = \"{prefix}\"\nroot-path = \"{}/\"\n",
+                root.display()
+            ),
+        )?;
+        Ok(Isolation {
+            prefix,
+            root,
+            config_file,
+        })
+    }
+
+    /// Deletes every shared-memory file and the root directory of the run.
+    fn remove(&self) {
+        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&self.prefix) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+        let _ = std::fs::remove_dir_all(&self.root);
+    }
+}
+
+struct Services {
+    children: Vec<(&'static str, Child)>,
+}
+
+impl Services {
+    fn spawn(
+        options: &RunOptions,
+        scenario_arg: &str,
+        run_dir: &Path,
+        iox: &Path,
+    ) -> Result<Services> {
+        let exe = std::env::current_exe().context("cannot find the it2track executable")?;
+        let mut children = Vec::new();
+        for name in SERVICES {
+            let mut command = Command::new(&exe);
+            command
+                .args(["service", name, "--config", scenario_arg, "--run-dir"])
+                .arg(run_dir)
+                .arg("--iox-config")
+                .arg(iox)
+                .stdin(Stdio::null());
+            if let Some(g) = &options.gains {
+                command.arg("--gains").arg(g);
+            }
+            let child = command
+                .spawn()
+                .with_context(|| format!("cannot start service {name}"))?;
+            children.push((name, child));
+        }
+        Ok(Services { children })
+    }
+
+    /// An error naming the first service that has exited.
+    fn check_alive(&mut self) -> Result<()> {
+        for (name, child) in &mut self.children {
+            if let Some(status) = child.try_wait()? {
+                bail!("service {name} exited unexpectedly ({status})");
+            }
+        }
+        Ok(())
+    }
+
+    /// Waits for every service to exit, killing those still running after `grace`.
+    fn reap(&mut self, grace: Duration) {
+        let deadline = Instant::now() + grace;
+        for (_, child) in &mut self.children {
+            while child.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if child.try_wait().ok().flatten().is_none() {
+                let _ = child.kill();
+                let _ = child.wait();
+            }
+        }
+    }
+}
+
+/// Per-tick timing of a real-time run.
+fn jitter_summary(lateness: &mut [f64], overruns: u64, period: f64) -> serde_json::Value {
+    lateness.sort_by(f64::total_cmp);
+    let pick = |q: f64| {
+        lateness
+            .get(((lateness.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    json!({"period_s": period, "overruns": overruns, "lateness_s": {"p50": pick(0.5), "p99": pick(0.99), "max": pick(1.0)}})
+}
+
+pub fn run(options: RunOptions) -> Result<()> {
+    let scenario = crate::load_scenario(&options.config, options.gains.as_ref())?;
+    clean_stale_runs();
+    let run_id = format!("{}-{}", scenario.name, std::process::id());
+    let run_dir = options
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&run_id));
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("cannot create {}", run_dir.display()))?;
+    let run_dir = run_dir.canonicalize()?;
+    // Children resolve the scenario the same way: a path made absolute, or an embedded name.
+    let scenario_arg = match Path::new(&options.config).canonicalize() {
+        Ok(p) => p.display().to_string(),
+        Err(_) => options.config.clone(),
+    };
+    let isolation = Isolation::create(&run_dir)?;
+    let outcome = drive(&options, &scenario, &scenario_arg, &run_dir, &isolation);
+    isolation.remove();
+    let timing = outcome?;
+    let text = std::fs::read_to_string(run_dir.join(RESULT_FILE)).with_context(|| {
+        format!(
+            "the logger wrote no {} in {}",
+            RESULT_FILE,
+            run_dir.display()
+        )
+    })?;
+    let result: EpisodeResult = serde_json::from_str(&text)?;
+    if options.json {
+        let mut value = crate::report::json(&scenario, &result);
+        value["run_dir"] = json!(run_dir.display().to_string());
+        value["clock"] = timing;
+        println!("{value}");
+    } else {
+        print!("{}", crate::report::table(&scenario, &result));
+        println!(
+            "run directory: {} (ticks.csv, result.json)",
+            run_dir.display()
+        );
+    }
+    Ok(())
+}
+
+fn drive(
+    options: &RunOptions,
+    scenario: &Scenario,
+    scenario_arg: &str,
+    run_dir: &Path,
+    iso: &Isolation,
+) -> Result<serde_json::Value> {
+    let rt = Runtime::start(&iso.config_file, "orchestrator").map_err(|e| anyhow!(e))?;
+    let ticks = Output::<Tick>::open(&rt, topics::TICK).map_err(|e| anyhow!(e))?;
+    let done = Input::<TickDone>::open(&rt, topics::TICK_DONE).map_err(|e| anyhow!(e))?;
+    let mut services = Services::spawn(options, scenario_arg, run_dir, &iso.config_file)?;
+    let result = lockstep(options, scenario, &rt, &ticks, &done, &mut services);
+    // Ask everyone to leave, then make sure they did.
+    let _ = ticks.send(Tick {
+        episode: 0,
+        tick: u64::MAX,
+        kind: tick_kind::SHUTDOWN,
+        reserved: 0,
+    });
+    services.reap(Duration::from_secs(3));
+    result
+}
+
+fn wait_for_subscribers(rt: &Runtime, services: &mut Services) -> Result<()> {
+    let start = Instant::now();
+    for (name, count) in expected_subscribers() {
+        macro_rules! subscribers {
+            ($t:ty) => {
+                open_topic::<$t>(&rt.node, name)
+                    .map_err(|e| anyhow!(e))?
+                    .data
+                    .dynamic_config()
+                    .number_of_subscribers()
+            };
+        }
+        loop {
+            let have = match name {
+                topics::TICK => subscribers!(Tick),
+                topics::REFERENCE => subscribers!(it2track_types::messages::ReferenceMsg),
+                topics::POSE | topics::MEASURED_POSE => {
+                    subscribers!(it2track_types::messages::PoseMsg)
+                }
+                topics::CONTROL => subscribers!(it2track_types::messages::ControlMsg),
+                topics::WHEELS => subscribers!(it2track_types::messages::WheelMsg),
+                _ => subscribers!(TickDone),
+            };
+            if have >= count {
+                break;
+            }
+            services.check_alive()?;
+            if rt.should_stop() {
+                bail!("interrupted during start-up");
+            }
+            if start.elapsed() > START_TIMEOUT {
+                bail!("{name}: {have} of {count} subscribers connected within {START_TIMEOUT:?}");
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    Ok(())
+}
+
+fn lockstep(
+    options: &RunOptions,
+    scenario: &Scenario,
+    rt: &Runtime,
+    ticks: &Output<Tick>,
+    done: &Input<TickDone>,
+    services: &mut Services,
+) -> Result<serde_json::Value> {
+    wait_for_subscribers(rt, services)?;
+    let period = options
+        .tick_ms
+        .map(|ms| ms as f64 / 1000.0)
+        .unwrap_or(scenario.period);
+    let paced = options.realtime || options.tick_ms.is_some();
+    let start = Instant::now();
+    let (mut lateness, mut overruns) = (Vec::new(), 0u64);
+    for tick in 0..=scenario.steps {
+        if paced {
+            let due = start + Duration::from_secs_f64(period * tick as f64);
+            let now = Instant::now();
+            if now < due {
+                std::thread::sleep(due - now);
+            } else if tick > 0 {
+                overruns += 1;
+            }
+            lateness.push(Instant::now().saturating_duration_since(due).as_secs_f64());
+        }
+        let kind = if tick == scenario.steps {
+            tick_kind::FINAL
+        } else {
+            tick_kind::STEP
+        };
+        ticks
+            .send(Tick {
+                episode: 0,
+                tick,
+                kind,
+                reserved: 0,
+            })
+            .map_err(|e| anyhow!(e))?;
+        let acknowledged = wait_done(rt, done, services, tick)?;
+        if acknowledged.episode_over == 1 {
+            break;
+        }
+    }
+    Ok(if paced {
+        json!({"mode": "realtime", "timing": jitter_summary(&mut lateness, overruns, period)})
+    } else {
+        json!({"mode": "lockstep", "elapsed_s": start.elapsed().as_secs_f64()})
+    })
+}
+
+fn wait_done(
+    rt: &Runtime,
+    done: &Input<TickDone>,
+    services: &mut Services,
+    tick: u64,
+) -> Result<TickDone> {
+    let start = Instant::now();
+    loop {
+        for d in done.drain().map_err(|e| anyhow!(e))? {
+            if d.tick == tick {
+                return Ok(d);
+            }
+        }
+        if rt.should_stop() {
+            bail!("interrupted at tick {tick}");
+        }
+        services.check_alive()?;
+        if start.elapsed() > TICK_TIMEOUT {
+            bail!("tick {tick} was not completed within {TICK_TIMEOUT:?}");
+        }
+        done.wait(Duration::from_millis(20))
+            .map_err(|e| anyhow!(e))?;
+    }
+}

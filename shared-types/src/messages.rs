@@ -1,0 +1,138 @@
+//! The samples the processes exchange over iceoryx2, the services that carry them, and
+//! the one function that opens a service, so that every process agrees on its QoS.
+//! `docs/interfaces.md` documents the layout of each payload.
+
+use crate::{Pose, ReferenceSample, TrackingError, WheelCommand};
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+/// Version of the interface in `docs/interfaces.md`.
+pub const INTERFACE_VERSION: u32 = 1;
+
+/// What a tick asks of the services.
+pub mod tick_kind {
+    /// Run one control step.
+    pub const STEP: u32 = 0;
+    /// Publish the final state of the episode; no control step is recorded.
+    pub const FINAL: u32 = 1;
+    /// Leave the loop and exit.
+    pub const SHUTDOWN: u32 = 2;
+}
+
+/// The clock: sent by the orchestrator, one per tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("it2track::Tick")]
+pub struct Tick {
+    pub episode: u64,
+    pub tick: u64,
+    /// One of [`tick_kind`].
+    pub kind: u32,
+    pub reserved: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("it2track::ReferenceMsg")]
+pub struct ReferenceMsg {
+    pub episode: u64,
+    pub tick: u64,
+    pub reference: ReferenceSample,
+}
+
+/// A pose: the plant's true pose, or the pose the controller measures.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("it2track::PoseMsg")]
+pub struct PoseMsg {
+    pub episode: u64,
+    pub tick: u64,
+    pub pose: Pose,
+}
+
+/// The controller's output with its diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("it2track::ControlMsg")]
+pub struct ControlMsg {
+    pub episode: u64,
+    pub tick: u64,
+    pub command: WheelCommand,
+    /// The error the controller saw, robot frame.
+    pub error: TrackingError,
+    /// u_x, u_y, u_theta (IT2 PID) or v, omega, 0 (Kanayama).
+    pub signals: [f64; 3],
+}
+
+/// Wheel speeds as the plant must apply them (after the disturbance injector).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("it2track::WheelMsg")]
+pub struct WheelMsg {
+    pub episode: u64,
+    pub tick: u64,
+    pub command: WheelCommand,
+}
+
+/// The logger's acknowledgement that a tick is recorded: the end of a lockstep tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("it2track::TickDone")]
+pub struct TickDone {
+    pub episode: u64,
+    pub tick: u64,
+    /// 1 once the episode is over (finished or diverged), else 0.
+    pub episode_over: u32,
+    /// 1 if the robot left the divergence limit, else 0.
+    pub diverged: u32,
+}
+
+/// The services of one run, by topic: each is a publish-subscribe service and an event
+/// service of the same name (the event wakes the subscribers).
+pub mod topics {
+    pub const TICK: &str = "it2track/tick";
+    pub const REFERENCE: &str = "it2track/reference";
+    pub const POSE: &str = "it2track/plant/pose";
+    pub const MEASURED_POSE: &str = "it2track/disturbance/measured_pose";
+    pub const CONTROL: &str = "it2track/controller/command";
+    pub const WHEELS: &str = "it2track/disturbance/wheels";
+    pub const TICK_DONE: &str = "it2track/logger/tick_done";
+}
+
+/// Samples a subscriber can hold before the oldest is overwritten; lockstep needs one
+/// per tick, the slack absorbs real-time jitter.
+pub const SUBSCRIBER_BUFFER: usize = 16;
+
+/// A topic's two halves.
+pub struct Topic<T: std::fmt::Debug + ZeroCopySend + 'static> {
+    pub data: publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    pub event: event::PortFactory<ipc::Service>,
+}
+
+/// Opens (or creates) a topic with the QoS every process uses.
+pub fn open_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<Topic<T>, String> {
+    let service_name = ServiceName::new(name).map_err(|e| format!("{name}: {e:?}"))?;
+    let data = node
+        .service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+        .history_size(0)
+        .max_publishers(4)
+        .max_subscribers(8)
+        .max_nodes(16)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| format!("{name}: cannot open publish-subscribe service: {e:?}"))?;
+    let event = node
+        .service_builder(&service_name)
+        .event()
+        .max_notifiers(8)
+        .max_listeners(8)
+        .max_nodes(16)
+        .open_or_create()
+        .map_err(|e| format!("{name}: cannot open event service: {e:?}"))?;
+    Ok(Topic { data, event })
+}

@@ -1,0 +1,293 @@
+//! The multi-process pipeline end to end: real processes through the orchestrator.
+
+use crate::cli::{it2track, scratch_dir};
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn json_of(output: &std::process::Output) -> Value {
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).unwrap()
+}
+
+/// Shared-memory files of the orchestrator with this pid.
+fn shm_leftovers(pid: u32) -> Vec<String> {
+    let prefix = format!("it2t{pid}_");
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with(&prefix))
+        .collect()
+}
+
+/// Live processes whose command line mentions `needle`.
+fn processes_mentioning(needle: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
+        .filter(|pid| {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let state = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            String::from_utf8_lossy(&cmdline).contains(needle) && !state.contains(") Z ")
+        })
+        .collect()
+}
+
+fn assert_same_results(run: &Value, sim: &Value) {
+    for key in [
+        "mse",
+        "mse_global",
+        "max_error",
+        "final_pose",
+        "diverged",
+        "steps",
+    ] {
+        assert_eq!(run[key], sim[key], "{key} differs between run and sim");
+    }
+}
+
+#[test]
+fn pipeline_is_bit_identical_to_the_simulator_on_every_paper_config() {
+    for name in [
+        "star",
+        "infinity",
+        "infinity-aligned",
+        "star-robust",
+        "infinity-robust",
+    ] {
+        let dir = scratch_dir(&format!("bits-{name}"));
+        let (run_dir, sim_dir) = (dir.join("run"), dir.join("sim"));
+        let config = format!("paper/{name}");
+        let run = json_of(&it2track(&[
+            "run",
+            "--config",
+            &config,
+            "--json",
+            "--out",
+            run_dir.to_str().unwrap(),
+        ]));
+        let sim = json_of(&it2track(&[
+            "sim",
+            "--config",
+            &config,
+            "--json",
+            "--out",
+            sim_dir.to_str().unwrap(),
+        ]));
+        assert_same_results(&run, &sim);
+        assert_eq!(run["clock"]["mode"], "lockstep");
+        let run_csv = std::fs::read(run_dir.join("ticks.csv")).unwrap();
+        assert_eq!(
+            run_csv,
+            std::fs::read(sim_dir.join("ticks.csv")).unwrap(),
+            "{name}: ticks.csv differs"
+        );
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
+
+#[test]
+fn realtime_run_paces_ticks_and_gives_the_same_result() {
+    let dir = scratch_dir("realtime");
+    let out = dir.join("run");
+    let start = Instant::now();
+    let run = json_of(&it2track(&[
+        "run",
+        "--config",
+        "paper/star",
+        "--tick-ms",
+        "2",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    // 601 ticks at 2 ms cannot finish faster than 1.2 s.
+    assert!(
+        start.elapsed() >= Duration::from_millis(1200),
+        "{:?}",
+        start.elapsed()
+    );
+    assert_eq!(run["clock"]["mode"], "realtime");
+    assert_eq!(run["clock"]["timing"]["period_s"], 0.002);
+    let sim = json_of(&it2track(&[
+        "sim",
+        "--config",
+        "paper/star",
+        "--json",
+        "--out",
+        dir.join("sim").to_str().unwrap(),
+    ]));
+    assert_same_results(&run, &sim);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+fn interrupt_with(signal: &str) {
+    let dir = scratch_dir(&format!("signal-{signal}"));
+    let out = dir.join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .args([
+            "run",
+            "--config",
+            "paper/infinity",
+            "--tick-ms",
+            "20",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    // Wait until the run is under way.
+    let started = Instant::now();
+    while !out.join("ticks.csv").exists()
+        || std::fs::read_to_string(out.join("ticks.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            < 5
+    {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let status = Command::new("kill")
+        .args([signal, &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success(),
+        "an interrupted run must not report success"
+    );
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    let canonical = out.canonicalize().unwrap().display().to_string();
+    assert_eq!(
+        processes_mentioning(&canonical),
+        Vec::<u32>::new(),
+        "service processes left behind"
+    );
+    assert_eq!(
+        shm_leftovers(pid),
+        Vec::<String>::new(),
+        "shared memory left behind"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn sigint_shuts_everything_down_cleanly() {
+    interrupt_with("-INT");
+}
+
+#[test]
+fn sigterm_shuts_everything_down_cleanly() {
+    interrupt_with("-TERM");
+}
+
+#[test]
+fn two_runs_at_once_do_not_interfere() {
+    let dir = scratch_dir("parallel");
+    let spawn = |config: &str, out: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_it2track"))
+            .args([
+                "run",
+                "--config",
+                config,
+                "--json",
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .output()
+    };
+    let (a_dir, b_dir) = (dir.join("a"), dir.join("b"));
+    let (a, b) = std::thread::scope(|s| {
+        let a = s.spawn(|| spawn("paper/star-robust", &a_dir).unwrap());
+        let b = s.spawn(|| spawn("paper/infinity-aligned", &b_dir).unwrap());
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    for (output, config) in [(a, "paper/star-robust"), (b, "paper/infinity-aligned")] {
+        let run = json_of(&output);
+        let sim = json_of(&it2track(&[
+            "sim",
+            "--config",
+            config,
+            "--json",
+            "--out",
+            dir.join("sim").to_str().unwrap(),
+        ]));
+        assert_same_results(&run, &sim);
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_killed_orchestrators_leftovers_are_cleaned_by_the_next_start() {
+    let dir = scratch_dir("stale");
+    let out = dir.join("killed");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .args([
+            "run",
+            "--config",
+            "paper/infinity",
+            "--tick-ms",
+            "20",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let started = Instant::now();
+    while shm_leftovers(pid).is_empty() || !out.join("ticks.csv").exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        !shm_leftovers(pid).is_empty(),
+        "a SIGKILLed orchestrator leaves its shared memory"
+    );
+    // The orphaned services notice their parent is gone and leave.
+    let canonical = out.canonicalize().unwrap().display().to_string();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !processes_mentioning(&canonical).is_empty() {
+        assert!(Instant::now() < deadline, "orphaned services kept running");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let next = json_of(&it2track(&[
+        "run",
+        "--config",
+        "paper/star",
+        "--json",
+        "--out",
+        dir.join("next").to_str().unwrap(),
+    ]));
+    assert_eq!(next["steps"], 600);
+    assert_eq!(
+        shm_leftovers(pid),
+        Vec::<String>::new(),
+        "the next start did not clean up"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
