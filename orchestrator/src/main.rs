@@ -25,21 +25,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run one scenario in-process and print its MSEs beside the paper's.
-    Sim {
-        /// Scenario file, or the name of an embedded one (paper/star, paper/infinity,
-        /// paper/infinity-aligned, paper/star-robust, paper/infinity-robust).
-        #[arg(long, default_value = DEFAULT_SCENARIO)]
-        config: String,
-        /// Gain-set file replacing the scenario's gains.
-        #[arg(long)]
-        gains: Option<PathBuf>,
-        /// Print one JSON object instead of the table.
-        #[arg(long)]
-        json: bool,
-        /// Directory for the per-tick CSV (default runs/sim-<scenario>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
+    Sim(EpisodeArgs),
     /// Evaluate one IT2 block of the default controller at (E, DE), or dump its surface.
     Fis {
         /// The inputs, as E,DE (each clamped to [-1, 1]).
@@ -56,18 +42,8 @@ enum Command {
     },
     /// Run one scenario through the multi-process pipeline (five services on iceoryx2).
     Run {
-        /// Scenario file, or the name of an embedded one.
-        #[arg(long, default_value = DEFAULT_SCENARIO)]
-        config: String,
-        /// Gain-set file replacing the scenario's gains.
-        #[arg(long)]
-        gains: Option<PathBuf>,
-        /// Print one JSON object instead of the table.
-        #[arg(long)]
-        json: bool,
-        /// Run directory (default runs/<scenario>-<pid>).
-        #[arg(long)]
-        out: Option<PathBuf>,
+        #[command(flatten)]
+        episode: EpisodeArgs,
         /// Pace ticks at the scenario period instead of lockstep.
         #[arg(long)]
         realtime: bool,
@@ -90,6 +66,24 @@ enum Command {
     },
     /// Measure the speed of the maths and print JSON.
     Bench(bench::BenchArgs),
+}
+
+/// What `sim` and `run` take alike.
+#[derive(clap::Args)]
+struct EpisodeArgs {
+    /// Scenario file, or the name of an embedded one (paper/star, paper/infinity,
+    /// paper/infinity-aligned, paper/star-robust, paper/infinity-robust).
+    #[arg(long, default_value = DEFAULT_SCENARIO)]
+    config: String,
+    /// Gain-set file replacing the scenario's gains.
+    #[arg(long)]
+    gains: Option<PathBuf>,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Output directory (default runs/sim-<scenario> for sim, runs/<scenario>-<pid> for run).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 fn parse_pair(s: &str) -> Result<(f64, f64), String> {
@@ -197,12 +191,7 @@ fn run_fis(
 fn main() {
     let cli = Cli::parse();
     let outcome = match cli.command {
-        Command::Sim {
-            config,
-            gains,
-            json,
-            out,
-        } => run_sim(&config, gains.as_ref(), json, out),
+        Command::Sim(a) => run_sim(&a.config, a.gains.as_ref(), a.json, a.out),
         Command::Fis {
             input,
             surface,
@@ -210,17 +199,14 @@ fn main() {
             json,
         } => run_fis(input, surface, config.as_deref(), json),
         Command::Run {
-            config,
-            gains,
-            json,
-            out,
+            episode,
             realtime,
             tick_ms,
         } => pipeline::run(pipeline::RunOptions {
-            config,
-            gains,
-            json,
-            out,
+            config: episode.config,
+            gains: episode.gains,
+            json: episode.json,
+            out: episode.out,
             realtime,
             tick_ms,
         }),
