@@ -3,11 +3,13 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
-use it2track_services::ipc::{Input, Output, Runtime};
+use it2track_services::ipc::{Input, Output, Payload, Runtime};
 use it2track_services::processes::{RESULT_FILE, SERVICES};
 use it2track_services::scenario::Scenario;
 use it2track_services::sim::EpisodeResult;
-use it2track_types::messages::{open_topic, tick_kind, topics, Tick, TickDone};
+use it2track_types::messages::{
+    open_topic, tick_kind, topics, ControlMsg, PoseMsg, ReferenceMsg, Tick, TickDone, WheelMsg,
+};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -29,19 +31,6 @@ pub struct RunOptions {
     pub out: Option<PathBuf>,
     pub realtime: bool,
     pub tick_ms: Option<u64>,
-}
-
-/// Subscribers each topic must have before tick 0.
-fn expected_subscribers() -> [(&'static str, usize); 7] {
-    [
-        (topics::TICK, 5),
-        (topics::REFERENCE, 2),
-        (topics::POSE, 2),
-        (topics::MEASURED_POSE, 2),
-        (topics::CONTROL, 2),
-        (topics::WHEELS, 2),
-        (topics::TICK_DONE, 1),
-    ]
 }
 
 /// Removes the leftovers of runs whose orchestrator no longer exists.
@@ -250,43 +239,40 @@ fn drive(
     result
 }
 
+/// Waits until every topic has all its subscribers: after that no sample is lost.
 fn wait_for_subscribers(rt: &Runtime, services: &mut Services) -> Result<()> {
     let start = Instant::now();
-    for (name, count) in expected_subscribers() {
-        macro_rules! subscribers {
-            ($t:ty) => {
-                open_topic::<$t>(&rt.node, name)
-                    .map_err(|e| anyhow!(e))?
-                    .data
-                    .dynamic_config()
-                    .number_of_subscribers()
-            };
+    wait_for::<Tick>(rt, services, start, topics::TICK, 5)?;
+    wait_for::<ReferenceMsg>(rt, services, start, topics::REFERENCE, 2)?;
+    wait_for::<PoseMsg>(rt, services, start, topics::POSE, 2)?;
+    wait_for::<PoseMsg>(rt, services, start, topics::MEASURED_POSE, 2)?;
+    wait_for::<ControlMsg>(rt, services, start, topics::CONTROL, 2)?;
+    wait_for::<WheelMsg>(rt, services, start, topics::WHEELS, 2)?;
+    wait_for::<TickDone>(rt, services, start, topics::TICK_DONE, 1)
+}
+
+fn wait_for<T: Payload>(
+    rt: &Runtime,
+    services: &mut Services,
+    start: Instant,
+    name: &str,
+    count: usize,
+) -> Result<()> {
+    let topic = open_topic::<T>(&rt.node, name).map_err(|e| anyhow!(e))?;
+    loop {
+        let have = topic.data.dynamic_config().number_of_subscribers();
+        if have >= count {
+            return Ok(());
         }
-        loop {
-            let have = match name {
-                topics::TICK => subscribers!(Tick),
-                topics::REFERENCE => subscribers!(it2track_types::messages::ReferenceMsg),
-                topics::POSE | topics::MEASURED_POSE => {
-                    subscribers!(it2track_types::messages::PoseMsg)
-                }
-                topics::CONTROL => subscribers!(it2track_types::messages::ControlMsg),
-                topics::WHEELS => subscribers!(it2track_types::messages::WheelMsg),
-                _ => subscribers!(TickDone),
-            };
-            if have >= count {
-                break;
-            }
-            services.check_alive()?;
-            if rt.should_stop() {
-                bail!("interrupted during start-up");
-            }
-            if start.elapsed() > START_TIMEOUT {
-                bail!("{name}: {have} of {count} subscribers connected within {START_TIMEOUT:?}");
-            }
-            std::thread::sleep(Duration::from_millis(2));
+        services.check_alive()?;
+        if rt.should_stop() {
+            bail!("interrupted during start-up");
         }
+        if start.elapsed() > START_TIMEOUT {
+            bail!("{name}: {have} of {count} subscribers connected within {START_TIMEOUT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(2));
     }
-    Ok(())
 }
 
 fn lockstep(

@@ -5,7 +5,7 @@ use iceoryx2::port::{
     listener::Listener, notifier::Notifier, publisher::Publisher, subscriber::Subscriber,
 };
 use iceoryx2::prelude::*;
-use it2track_types::messages::open_topic;
+use it2track_types::messages::{open_topic, tick_kind, topics, Tick};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -62,13 +62,17 @@ impl Runtime {
     }
 }
 
+/// What a topic may carry.
+pub trait Payload: std::fmt::Debug + ZeroCopySend + Copy + 'static {}
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Payload for T {}
+
 /// A topic this process publishes: samples go out, then the subscribers are woken.
-pub struct Output<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+pub struct Output<T: Payload> {
     publisher: Publisher<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
 }
 
-impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Output<T> {
+impl<T: Payload> Output<T> {
     pub fn open(rt: &Runtime, name: &str) -> Result<Self, String> {
         let topic = open_topic::<T>(&rt.node, name)?;
         Ok(Output {
@@ -97,12 +101,12 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Output<T> {
 }
 
 /// A topic this process subscribes to.
-pub struct Input<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+pub struct Input<T: Payload> {
     subscriber: Subscriber<ipc::Service, T, ()>,
     listener: Listener<ipc::Service>,
 }
 
-impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Input<T> {
+impl<T: Payload> Input<T> {
     pub fn open(rt: &Runtime, name: &str) -> Result<Self, String> {
         let topic = open_topic::<T>(&rt.node, name)?;
         Ok(Input {
@@ -149,29 +153,44 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Input<T> {
     }
 }
 
-/// What a service's step logic tells the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Flow {
-    Continue,
-    Exit,
+/// Rejects a sample from another episode or out of order, naming it.
+pub fn check_order(
+    service: &str,
+    topic: &str,
+    expected: &mut u64,
+    episode: u64,
+    tick: u64,
+) -> Result<(), String> {
+    if episode != 0 || tick != *expected {
+        return Err(format!(
+            "{service}: {topic}: expected episode 0 tick {expected}, got episode {episode} tick {tick}"
+        ));
+    }
+    *expected += 1;
+    Ok(())
 }
 
-/// The service loop: sleep until an input wakes the process (or `POLL` passes), then let
-/// `on_wake` drain its inputs and act. Ends on `Flow::Exit`, a signal, or a lost parent.
+/// The service loop. It sleeps until the clock or another input wakes the process (or
+/// `POLL` passes), checks the clock's ticks for order, and hands the step and final
+/// ticks to `on_wake`, which drains its other inputs and acts. It ends on a shutdown
+/// tick, a signal, or a lost parent.
 pub fn serve(
     rt: &Runtime,
-    listeners: &[&Listener<ipc::Service>],
-    mut on_wake: impl FnMut() -> Result<Flow, String>,
+    service: &str,
+    ticks: &Input<Tick>,
+    inputs: &[&Listener<ipc::Service>],
+    mut on_wake: impl FnMut(&[Tick]) -> Result<(), String>,
 ) -> Result<(), String> {
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| format!("cannot create waitset: {e:?}"))?;
-    let _guards = listeners
-        .iter()
-        .map(|l| waitset.attach_notification(*l))
+    let _guards = std::iter::once(ticks.listener())
+        .chain(inputs.iter().copied())
+        .map(|l| waitset.attach_notification(l))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| format!("cannot attach listener: {e:?}"))?;
+    let mut expected = 0;
     loop {
         waitset
             .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, POLL)
@@ -179,7 +198,14 @@ pub fn serve(
         if rt.should_stop() {
             return Ok(());
         }
-        if on_wake()? == Flow::Exit {
+        let received = ticks.drain()?;
+        let shutdown = received.iter().position(|t| t.kind == tick_kind::SHUTDOWN);
+        let steps = &received[..shutdown.unwrap_or(received.len())];
+        for t in steps {
+            check_order(service, topics::TICK, &mut expected, t.episode, t.tick)?;
+        }
+        on_wake(steps)?;
+        if shutdown.is_some() {
             return Ok(());
         }
     }

@@ -2,7 +2,7 @@
 
 use crate::controller::Controller;
 use crate::disturbance::Disturbance;
-use crate::ipc::{serve, Flow, Input, Output, Runtime};
+use crate::ipc::{check_order, serve, Input, Output, Runtime};
 use crate::log::TickLog;
 use crate::metrics::MetricsAccumulator;
 use crate::scenario::Scenario;
@@ -38,42 +38,19 @@ pub fn run_service(name: &str, args: ServiceArgs) -> Result<(), String> {
     }
 }
 
-/// Rejects a sample from another episode or out of order, naming it.
-fn check_order(
-    service: &str,
-    topic: &str,
-    expected: &mut u64,
-    episode: u64,
-    tick: u64,
-) -> Result<(), String> {
-    if episode != 0 || tick != *expected {
-        return Err(format!(
-            "{service}: {topic}: expected episode 0 tick {expected}, got episode {episode} tick {tick}"
-        ));
-    }
-    *expected += 1;
-    Ok(())
-}
-
 fn reference(rt: &Runtime, scenario: &Scenario) -> Result<(), String> {
     let ticks = Input::<Tick>::open(rt, topics::TICK)?;
     let out = Output::<ReferenceMsg>::open(rt, topics::REFERENCE)?;
     let reference = scenario.reference();
-    let mut expected = 0;
-    serve(rt, &[ticks.listener()], || {
-        for t in ticks.drain()? {
-            if t.kind == tick_kind::SHUTDOWN {
-                return Ok(Flow::Exit);
-            }
-            check_order("reference", topics::TICK, &mut expected, t.episode, t.tick)?;
-            let sample = reference.sample(t.tick as usize);
+    serve(rt, "reference", &ticks, &[], |steps| {
+        for t in steps {
             out.send(ReferenceMsg {
                 episode: t.episode,
                 tick: t.tick,
-                reference: sample,
+                reference: reference.sample(t.tick as usize),
             })?;
         }
-        Ok(Flow::Continue)
+        Ok(())
     })
 }
 
@@ -82,8 +59,8 @@ fn plant(rt: &Runtime, scenario: &Scenario) -> Result<(), String> {
     let wheels = Input::<WheelMsg>::open(rt, topics::WHEELS)?;
     let out = Output::<PoseMsg>::open(rt, topics::POSE)?;
     let mut pose = scenario.initial_pose;
-    let (mut expected_tick, mut expected_wheels) = (0, 0);
-    serve(rt, &[ticks.listener(), wheels.listener()], || {
+    let mut expected_wheels = 0;
+    serve(rt, "plant", &ticks, &[wheels.listener()], |steps| {
         // The command of tick k arrives before tick k+1: integrate it first.
         for w in wheels.drain()? {
             check_order(
@@ -95,18 +72,14 @@ fn plant(rt: &Runtime, scenario: &Scenario) -> Result<(), String> {
             )?;
             pose = scenario.plant.step(pose, w.command, scenario.period);
         }
-        for t in ticks.drain()? {
-            if t.kind == tick_kind::SHUTDOWN {
-                return Ok(Flow::Exit);
-            }
-            check_order("plant", topics::TICK, &mut expected_tick, t.episode, t.tick)?;
+        for t in steps {
             out.send(PoseMsg {
                 episode: t.episode,
                 tick: t.tick,
                 pose,
             })?;
         }
-        Ok(Flow::Continue)
+        Ok(())
     })
 }
 
@@ -120,8 +93,10 @@ fn disturbance(rt: &Runtime, scenario: &Scenario) -> Result<(), String> {
     let (mut expected_pose, mut expected_command) = (0, 0);
     serve(
         rt,
-        &[poses.listener(), commands.listener(), ticks.listener()],
-        || {
+        "disturbance",
+        &ticks,
+        &[poses.listener(), commands.listener()],
+        |_| {
             for p in poses.drain()? {
                 check_order(
                     "disturbance",
@@ -148,8 +123,7 @@ fn disturbance(rt: &Runtime, scenario: &Scenario) -> Result<(), String> {
                     command,
                 })?;
             }
-            let shutdown = ticks.drain()?.iter().any(|t| t.kind == tick_kind::SHUTDOWN);
-            Ok(if shutdown { Flow::Exit } else { Flow::Continue })
+            Ok(())
         },
     )
 }
@@ -165,8 +139,10 @@ fn controller(rt: &Runtime, scenario: &Scenario) -> Result<(), String> {
     let (mut expected_reference, mut expected_pose) = (0, 0);
     serve(
         rt,
-        &[references.listener(), measured.listener(), ticks.listener()],
-        || {
+        "controller",
+        &ticks,
+        &[references.listener(), measured.listener()],
+        |_| {
             for r in references.drain()? {
                 check_order(
                     "controller",
@@ -202,8 +178,7 @@ fn controller(rt: &Runtime, scenario: &Scenario) -> Result<(), String> {
                     signals: o.signals,
                 })?;
             }
-            let shutdown = ticks.drain()?.iter().any(|t| t.kind == tick_kind::SHUTDOWN);
-            Ok(if shutdown { Flow::Exit } else { Flow::Continue })
+            Ok(())
         },
     )
 }
@@ -235,18 +210,14 @@ fn logger(rt: &Runtime, scenario: &Scenario, run_dir: &Path) -> Result<(), Strin
     let mut parts: BTreeMap<u64, TickParts> = BTreeMap::new();
     let mut next = 0u64;
     let listeners = [
-        ticks.listener(),
         references.listener(),
         poses.listener(),
         measured.listener(),
         controls.listener(),
         wheels.listener(),
     ];
-    serve(rt, &listeners, || {
-        for t in ticks.drain()? {
-            if t.kind == tick_kind::SHUTDOWN {
-                return Ok(Flow::Exit);
-            }
+    serve(rt, "logger", &ticks, &listeners, |steps| {
+        for t in steps {
             parts.entry(t.tick).or_default().kind = Some(t.kind);
         }
         for r in references.drain()? {
@@ -327,6 +298,6 @@ fn logger(rt: &Runtime, scenario: &Scenario, run_dir: &Path) -> Result<(), Strin
             parts.remove(&next);
             next += 1;
         }
-        Ok(Flow::Continue)
+        Ok(())
     })
 }

@@ -178,7 +178,14 @@ fn error(file: &str, key: &str, problem: impl Into<String>) -> ConfigError {
 
 fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Result<T, ConfigError> {
     toml::from_str(text).map_err(|e| {
-        let key = e.message().split('`').nth(1).unwrap_or("").to_string();
+        // Serde names the offending key in backticks; syntax errors name none.
+        let names_key = ["unknown field", "unknown variant", "missing field"]
+            .iter()
+            .any(|p| e.message().starts_with(p));
+        let key = names_key
+            .then(|| e.message().split('`').nth(1))
+            .flatten()
+            .unwrap_or("toml");
         let location = e
             .span()
             .map(|s| {
@@ -186,11 +193,7 @@ fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Result<
                 format!("line {line}: ")
             })
             .unwrap_or_default();
-        error(
-            file,
-            if key.is_empty() { "toml" } else { &key },
-            format!("{location}{}", e.message().trim()),
-        )
+        error(file, key, format!("{location}{}", e.message().trim()))
     })
 }
 

@@ -40,6 +40,35 @@ fn processes_mentioning(needle: &str) -> Vec<u32> {
         .collect()
 }
 
+/// Starts a 20 s paced run and returns once it has logged a few ticks.
+fn start_slow_run(out: &Path) -> std::process::Child {
+    let child = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .args([
+            "run",
+            "--config",
+            "paper/infinity",
+            "--tick-ms",
+            "20",
+            "--out",
+        ])
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    let ticks_logged =
+        || std::fs::read_to_string(out.join("ticks.csv")).map_or(0, |t| t.lines().count());
+    while ticks_logged() < 5 {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child
+}
+
 fn assert_same_results(run: &Value, sim: &Value) {
     for key in [
         "mse",
@@ -131,36 +160,8 @@ fn realtime_run_paces_ticks_and_gives_the_same_result() {
 fn interrupt_with(signal: &str) {
     let dir = scratch_dir(&format!("signal-{signal}"));
     let out = dir.join("run");
-    let child = Command::new(env!("CARGO_BIN_EXE_it2track"))
-        .args([
-            "run",
-            "--config",
-            "paper/infinity",
-            "--tick-ms",
-            "20",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = start_slow_run(&out);
     let pid = child.id();
-    // Wait until the run is under way.
-    let started = Instant::now();
-    while !out.join("ticks.csv").exists()
-        || std::fs::read_to_string(out.join("ticks.csv"))
-            .unwrap()
-            .lines()
-            .count()
-            < 5
-    {
-        assert!(
-            started.elapsed() < Duration::from_secs(20),
-            "the run did not start"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
     let status = Command::new("kill")
         .args([signal, &pid.to_string()])
         .status()
@@ -178,12 +179,12 @@ fn interrupt_with(signal: &str) {
     assert_eq!(
         processes_mentioning(&canonical),
         Vec::<u32>::new(),
-        "service processes left behind"
+        "service processes left behind; stderr: {stderr}"
     );
     assert_eq!(
         shm_leftovers(pid),
         Vec::<String>::new(),
-        "shared memory left behind"
+        "shared memory left behind; stderr: {stderr}"
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -238,30 +239,8 @@ fn two_runs_at_once_do_not_interfere() {
 fn a_killed_orchestrators_leftovers_are_cleaned_by_the_next_start() {
     let dir = scratch_dir("stale");
     let out = dir.join("killed");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_it2track"))
-        .args([
-            "run",
-            "--config",
-            "paper/infinity",
-            "--tick-ms",
-            "20",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = start_slow_run(&out);
     let pid = child.id();
-    let started = Instant::now();
-    while shm_leftovers(pid).is_empty() || !out.join("ticks.csv").exists() {
-        assert!(
-            started.elapsed() < Duration::from_secs(20),
-            "the run did not start"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(200));
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(

@@ -47,6 +47,7 @@ fn pyit2fls_agrees_at_seeded_random_inputs() {
         }
         worst_nt = worst_nt.max((nie_tan.evaluate(e, de).crisp - get("nt_crisp")).abs());
     }
+    eprintln!("PyIT2FLS: KM max |diff| {worst_km:e}, Nie-Tan max |diff| {worst_nt:e}");
     assert!(worst_km < 1e-12, "KM differs by {worst_km}");
     assert!(worst_nt < 1e-14, "Nie-Tan differs by {worst_nt}");
 }
