@@ -3,12 +3,15 @@
 mod bench;
 mod pipeline;
 mod report;
+mod tune;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use it2track_services::fuzzy::FisConfig;
-use it2track_services::scenario::{load_gain_file, Scenario, DEFAULT_SCENARIO};
+use it2track_services::processes::Plan;
+use it2track_services::scenario::{keyed_error, load_gain_file, Scenario, DEFAULT_SCENARIO};
 use it2track_services::sim::simulate;
+use it2track_services::tuning::Tuning;
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -55,15 +58,21 @@ enum Command {
     #[command(hide = true)]
     Service {
         name: String,
-        #[arg(long)]
-        config: String,
+        /// The scenario of a single run.
+        #[arg(long, required_unless_present = "tuning", conflicts_with = "tuning")]
+        config: Option<String>,
         #[arg(long)]
         gains: Option<PathBuf>,
+        /// The tuner config whose scenarios the episodes draw from.
+        #[arg(long)]
+        tuning: Option<String>,
         #[arg(long)]
         run_dir: PathBuf,
         #[arg(long)]
         iox_config: PathBuf,
     },
+    /// Tune the controller's gains with the firefly algorithm (or DE, or random search).
+    Tune(tune::TuneArgs),
     /// Measure the speed of the maths and print JSON.
     Bench(bench::BenchArgs),
 }
@@ -111,10 +120,9 @@ pub fn load_scenario(config: &str, gains: Option<&PathBuf>) -> Result<Scenario> 
     let scenario = match gains {
         Some(path) => {
             let file = load_gain_file(path)?;
-            let values = file.gains().map_err(anyhow::Error::msg)?;
             scenario
-                .with_gains(values, file.reducer().map(str::to_string))
-                .map_err(anyhow::Error::msg)?
+                .with_gain_file(&file)
+                .map_err(|e| keyed_error(&path.display().to_string(), &e))?
         }
         None => scenario,
     };
@@ -122,6 +130,18 @@ pub fn load_scenario(config: &str, gains: Option<&PathBuf>) -> Result<Scenario> 
         eprintln!("{warning}");
     }
     Ok(scenario)
+}
+
+fn service_plan(
+    config: Option<String>,
+    gains: Option<PathBuf>,
+    tuning: Option<String>,
+) -> Result<Plan> {
+    Ok(match (config, tuning) {
+        (Some(config), _) => Plan::Scenario(Box::new(load_scenario(&config, gains.as_ref())?)),
+        (None, Some(tuning)) => Plan::Objective(Box::new(Tuning::load(&tuning)?.objective)),
+        (None, None) => bail!("a service needs --config or --tuning"),
+    })
 }
 
 fn run_sim(config: &str, gains: Option<&PathBuf>, json: bool, out: Option<PathBuf>) -> Result<()> {
@@ -214,17 +234,19 @@ fn main() {
             name,
             config,
             gains,
+            tuning,
             run_dir,
             iox_config,
-        } => load_scenario(&config, gains.as_ref()).and_then(|scenario| {
+        } => service_plan(config, gains, tuning).and_then(|plan| {
             let args = it2track_services::processes::ServiceArgs {
-                scenario,
+                plan,
                 run_dir,
                 iox_config,
             };
             it2track_services::processes::run_service(&name, args)
                 .map_err(|e| anyhow::anyhow!("service {name}: {e}"))
         }),
+        Command::Tune(args) => tune::run(args),
         Command::Bench(args) => bench::run(args),
     };
     if let Err(e) = outcome {

@@ -4,11 +4,11 @@
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
 use it2track_services::ipc::{Input, Output, Payload, Runtime};
-use it2track_services::processes::{RESULT_FILE, SERVICES};
-use it2track_services::scenario::Scenario;
+use it2track_services::processes::SERVICES;
 use it2track_services::sim::EpisodeResult;
 use it2track_types::messages::{
-    open_topic, tick_kind, topics, ControlMsg, PoseMsg, ReferenceMsg, Tick, TickDone, WheelMsg,
+    open_topic, tick_kind, topics, ControlMsg, EpisodeReset, EpisodeResultMsg, PoseMsg,
+    ReferenceMsg, Tick, TickDone, WheelMsg,
 };
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -109,25 +109,21 @@ struct Services {
 }
 
 impl Services {
-    fn spawn(
-        options: &RunOptions,
-        scenario_arg: &str,
-        run_dir: &Path,
-        iox: &Path,
-    ) -> Result<Services> {
+    /// Starts every service with `plan_args` (what it runs: `--config F [--gains G]` or
+    /// `--tuning T`).
+    fn spawn(plan_args: &[String], run_dir: &Path, iox: &Path) -> Result<Services> {
         let exe = std::env::current_exe().context("cannot find the it2track executable")?;
         let mut children = Vec::new();
         for name in SERVICES {
             let mut command = Command::new(&exe);
             command
-                .args(["service", name, "--config", scenario_arg, "--run-dir"])
+                .args(["service", name])
+                .args(plan_args)
+                .arg("--run-dir")
                 .arg(run_dir)
                 .arg("--iox-config")
                 .arg(iox)
                 .stdin(Stdio::null());
-            if let Some(g) = &options.gains {
-                command.arg("--gains").arg(g);
-            }
             let child = command
                 .spawn()
                 .with_context(|| format!("cannot start service {name}"))?;
@@ -173,34 +169,41 @@ fn jitter_summary(lateness: &mut [f64], overruns: u64, period: f64) -> serde_jso
     json!({"period_s": period, "overruns": overruns, "lateness_s": {"p50": pick(0.5), "p99": pick(0.99), "max": pick(1.0)}})
 }
 
+/// A path argument made absolute for the children, or an embedded name as it is.
+pub fn absolute_arg(path_or_name: &str) -> String {
+    match Path::new(path_or_name).canonicalize() {
+        Ok(p) => p.display().to_string(),
+        Err(_) => path_or_name.to_string(),
+    }
+}
+
 pub fn run(options: RunOptions) -> Result<()> {
     let scenario = crate::load_scenario(&options.config, options.gains.as_ref())?;
-    clean_stale_runs();
     let run_id = format!("{}-{}", scenario.name, std::process::id());
     let run_dir = options
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(&run_id));
-    std::fs::create_dir_all(&run_dir)
-        .with_context(|| format!("cannot create {}", run_dir.display()))?;
-    let run_dir = run_dir.canonicalize()?;
-    // Children resolve the scenario the same way: a path made absolute, or an embedded name.
-    let scenario_arg = match Path::new(&options.config).canonicalize() {
-        Ok(p) => p.display().to_string(),
-        Err(_) => options.config.clone(),
+    let mut plan_args = vec!["--config".to_string(), absolute_arg(&options.config)];
+    if let Some(g) = &options.gains {
+        plan_args.extend([
+            "--gains".to_string(),
+            absolute_arg(&g.display().to_string()),
+        ]);
+    }
+    let mut pipeline = Pipeline::start(&plan_args, &run_dir)?;
+    let period = options
+        .tick_ms
+        .map(|ms| ms as f64 / 1000.0)
+        .unwrap_or(scenario.period);
+    let pacing = (options.realtime || options.tick_ms.is_some()).then_some(period);
+    let reset = EpisodeReset {
+        episode: 0,
+        ..EpisodeReset::default()
     };
-    let isolation = Isolation::create(&run_dir)?;
-    let outcome = drive(&options, &scenario, &scenario_arg, &run_dir, &isolation);
-    isolation.remove();
-    let timing = outcome?;
-    let text = std::fs::read_to_string(run_dir.join(RESULT_FILE)).with_context(|| {
-        format!(
-            "the logger wrote no {} in {}",
-            RESULT_FILE,
-            run_dir.display()
-        )
-    })?;
-    let result: EpisodeResult = serde_json::from_str(&text)?;
+    let (result, timing) = pipeline.episode(reset, scenario.steps, pacing)?;
+    let run_dir = pipeline.run_dir.clone();
+    drop(pipeline);
     if options.json {
         let mut value = crate::report::json(&scenario, &result);
         value["run_dir"] = json!(run_dir.display().to_string());
@@ -216,33 +219,141 @@ pub fn run(options: RunOptions) -> Result<()> {
     Ok(())
 }
 
-fn drive(
-    options: &RunOptions,
-    scenario: &Scenario,
-    scenario_arg: &str,
-    run_dir: &Path,
-    iso: &Isolation,
-) -> Result<serde_json::Value> {
-    let rt = Runtime::start(&iso.config_file, "orchestrator").map_err(|e| anyhow!(e))?;
-    let ticks = Output::<Tick>::open(&rt, topics::TICK).map_err(|e| anyhow!(e))?;
-    let done = Input::<TickDone>::open(&rt, topics::TICK_DONE).map_err(|e| anyhow!(e))?;
-    let mut services = Services::spawn(options, scenario_arg, run_dir, &iso.config_file)?;
-    let result = lockstep(options, scenario, &rt, &ticks, &done, &mut services);
-    // Ask everyone to leave, then make sure they did.
-    let _ = ticks.send(Tick {
-        episode: 0,
-        tick: u64::MAX,
-        kind: tick_kind::SHUTDOWN,
-        reserved: 0,
-    });
-    services.reap(Duration::from_secs(3));
-    result
+/// The ports the orchestrator drives the services with.
+struct Clock {
+    rt: Runtime,
+    ticks: Output<Tick>,
+    resets: Output<EpisodeReset>,
+    done: Input<TickDone>,
+    results: Input<EpisodeResultMsg>,
+    services: Services,
+}
+
+/// A live pipeline: the five services in their own iceoryx2 resources, ready for episodes.
+pub struct Pipeline {
+    clock: Option<Clock>,
+    isolation: Isolation,
+    pub run_dir: PathBuf,
+}
+
+impl Pipeline {
+    pub fn start(plan_args: &[String], run_dir: &Path) -> Result<Pipeline> {
+        clean_stale_runs();
+        std::fs::create_dir_all(run_dir)
+            .with_context(|| format!("cannot create {}", run_dir.display()))?;
+        let run_dir = run_dir.canonicalize()?;
+        let isolation = Isolation::create(&run_dir)?;
+        let mut pipeline = Pipeline {
+            clock: None,
+            isolation,
+            run_dir,
+        };
+        let iox = &pipeline.isolation.config_file;
+        let rt = Runtime::start(iox, "orchestrator").map_err(|e| anyhow!(e))?;
+        let open = || -> Result<_> {
+            Ok((
+                Output::<Tick>::open(&rt, topics::TICK).map_err(|e| anyhow!(e))?,
+                Output::<EpisodeReset>::open(&rt, topics::EPISODE).map_err(|e| anyhow!(e))?,
+                Input::<TickDone>::open(&rt, topics::TICK_DONE).map_err(|e| anyhow!(e))?,
+                Input::<EpisodeResultMsg>::open(&rt, topics::EPISODE_RESULT)
+                    .map_err(|e| anyhow!(e))?,
+            ))
+        };
+        let (ticks, resets, done, results) = open()?;
+        let services = Services::spawn(plan_args, &pipeline.run_dir, iox)?;
+        let clock = pipeline.clock.insert(Clock {
+            rt,
+            ticks,
+            resets,
+            done,
+            results,
+            services,
+        });
+        wait_for_subscribers(&clock.rt, &mut clock.services)?;
+        Ok(pipeline)
+    }
+
+    /// Runs one episode: the reset, `steps` step ticks and the final tick, in lockstep or
+    /// paced at `pacing` seconds. Returns the logger's result and the clock's timing.
+    pub fn episode(
+        &mut self,
+        reset: EpisodeReset,
+        steps: u64,
+        pacing: Option<f64>,
+    ) -> Result<(EpisodeResult, serde_json::Value)> {
+        let c = self.clock.as_mut().expect("a started pipeline");
+        let episode = reset.episode;
+        c.resets.send(reset).map_err(|e| anyhow!(e))?;
+        let tick = |tick, kind| Tick {
+            episode,
+            tick,
+            kind,
+            reserved: 0,
+        };
+        c.ticks
+            .send(tick(0, tick_kind::RESET))
+            .map_err(|e| anyhow!(e))?;
+        let start = Instant::now();
+        let (mut lateness, mut overruns) = (Vec::new(), 0u64);
+        for k in 0..=steps {
+            if let Some(period) = pacing {
+                let due = start + Duration::from_secs_f64(period * k as f64);
+                let now = Instant::now();
+                if now < due {
+                    std::thread::sleep(due - now);
+                } else if k > 0 {
+                    overruns += 1;
+                }
+                lateness.push(Instant::now().saturating_duration_since(due).as_secs_f64());
+            }
+            let kind = if k == steps {
+                tick_kind::FINAL
+            } else {
+                tick_kind::STEP
+            };
+            c.ticks.send(tick(k, kind)).map_err(|e| anyhow!(e))?;
+            if wait_done(&c.rt, &c.done, &mut c.services, episode, k)?.episode_over == 1 {
+                break;
+            }
+        }
+        let result = c
+            .results
+            .drain()
+            .map_err(|e| anyhow!(e))?
+            .into_iter()
+            .find(|r| r.episode == episode)
+            .ok_or_else(|| anyhow!("episode {episode} ended without the logger's result"))?;
+        let timing = match pacing {
+            Some(period) => {
+                json!({"mode": "realtime", "timing": jitter_summary(&mut lateness, overruns, period)})
+            }
+            None => json!({"mode": "lockstep", "elapsed_s": start.elapsed().as_secs_f64()}),
+        };
+        Ok((EpisodeResult::from(&result), timing))
+    }
+}
+
+impl Drop for Pipeline {
+    /// Asks every service to leave, makes sure they did, and removes the run's resources.
+    fn drop(&mut self) {
+        if let Some(mut c) = self.clock.take() {
+            let _ = c.ticks.send(Tick {
+                episode: u64::MAX,
+                tick: u64::MAX,
+                kind: tick_kind::SHUTDOWN,
+                reserved: 0,
+            });
+            c.services.reap(Duration::from_secs(3));
+        }
+        self.isolation.remove();
+    }
 }
 
 /// Waits until every topic has all its subscribers: after that no sample is lost.
 fn wait_for_subscribers(rt: &Runtime, services: &mut Services) -> Result<()> {
     let start = Instant::now();
     wait_for::<Tick>(rt, services, start, topics::TICK, 5)?;
+    wait_for::<EpisodeReset>(rt, services, start, topics::EPISODE, 5)?;
     wait_for::<ReferenceMsg>(rt, services, start, topics::REFERENCE, 2)?;
     wait_for::<PoseMsg>(rt, services, start, topics::POSE, 2)?;
     wait_for::<PoseMsg>(rt, services, start, topics::MEASURED_POSE, 2)?;
@@ -275,79 +386,29 @@ fn wait_for<T: Payload>(
     }
 }
 
-fn lockstep(
-    options: &RunOptions,
-    scenario: &Scenario,
-    rt: &Runtime,
-    ticks: &Output<Tick>,
-    done: &Input<TickDone>,
-    services: &mut Services,
-) -> Result<serde_json::Value> {
-    wait_for_subscribers(rt, services)?;
-    let period = options
-        .tick_ms
-        .map(|ms| ms as f64 / 1000.0)
-        .unwrap_or(scenario.period);
-    let paced = options.realtime || options.tick_ms.is_some();
-    let start = Instant::now();
-    let (mut lateness, mut overruns) = (Vec::new(), 0u64);
-    for tick in 0..=scenario.steps {
-        if paced {
-            let due = start + Duration::from_secs_f64(period * tick as f64);
-            let now = Instant::now();
-            if now < due {
-                std::thread::sleep(due - now);
-            } else if tick > 0 {
-                overruns += 1;
-            }
-            lateness.push(Instant::now().saturating_duration_since(due).as_secs_f64());
-        }
-        let kind = if tick == scenario.steps {
-            tick_kind::FINAL
-        } else {
-            tick_kind::STEP
-        };
-        ticks
-            .send(Tick {
-                episode: 0,
-                tick,
-                kind,
-                reserved: 0,
-            })
-            .map_err(|e| anyhow!(e))?;
-        let acknowledged = wait_done(rt, done, services, tick)?;
-        if acknowledged.episode_over == 1 {
-            break;
-        }
-    }
-    Ok(if paced {
-        json!({"mode": "realtime", "timing": jitter_summary(&mut lateness, overruns, period)})
-    } else {
-        json!({"mode": "lockstep", "elapsed_s": start.elapsed().as_secs_f64()})
-    })
-}
-
 fn wait_done(
     rt: &Runtime,
     done: &Input<TickDone>,
     services: &mut Services,
+    episode: u64,
     tick: u64,
 ) -> Result<TickDone> {
     let start = Instant::now();
     loop {
         for d in done.drain().map_err(|e| anyhow!(e))? {
-            if d.tick == tick {
+            if d.episode == episode && d.tick == tick {
                 return Ok(d);
             }
-        }
-        if rt.should_stop() {
-            bail!("interrupted at tick {tick}");
         }
         services.check_alive()?;
         if start.elapsed() > TICK_TIMEOUT {
             bail!("tick {tick} was not completed within {TICK_TIMEOUT:?}");
         }
-        done.wait(Duration::from_millis(20))
-            .map_err(|e| anyhow!(e))?;
+        // A signal interrupts the wait itself; the stop flag tells it apart from a failure.
+        let waited = done.wait(Duration::from_millis(20));
+        if rt.should_stop() {
+            bail!("interrupted at tick {tick}");
+        }
+        waited.map_err(|e| anyhow!(e))?;
     }
 }

@@ -1,5 +1,6 @@
 //! The controller's 24 gains (Table II order) and gain-set files.
 
+use crate::controller::KanayamaGains;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -31,6 +32,9 @@ pub const GAIN_NAMES: [&str; 24] = [
     "k_22",
     "k_23",
 ];
+
+/// Kanayama's tunable gains, in order.
+pub const KANAYAMA_GAIN_NAMES: [&str; 3] = ["k_x", "k_y", "k_theta"];
 
 /// Table II of the paper.
 pub const TABLE_II: [f64; 24] = [
@@ -88,13 +92,14 @@ pub struct GainFile {
 }
 
 impl GainFile {
-    pub fn new(gains: &Gains, provenance: toml::Table) -> Self {
+    /// A file of `values` under `names`.
+    pub fn new(names: &[&str], values: &[f64], provenance: toml::Table) -> Self {
         GainFile {
             provenance,
-            gains: GAIN_NAMES
+            gains: names
                 .iter()
-                .zip(gains.0)
-                .map(|(n, v)| (n.to_string(), v))
+                .zip(values)
+                .map(|(n, v)| (n.to_string(), *v))
                 .collect(),
         }
     }
@@ -123,6 +128,36 @@ impl GainFile {
             *slot = v;
         }
         Ok(Gains(values))
+    }
+
+    /// Kanayama's `k_x`, `k_y`, `k_theta`; all three must be present and finite.
+    pub fn kanayama(&self, base: KanayamaGains) -> Result<KanayamaGains, String> {
+        let mut values = [0.0; 3];
+        for (slot, name) in values.iter_mut().zip(KANAYAMA_GAIN_NAMES) {
+            let v = *self.gains.get(name).ok_or_else(|| {
+                format!("gains.{name}: missing (a Kanayama gain file holds k_x, k_y, k_theta)")
+            })?;
+            if !v.is_finite() {
+                return Err(format!("gains.{name}: must be finite (got {v})"));
+            }
+            *slot = v;
+        }
+        if let Some(unknown) = self
+            .gains
+            .keys()
+            .find(|k| !KANAYAMA_GAIN_NAMES.contains(&k.as_str()))
+        {
+            return Err(format!(
+                "gains.{unknown}: not a Kanayama gain (expected k_x, k_y, k_theta)"
+            ));
+        }
+        let [k_x, k_y, k_theta] = values;
+        Ok(KanayamaGains {
+            k_x,
+            k_y,
+            k_theta,
+            ..base
+        })
     }
 
     /// The type reducer the gains were tuned under, if recorded.

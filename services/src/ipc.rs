@@ -5,11 +5,24 @@ use iceoryx2::port::{
     listener::Listener, notifier::Notifier, publisher::Publisher, subscriber::Subscriber,
 };
 use iceoryx2::prelude::*;
-use it2track_types::messages::{open_topic, tick_kind, topics, Tick};
+use it2track_types::messages::{open_topic, tick_kind, topics, EpisodeReset, Tick};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use std::time::Duration;
+
+/// Set once SIGINT or SIGTERM arrives; the handler is installed on first use.
+pub fn stop_flag() -> Result<Arc<AtomicBool>, String> {
+    static FLAG: OnceLock<Result<Arc<AtomicBool>, String>> = OnceLock::new();
+    FLAG.get_or_init(|| {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+        Ok(stop)
+    })
+    .clone()
+}
 
 /// How often a waiting service checks its stop flag and its parent.
 const POLL: Duration = Duration::from_millis(50);
@@ -38,10 +51,7 @@ impl Runtime {
     pub fn start(iox_config: &Path, name: &str) -> Result<Runtime, String> {
         set_log_level(LogLevel::Warn);
         let config = load_run_config(iox_config)?;
-        let stop = Arc::new(AtomicBool::new(false));
-        let flag = stop.clone();
-        ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+        let stop = stop_flag()?;
         let node = NodeBuilder::new()
             .name(&NodeName::new(name).map_err(|e| format!("node name {name}: {e:?}"))?)
             .config(&config)
@@ -153,34 +163,87 @@ impl<T: Payload> Input<T> {
     }
 }
 
-/// Rejects a sample from another episode or out of order, naming it.
-pub fn check_order(
-    service: &str,
-    topic: &str,
-    expected: &mut u64,
-    episode: u64,
-    tick: u64,
-) -> Result<(), String> {
-    if episode != 0 || tick != *expected {
-        return Err(format!(
-            "{service}: {topic}: expected episode 0 tick {expected}, got episode {episode} tick {tick}"
-        ));
+/// Where a stream of samples stands: the current episode and the tick expected next.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Sequence {
+    episode: Option<u64>,
+    next: u64,
+}
+
+/// What to do with a sample, by its episode and tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Admit {
+    /// The next sample of the current episode.
+    Current,
+    /// From an earlier episode: drop it.
+    Stale,
+}
+
+impl Sequence {
+    /// A new episode starts; it must be later than the current one.
+    pub fn reset(&mut self, service: &str, episode: u64) -> Result<(), String> {
+        if self.episode.is_some_and(|e| episode <= e) {
+            return Err(format!(
+                "{service}: reset to episode {episode}, which is not after episode {}",
+                self.episode.unwrap_or_default()
+            ));
+        }
+        *self = Sequence {
+            episode: Some(episode),
+            next: 0,
+        };
+        Ok(())
     }
-    *expected += 1;
-    Ok(())
+
+    pub fn episode(&self) -> Option<u64> {
+        self.episode
+    }
+
+    /// Accepts the next tick of the current episode and drops older episodes' samples;
+    /// anything else (a gap, a repeat, a future episode) is an error naming the sample.
+    pub fn admit(
+        &mut self,
+        service: &str,
+        topic: &str,
+        episode: u64,
+        tick: u64,
+    ) -> Result<Admit, String> {
+        match self.episode {
+            Some(current) if episode < current => Ok(Admit::Stale),
+            Some(current) if episode == current && tick == self.next => {
+                self.next += 1;
+                Ok(Admit::Current)
+            }
+            current => Err(format!(
+                "{service}: {topic}: expected episode {} tick {}, got episode {episode} tick {tick}",
+                current.map_or("(none yet: no reset)".to_string(), |e| e.to_string()),
+                self.next
+            )),
+        }
+    }
+}
+
+/// What the clock asks of a service, in order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ClockEvent {
+    /// A new episode begins with these settings.
+    Reset(EpisodeReset),
+    /// A step or final tick of the current episode.
+    Tick(Tick),
 }
 
 /// The service loop. It sleeps until the clock or another input wakes the process (or
-/// `POLL` passes), checks the clock's ticks for order, and hands the step and final
-/// ticks to `on_wake`, which drains its other inputs and acts. It ends on a shutdown
-/// tick, a signal, or a lost parent.
+/// `POLL` passes), checks the clock's ticks for order, pairs each reset tick with its
+/// [`EpisodeReset`], and hands the events to `on_wake`, which drains its other inputs and
+/// acts. It ends on a shutdown tick, a signal, or a lost parent.
 pub fn serve(
     rt: &Runtime,
     service: &str,
     ticks: &Input<Tick>,
     inputs: &[&Listener<ipc::Service>],
-    mut on_wake: impl FnMut(&[Tick]) -> Result<(), String>,
+    mut on_wake: impl FnMut(&[ClockEvent]) -> Result<(), String>,
 ) -> Result<(), String> {
+    let resets = Input::<EpisodeReset>::open(rt, topics::EPISODE)?;
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
@@ -190,22 +253,53 @@ pub fn serve(
         .map(|l| waitset.attach_notification(l))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| format!("cannot attach listener: {e:?}"))?;
-    let mut expected = 0;
+    let mut clock = Sequence::default();
+    let mut announced: Vec<EpisodeReset> = Vec::new();
     loop {
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, POLL)
-            .map_err(|e| format!("wait failed: {e:?}"))?;
+        // A signal interrupts the wait itself; the stop flag tells it apart from a failure.
+        let waited =
+            waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, POLL);
         if rt.should_stop() {
             return Ok(());
         }
+        waited.map_err(|e| format!("wait failed: {e:?}"))?;
         let received = ticks.drain()?;
-        let shutdown = received.iter().position(|t| t.kind == tick_kind::SHUTDOWN);
-        let steps = &received[..shutdown.unwrap_or(received.len())];
-        for t in steps {
-            check_order(service, topics::TICK, &mut expected, t.episode, t.tick)?;
+        let mut events = Vec::with_capacity(received.len());
+        let mut shutdown = false;
+        for t in received {
+            match t.kind {
+                tick_kind::SHUTDOWN => {
+                    shutdown = true;
+                    break;
+                }
+                tick_kind::RESET => {
+                    announced.extend(resets.drain()?);
+                    let position = announced
+                        .iter()
+                        .position(|r| r.episode == t.episode)
+                        .ok_or_else(|| {
+                            format!("{service}: reset tick for episode {} without its episode reset sample", t.episode)
+                        })?;
+                    let reset = announced.swap_remove(position);
+                    announced.retain(|r| r.episode > t.episode);
+                    clock.reset(service, t.episode)?;
+                    events.push(ClockEvent::Reset(reset));
+                }
+                tick_kind::STEP | tick_kind::FINAL => {
+                    if clock.admit(service, topics::TICK, t.episode, t.tick)? == Admit::Current {
+                        events.push(ClockEvent::Tick(t));
+                    }
+                }
+                other => {
+                    return Err(format!(
+                        "{service}: {}: unknown tick kind {other}",
+                        topics::TICK
+                    ))
+                }
+            }
         }
-        on_wake(steps)?;
-        if shutdown.is_some() {
+        on_wake(&events)?;
+        if shutdown {
             return Ok(());
         }
     }

@@ -1,6 +1,6 @@
 //! Tracking metrics: the paper's robot-frame MSEs and more.
 
-use it2track_types::{Pose, TrackingError};
+use it2track_types::{Pose, TrackingError, WheelCommand};
 use serde::{Deserialize, Serialize};
 
 /// Mean squared errors per axis and their sum (Table III's "MSE of path").
@@ -29,6 +29,8 @@ pub struct EpisodeMetrics {
     pub mse_global: Mse,
     /// Robot-frame maxima.
     pub max_error: MaxError,
+    /// Largest commanded wheel speed, right or left, before any disturbance (m/s).
+    pub max_wheel_speed: f64,
     pub steps: u64,
 }
 
@@ -38,6 +40,7 @@ pub struct MetricsAccumulator {
     robot: [f64; 3],
     global: [f64; 3],
     max: MaxError,
+    max_wheel_speed: f64,
     steps: u64,
 }
 
@@ -53,7 +56,13 @@ fn mse(sums: &[f64; 3], steps: u64) -> Mse {
 }
 
 impl MetricsAccumulator {
-    pub fn record(&mut self, error: &TrackingError, reference: &Pose, actual: &Pose) {
+    pub fn record(
+        &mut self,
+        error: &TrackingError,
+        reference: &Pose,
+        actual: &Pose,
+        command: &WheelCommand,
+    ) {
         let robot = error.as_array();
         let global = [
             reference.x - actual.x,
@@ -68,6 +77,10 @@ impl MetricsAccumulator {
         self.max.y = self.max.y.max(error.y.abs());
         self.max.theta = self.max.theta.max(error.theta.abs());
         self.max.position = self.max.position.max(global[0].hypot(global[1]));
+        self.max_wheel_speed = self
+            .max_wheel_speed
+            .max(command.right.abs())
+            .max(command.left.abs());
         self.steps += 1;
     }
 
@@ -76,6 +89,7 @@ impl MetricsAccumulator {
             mse: mse(&self.robot, self.steps),
             mse_global: mse(&self.global, self.steps),
             max_error: self.max,
+            max_wheel_speed: self.max_wheel_speed,
             steps: self.steps,
         }
     }

@@ -3,7 +3,7 @@
 use crate::controller::{Controller, DerivativeStart, It2Pid, KanayamaGains};
 use crate::disturbance::DisturbanceConfig;
 use crate::fuzzy::FisConfig;
-use crate::gains::{GainFile, Gains};
+use crate::gains::{GainFile, Gains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
 use crate::metrics::Mse;
 use crate::plant::PlantConfig;
 use crate::trajectory::{Reference, Trajectory};
@@ -176,7 +176,10 @@ fn error(file: &str, key: &str, problem: impl Into<String>) -> ConfigError {
     }
 }
 
-fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Result<T, ConfigError> {
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    file: &str,
+) -> Result<T, ConfigError> {
     toml::from_str(text).map_err(|e| {
         // Serde names the offending key in backticks; syntax errors name none.
         let names_key = ["unknown field", "unknown variant", "missing field"]
@@ -197,17 +200,18 @@ fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Result<
     })
 }
 
-/// Loads a gain-set file from disk.
+/// Loads a gain-set file from disk; its gains are checked against the controller they are applied to.
 pub fn load_gain_file(path: &Path) -> Result<GainFile, ConfigError> {
     let label = path.display().to_string();
     let text = std::fs::read_to_string(path)
         .map_err(|e| error(&label, "file", format!("cannot read: {e}")))?;
-    let file: GainFile = parse_toml(&text, &label)?;
-    file.gains().map_err(|p| {
-        let (key, problem) = p.split_once(": ").unwrap_or(("gains", &p));
-        error(&label, key, problem)
-    })?;
-    Ok(file)
+    parse_toml(&text, &label)
+}
+
+/// Splits a `key: problem` message into a [`ConfigError`] of `file`.
+pub fn keyed_error(file: &str, message: &str) -> ConfigError {
+    let (key, problem) = message.split_once(": ").unwrap_or(("gains", message));
+    error(file, key, problem)
 }
 
 fn resolve_gains(reference: &GainsRef, origin: &Origin) -> Result<(GainFile, String), ConfigError> {
@@ -366,18 +370,66 @@ impl Scenario {
         })
     }
 
-    /// Replaces the IT2 controller's gains (from `--gains`).
-    pub fn with_gains(mut self, gains: Gains, reducer: Option<String>) -> Result<Scenario, String> {
+    /// Replaces the controller's gains with a gain file's (from `--gains`): the 24 IT2
+    /// gains, or `k_x`, `k_y`, `k_theta` for Kanayama.
+    pub fn with_gain_file(mut self, file: &GainFile) -> Result<Scenario, String> {
         match &mut self.controller {
-            ControllerSpec::It2Pid { gains: g, .. } => {
-                *g = gains;
-                self.gains_reducer = reducer;
-                Ok(self)
+            ControllerSpec::It2Pid { gains, .. } => {
+                *gains = file.gains()?;
+                self.gains_reducer = file.reducer().map(str::to_string);
             }
-            ControllerSpec::Kanayama(_) => {
-                Err("this scenario's controller is kanayama, which takes no gain file".into())
+            ControllerSpec::Kanayama(g) => *g = file.kanayama(*g)?,
+        }
+        Ok(self)
+    }
+
+    /// The controller's tunable parameters, in gain-file order.
+    pub fn parameters(&self) -> Vec<f64> {
+        match &self.controller {
+            ControllerSpec::It2Pid { gains, .. } => gains.0.to_vec(),
+            ControllerSpec::Kanayama(g) => vec![g.k_x, g.k_y, g.k_theta],
+        }
+    }
+
+    /// Names of [`Scenario::parameters`].
+    pub fn parameter_names(&self) -> &'static [&'static str] {
+        match &self.controller {
+            ControllerSpec::It2Pid { .. } => &GAIN_NAMES,
+            ControllerSpec::Kanayama(_) => &KANAYAMA_GAIN_NAMES,
+        }
+    }
+
+    /// This scenario with its controller's parameters set to `values` (in
+    /// [`Scenario::parameters`] order; extra values are ignored).
+    pub fn with_parameters(&self, values: &[f64]) -> Scenario {
+        let mut s = self.clone();
+        match &mut s.controller {
+            ControllerSpec::It2Pid { gains, .. } => {
+                for (g, v) in gains.0.iter_mut().zip(values) {
+                    *g = *v;
+                }
+            }
+            ControllerSpec::Kanayama(g) => {
+                for (slot, v) in [&mut g.k_x, &mut g.k_y, &mut g.k_theta]
+                    .into_iter()
+                    .zip(values)
+                {
+                    *slot = *v;
+                }
             }
         }
+        s
+    }
+
+    /// This scenario driven by a Kanayama controller with default gains and the plant's wheelbase.
+    pub fn with_kanayama(&self) -> Scenario {
+        let mut s = self.clone();
+        s.controller = ControllerSpec::Kanayama(KanayamaGains {
+            half_wheelbase: self.plant.half_wheelbase,
+            ..KanayamaGains::default()
+        });
+        s.gains_reducer = None;
+        s
     }
 
     /// A warning when the gains were tuned under another type reducer.

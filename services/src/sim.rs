@@ -77,7 +77,8 @@ impl Episode {
         let applied = self.disturbance.disturb_command(tick, controller.command);
         let pose = self.pose;
         let error = tracking_error(&reference.pose, &pose);
-        self.metrics.record(&error, &reference.pose, &pose);
+        self.metrics
+            .record(&error, &reference.pose, &pose, &controller.command);
         self.pose = self
             .scenario
             .plant

@@ -7,7 +7,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 /// Version of the interface in `docs/interfaces.md`.
-pub const INTERFACE_VERSION: u32 = 1;
+pub const INTERFACE_VERSION: u32 = 2;
 
 /// What a tick asks of the services.
 pub mod tick_kind {
@@ -17,6 +17,46 @@ pub mod tick_kind {
     pub const FINAL: u32 = 1;
     /// Leave the loop and exit.
     pub const SHUTDOWN: u32 = 2;
+    /// Start episode `episode` (tick 0 follows); its [`super::EpisodeReset`] is already
+    /// on [`super::topics::EPISODE`].
+    pub const RESET: u32 = 3;
+}
+
+/// Most parameters an episode reset carries (the IT2 PID's 24 gains).
+pub const MAX_PARAMETERS: usize = 24;
+
+/// Episode control, sent by the orchestrator before each episode's reset tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("it2track::EpisodeReset")]
+pub struct EpisodeReset {
+    pub episode: u64,
+    /// Which of the run's scenarios (0 for a single-scenario run).
+    pub scenario: u32,
+    /// How many of `parameters` are set; 0 keeps the scenario's own gains.
+    pub parameter_count: u32,
+    /// The controller's gains in gain-file order (Table II for the IT2 PID).
+    pub parameters: [f64; MAX_PARAMETERS],
+}
+
+/// The logger's summary of a finished episode.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("it2track::EpisodeResultMsg")]
+pub struct EpisodeResultMsg {
+    pub episode: u64,
+    /// Ticks recorded.
+    pub steps: u64,
+    pub diverged: u32,
+    pub reserved: u32,
+    /// Robot-frame MSE x, y, theta, path.
+    pub mse: [f64; 4],
+    /// Global-frame MSE x, y, theta, path.
+    pub mse_global: [f64; 4],
+    /// Largest robot-frame |error| x, y, theta, and position distance.
+    pub max_error: [f64; 4],
+    pub max_wheel_speed: f64,
+    pub final_pose: Pose,
 }
 
 /// The clock: sent by the orchestrator, one per tick.
@@ -87,6 +127,19 @@ pub struct TickDone {
     pub diverged: u32,
 }
 
+// The sizes `docs/interfaces.md` gives.
+const _: () = {
+    use std::mem::size_of;
+    assert!(size_of::<Tick>() == 24);
+    assert!(size_of::<EpisodeReset>() == 208);
+    assert!(size_of::<ReferenceMsg>() == 56);
+    assert!(size_of::<PoseMsg>() == 40);
+    assert!(size_of::<ControlMsg>() == 80);
+    assert!(size_of::<WheelMsg>() == 32);
+    assert!(size_of::<TickDone>() == 24);
+    assert!(size_of::<EpisodeResultMsg>() == 152);
+};
+
 /// The services of one run, by topic: each is a publish-subscribe service and an event
 /// service of the same name (the event wakes the subscribers).
 pub mod topics {
@@ -97,6 +150,8 @@ pub mod topics {
     pub const CONTROL: &str = "it2track/controller/command";
     pub const WHEELS: &str = "it2track/disturbance/wheels";
     pub const TICK_DONE: &str = "it2track/logger/tick_done";
+    pub const EPISODE: &str = "it2track/episode";
+    pub const EPISODE_RESULT: &str = "it2track/logger/episode_result";
 }
 
 /// Samples a subscriber can hold before the oldest is overwritten; lockstep needs one

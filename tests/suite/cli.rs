@@ -18,7 +18,7 @@ pub fn scratch_dir(name: &str) -> PathBuf {
     dir
 }
 
-fn stdout_json(output: &Output) -> Value {
+pub fn stdout_json(output: &Output) -> Value {
     assert!(
         output.status.success(),
         "{}",

@@ -7,3 +7,4 @@ mod fixtures;
 mod pipeline;
 mod properties;
 mod pyit2fls;
+mod tuner;

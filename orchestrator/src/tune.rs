@@ -1,0 +1,515 @@
+//! `it2track tune`: searches the controller's gains, checkpointing every generation.
+
+use crate::report::controller_label;
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use it2track_services::gains::GainFile;
+use it2track_services::ipc::stop_flag;
+use it2track_services::optimize::{GenerationSummary, Optimizer};
+use it2track_services::tuning::{Evaluation, Objective, Tuning};
+use it2track_types::messages::{EpisodeReset, MAX_PARAMETERS};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// The in-process simulator, in parallel on the workers.
+    Inproc,
+    /// Every episode runs through the live multi-process pipeline, one after another.
+    Pipeline,
+}
+
+#[derive(clap::Args)]
+pub struct TuneArgs {
+    /// Tuner config file, or the name of an embedded one (tune/star, tune/infinity,
+    /// tune/kanayama-star, tune/kanayama-infinity).
+    #[arg(long, default_value = "tune/star", conflicts_with = "resume")]
+    config: String,
+    /// Seed (default: the config's).
+    #[arg(long, conflicts_with = "resume")]
+    seed: Option<u64>,
+    #[arg(long, value_enum, default_value = "inproc")]
+    backend: Backend,
+    /// Parallel evaluations (default: one per core). Results do not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
+    workers: Option<u64>,
+    /// Continue the run whose checkpoint is in this directory.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Output directory (default runs/tune-<name>-s<seed>).
+    #[arg(long, conflicts_with = "resume")]
+    out: Option<PathBuf>,
+    /// Also write the best gains to this file.
+    #[arg(long)]
+    gains_out: Option<PathBuf>,
+    /// Stop after this many generations in total, keeping the checkpoint for --resume.
+    #[arg(long)]
+    stop_after: Option<usize>,
+    /// Print one JSON object at the end.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Everything needed to continue a run exactly.
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    format: u32,
+    config_source: String,
+    config_text: String,
+    seed: u64,
+    optimizer: Optimizer,
+    history: Vec<HistoryRow>,
+    elapsed_s: f64,
+}
+
+const CHECKPOINT_FORMAT: u32 = 1;
+const CHECKPOINT_FILE: &str = "checkpoint.json";
+const HISTORY_FILE: &str = "history.csv";
+const GAINS_FILE: &str = "gains.toml";
+const RESULT_FILE: &str = "result.json";
+
+#[derive(Serialize, Deserialize, Clone, Copy)]
+struct HistoryRow {
+    #[serde(flatten)]
+    summary: GenerationSummary,
+    elapsed_s: f64,
+}
+
+/// Scores batches of candidates.
+pub trait Evaluator {
+    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>>;
+}
+
+/// The in-process simulator on a pool of worker threads; order is preserved, so the
+/// result is the same for any pool size.
+struct Inproc {
+    pool: rayon::ThreadPool,
+    objective: Objective,
+}
+
+impl Evaluator for Inproc {
+    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
+        let objective = &self.objective;
+        self.pool
+            .install(|| {
+                batch
+                    .par_iter()
+                    .map(|x| objective.evaluate(x))
+                    .collect::<Result<Vec<_>, _>>()
+            })
+            .map_err(anyhow::Error::msg)
+    }
+}
+
+/// The live pipeline: each candidate's episodes are resets of the running services.
+struct ThroughPipeline {
+    pipeline: crate::pipeline::Pipeline,
+    objective: Objective,
+    next_episode: u64,
+}
+
+impl Evaluator for ThroughPipeline {
+    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
+        let mut evaluations = Vec::with_capacity(batch.len());
+        for candidate in batch {
+            let mut parameters = [0.0; MAX_PARAMETERS];
+            parameters[..candidate.len()].copy_from_slice(candidate);
+            let mut episodes = Vec::with_capacity(self.objective.terms.len());
+            for (index, (scenario, _)) in self.objective.terms.iter().enumerate() {
+                let reset = EpisodeReset {
+                    episode: self.next_episode,
+                    scenario: index as u32,
+                    parameter_count: candidate.len() as u32,
+                    parameters,
+                };
+                self.next_episode += 1;
+                episodes.push(self.pipeline.episode(reset, scenario.steps, None)?.0);
+            }
+            evaluations.push(Evaluation {
+                cost: self.objective.cost(&episodes),
+                episodes,
+            });
+        }
+        Ok(evaluations)
+    }
+}
+
+fn write_atomically(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("{}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}", path.display()))
+}
+
+fn write_history(dir: &Path, history: &[HistoryRow]) -> Result<()> {
+    let mut text = String::from("generation,evaluations,best,mean,elapsed_s\n");
+    for r in history {
+        let s = r.summary;
+        text += &format!(
+            "{},{},{:e},{:e},{:.3}\n",
+            s.generation, s.evaluations, s.best, s.mean, r.elapsed_s
+        );
+    }
+    write_atomically(&dir.join(HISTORY_FILE), &text)
+}
+
+fn load_checkpoint(dir: &Path) -> Result<Checkpoint> {
+    let path = dir.join(CHECKPOINT_FILE);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{}: cannot read the checkpoint", path.display()))?;
+    let checkpoint: Checkpoint = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a valid checkpoint", path.display()))?;
+    if checkpoint.format != CHECKPOINT_FORMAT {
+        bail!(
+            "{}: checkpoint format {} (this it2track reads {CHECKPOINT_FORMAT})",
+            path.display(),
+            checkpoint.format
+        );
+    }
+    Ok(checkpoint)
+}
+
+/// The run's state: from a fresh config or from a checkpoint.
+fn start(args: &TuneArgs) -> Result<(Tuning, Checkpoint, PathBuf)> {
+    if let Some(dir) = &args.resume {
+        let checkpoint = load_checkpoint(dir)?;
+        let tuning = Tuning::load(&checkpoint.config_source)?;
+        if tuning.text != checkpoint.config_text {
+            bail!(
+                "{}: the config changed since the checkpoint in {} was written; resume needs the same config",
+                checkpoint.config_source,
+                dir.display()
+            );
+        }
+        return Ok((tuning, checkpoint, dir.clone()));
+    }
+    let tuning = Tuning::load(&args.config)?;
+    let seed = args.seed.unwrap_or(tuning.file.tuner.seed);
+    let optimizer = tuning.optimizer(seed).map_err(anyhow::Error::msg)?;
+    let dir = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("tune-{}-s{seed}", tuning.file.tuner.name))
+    });
+    let checkpoint = Checkpoint {
+        format: CHECKPOINT_FORMAT,
+        config_source: tuning.source.trim_start_matches("embedded:").to_string(),
+        config_text: tuning.text.clone(),
+        seed,
+        optimizer,
+        history: Vec::new(),
+        elapsed_s: 0.0,
+    };
+    Ok((tuning, checkpoint, dir))
+}
+
+fn progress_bar(optimizer: &Optimizer) -> ProgressBar {
+    let bar = ProgressBar::new(optimizer.generations() as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] gen {pos}/{len}  {msg}  eta {eta}",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_position(optimizer.generation() as u64);
+    bar
+}
+
+pub fn run(args: TuneArgs) -> Result<()> {
+    let (tuning, mut state, dir) = start(&args)?;
+    std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+    let workers = args.workers.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |w| w as usize,
+    );
+    let mut evaluator: Box<dyn Evaluator> = match args.backend {
+        Backend::Pipeline => Box::new(ThroughPipeline {
+            pipeline: crate::pipeline::Pipeline::start(
+                &[
+                    "--tuning".to_string(),
+                    crate::pipeline::absolute_arg(&state.config_source),
+                ],
+                &dir.join("pipeline"),
+            )?,
+            objective: tuning.objective.clone(),
+            next_episode: 0,
+        }),
+        Backend::Inproc => Box::new(Inproc {
+            pool: rayon::ThreadPoolBuilder::new()
+                .num_threads(workers)
+                .build()
+                .context("cannot start the worker threads")?,
+            objective: tuning.objective.clone(),
+        }),
+    };
+    let stop = stop_flag().map_err(anyhow::Error::msg)?;
+    let bar = progress_bar(&state.optimizer);
+    let started = Instant::now();
+    let elapsed_before = state.elapsed_s;
+    let evaluations_before = state.optimizer.evaluations();
+    let limit = args.stop_after.unwrap_or(usize::MAX);
+    let mut best_episodes: Option<Evaluation> = None;
+    let mut interrupted = false;
+    while state.optimizer.generation() < limit {
+        if stop.load(Ordering::SeqCst) {
+            interrupted = true;
+            break;
+        }
+        let Some(batch) = state.optimizer.ask() else {
+            break;
+        };
+        let evaluations = match evaluator.evaluate(&batch) {
+            // A Ctrl-C also reaches the pipeline's services; the batch is dropped.
+            Err(_) if stop.load(Ordering::SeqCst) => {
+                interrupted = true;
+                break;
+            }
+            other => other?,
+        };
+        let costs: Vec<f64> = evaluations.iter().map(|e| e.cost).collect();
+        let best_before = state.optimizer.best().map(|b| b.1);
+        let summary = state.optimizer.tell(&costs).map_err(anyhow::Error::msg)?;
+        if state.optimizer.best().map(|b| b.1) != best_before {
+            let (best, _) = state.optimizer.best().expect("a best after a tell");
+            best_episodes = batch
+                .iter()
+                .zip(evaluations)
+                .find(|(x, _)| x.as_slice() == best)
+                .map(|(_, e)| e);
+        }
+        if let Some(summary) = summary {
+            let elapsed_s = elapsed_before + started.elapsed().as_secs_f64();
+            state.history.push(HistoryRow { summary, elapsed_s });
+            state.elapsed_s = elapsed_s;
+            write_atomically(&dir.join(CHECKPOINT_FILE), &serde_json::to_string(&state)?)?;
+            write_history(&dir, &state.history)?;
+            let rate = (state.optimizer.evaluations() - evaluations_before) as f64
+                / started.elapsed().as_secs_f64();
+            bar.set_message(format!("best {:.4e}  {rate:.0} eval/s", summary.best));
+            bar.set_position(summary.generation as u64);
+        }
+    }
+    bar.finish_and_clear();
+    let wall_s = started.elapsed().as_secs_f64();
+    let Some((best, cost)) = state.optimizer.best() else {
+        bail!("stopped before any candidate was evaluated; nothing to save");
+    };
+    let best = best.to_vec();
+    let evaluation = match best_episodes {
+        Some(e) => e,
+        None => tuning
+            .objective
+            .evaluate(&best)
+            .map_err(anyhow::Error::msg)?,
+    };
+    let report = Report {
+        tuning: &tuning,
+        state: &state,
+        best: &best,
+        cost,
+        evaluation: &evaluation,
+        backend: args.backend,
+        workers,
+        wall_s,
+        evaluations_this_run: state.optimizer.evaluations() - evaluations_before,
+        interrupted,
+    };
+    let gains = report.gain_file();
+    let gains_text = toml::to_string(&gains)?;
+    write_atomically(&dir.join(GAINS_FILE), &gains_text)?;
+    if let Some(path) = &args.gains_out {
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent)?;
+        }
+        write_atomically(path, &gains_text)?;
+    }
+    let result = report.json(&dir);
+    write_atomically(
+        &dir.join(RESULT_FILE),
+        &serde_json::to_string_pretty(&result)?,
+    )?;
+    if args.json {
+        println!("{result}");
+    } else {
+        print!("{}", report.table(&dir));
+    }
+    std::io::stdout().flush()?;
+    if interrupted {
+        bail!(
+            "interrupted after generation {}; the best so far is in {}; continue with --resume {}",
+            state.optimizer.generation(),
+            dir.join(GAINS_FILE).display(),
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+struct Report<'a> {
+    tuning: &'a Tuning,
+    state: &'a Checkpoint,
+    best: &'a [f64],
+    cost: f64,
+    evaluation: &'a Evaluation,
+    backend: Backend,
+    workers: usize,
+    wall_s: f64,
+    evaluations_this_run: u64,
+    interrupted: bool,
+}
+
+impl Report<'_> {
+    fn scenarios(&self) -> Vec<serde_json::Value> {
+        self.tuning
+            .objective
+            .terms
+            .iter()
+            .zip(&self.evaluation.episodes)
+            .map(|((s, weight), e)| {
+                json!({
+                    "scenario": s.name,
+                    "weight": weight,
+                    "mse": e.metrics.mse,
+                    "diverged": e.diverged,
+                    "max_wheel_speed": e.metrics.max_wheel_speed,
+                })
+            })
+            .collect()
+    }
+
+    fn command(&self) -> String {
+        format!(
+            "it2track tune --config {} --seed {}",
+            self.state.config_source, self.state.seed
+        )
+    }
+
+    fn gain_file(&self) -> GainFile {
+        let o = self.state.optimizer.algorithm();
+        let mut provenance = toml::Table::new();
+        let mut put = |k: &str, v: toml::Value| {
+            provenance.insert(k.to_string(), v);
+        };
+        put("source", "it2track tune".into());
+        put("command", self.command().into());
+        put("config", self.state.config_source.clone().into());
+        put("seed", (self.state.seed as i64).into());
+        put("algorithm", o.name().into());
+        put(
+            "population",
+            (self.tuning.file.tuner.population as i64).into(),
+        );
+        put(
+            "generations",
+            (self.state.optimizer.generation() as i64).into(),
+        );
+        put(
+            "evaluations",
+            (self.state.optimizer.evaluations() as i64).into(),
+        );
+        put("objective", self.cost.into());
+        put(
+            "controller",
+            controller_label(&self.tuning.objective.terms[0].0).into(),
+        );
+        if let it2track_services::scenario::ControllerSpec::It2Pid { fis, .. } =
+            &self.tuning.objective.terms[0].0.controller
+        {
+            put("reducer", fis.reducer.name().into());
+        }
+        let mut mse = toml::Table::new();
+        for ((s, _), e) in self
+            .tuning
+            .objective
+            .terms
+            .iter()
+            .zip(&self.evaluation.episodes)
+        {
+            mse.insert(s.name.clone(), e.metrics.mse.path.into());
+        }
+        put("mse_path", mse.into());
+        GainFile::new(
+            self.tuning.objective.parameter_names(),
+            self.best,
+            provenance,
+        )
+    }
+
+    fn rate(&self) -> f64 {
+        self.evaluations_this_run as f64 / self.wall_s.max(1e-9)
+    }
+
+    fn json(&self, dir: &Path) -> serde_json::Value {
+        let names = self.tuning.objective.parameter_names();
+        json!({
+            "config": self.state.config_source,
+            "seed": self.state.seed,
+            "algorithm": self.state.optimizer.algorithm().name(),
+            "backend": self.backend,
+            "workers": self.workers,
+            "generations": self.state.optimizer.generation(),
+            "evaluations": self.state.optimizer.evaluations(),
+            "best_cost": self.cost,
+            "wall_s": self.wall_s,
+            "evaluations_per_s": self.rate(),
+            "interrupted": self.interrupted,
+            "complete": self.state.optimizer.is_done(),
+            "gains": names.iter().zip(self.best).map(|(n, v)| (n.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
+            "scenarios": self.scenarios(),
+            "out": dir.display().to_string(),
+        })
+    }
+
+    fn table(&self, dir: &Path) -> String {
+        let o = &self.state.optimizer;
+        let mut out = format!(
+            "{} on {} (seed {}): generation {}/{}, {} evaluations, {:.1} s, {:.0} eval/s on {} worker(s){}\n",
+            o.algorithm().name(),
+            self.state.config_source,
+            self.state.seed,
+            o.generation(),
+            o.generations(),
+            o.evaluations(),
+            self.wall_s,
+            self.rate(),
+            self.workers,
+            if self.interrupted { ", INTERRUPTED" } else { "" }
+        );
+        out += &format!("best objective {:.6e}\n", self.cost);
+        out += &format!(
+            "{:<20} {:>7} {:>12} {:>12} {:>12} {:>12}\n",
+            "scenario", "weight", "mse x", "mse y", "mse theta", "mse path"
+        );
+        for ((s, w), e) in self
+            .tuning
+            .objective
+            .terms
+            .iter()
+            .zip(&self.evaluation.episodes)
+        {
+            let m = e.metrics.mse;
+            out += &format!(
+                "{:<20} {:>7} {:>12.4e} {:>12.4e} {:>12.4e} {:>12.4e}{}\n",
+                s.name,
+                w,
+                m.x,
+                m.y,
+                m.theta,
+                m.path,
+                if e.diverged { "  DIVERGED" } else { "" }
+            );
+        }
+        out += &format!(
+            "gains: {}\nhistory: {}\ncheckpoint: {} (continue with --resume {})\n",
+            dir.join(GAINS_FILE).display(),
+            dir.join(HISTORY_FILE).display(),
+            dir.join(CHECKPOINT_FILE).display(),
+            dir.display()
+        );
+        out
+    }
+}

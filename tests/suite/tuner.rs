@@ -1,0 +1,467 @@
+//! The tuner: its algorithms on standard test functions, determinism across workers and
+//! resumes, interruption, and bad configs.
+
+use crate::cli::{it2track, scratch_dir, stdout_json};
+use it2track_services::optimize::{Algorithm, Boundary, Optimizer, Schedule, SearchBox, Settings};
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+type TestFunction = fn(&[f64]) -> f64;
+
+fn sphere(x: &[f64]) -> f64 {
+    x.iter().map(|v| v * v).sum()
+}
+
+fn rastrigin(x: &[f64]) -> f64 {
+    10.0 * x.len() as f64
+        + x.iter()
+            .map(|v| v * v - 10.0 * (2.0 * std::f64::consts::PI * v).cos())
+            .sum::<f64>()
+}
+
+fn ackley(x: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    let squares = x.iter().map(|v| v * v).sum::<f64>() / n;
+    let cosines = x
+        .iter()
+        .map(|v| (2.0 * std::f64::consts::PI * v).cos())
+        .sum::<f64>()
+        / n;
+    -20.0 * (-0.2 * squares.sqrt()).exp() - cosines.exp() + 20.0 + std::f64::consts::E
+}
+
+fn firefly(schedule: Schedule) -> Algorithm {
+    Algorithm::Firefly {
+        schedule,
+        gamma: 1.0,
+        alpha: 0.5,
+        beta0: None,
+        beta_min: None,
+        alpha_decay: None,
+    }
+}
+
+/// Minimises `f` in 5 dimensions, 20 candidates x 300 generations, over `[-r, r]`.
+fn minimise(algorithm: Algorithm, f: TestFunction, r: f64, seed: u64) -> f64 {
+    let space = SearchBox {
+        init: [-r, r],
+        bounds: [-r, r],
+        boundary: Boundary::Clip,
+    };
+    let mut opt = Optimizer::new(
+        Settings {
+            algorithm,
+            space,
+            dimension: 5,
+            population_size: 20,
+            generations: 300,
+            seed,
+        },
+        Vec::new(),
+    )
+    .unwrap();
+    while let Some(batch) = opt.ask() {
+        let costs: Vec<f64> = batch.iter().map(|x| f(x)).collect();
+        opt.tell(&costs).unwrap();
+    }
+    opt.best().unwrap().1
+}
+
+#[test]
+fn firefly_finds_the_optimum_of_standard_test_functions() {
+    // Documented tolerances (README, tuner section): the worst of three seeds, 5-D,
+    // 20 x 300 evaluations. Rastrigin's tolerance admits a few unit local minima; random
+    // search with the same budget must do clearly worse on each function.
+    let cases: [(&str, TestFunction, f64, f64); 3] = [
+        ("sphere", sphere, 5.12, 1e-5),
+        ("rastrigin", rastrigin, 5.12, 6.0),
+        ("ackley", ackley, 32.0, 1e-2),
+    ];
+    for (name, f, r, tolerance) in cases {
+        let worst = |algorithm: Algorithm| {
+            (1..=3)
+                .map(|seed| minimise(algorithm, f, r, seed))
+                .fold(0.0f64, f64::max)
+        };
+        let fa = worst(firefly(Schedule::Yang));
+        let random = worst(Algorithm::Random);
+        println!("{name}: firefly-yang {fa:.3e}, random {random:.3e} (worst of 3 seeds)");
+        assert!(fa <= tolerance, "{name}: {fa} > {tolerance}");
+        assert!(fa < random / 2.0, "{name}: firefly {fa} vs random {random}");
+    }
+}
+
+#[test]
+fn every_algorithm_improves_on_its_initial_population() {
+    for algorithm in [
+        firefly(Schedule::Yang),
+        firefly(Schedule::Paper),
+        Algorithm::DifferentialEvolution {
+            weight: 0.5,
+            crossover: 0.9,
+        },
+        Algorithm::Random,
+    ] {
+        let space = SearchBox {
+            init: [-5.12, 5.12],
+            bounds: [-5.12, 5.12],
+            boundary: Boundary::Reflect,
+        };
+        let mut opt = Optimizer::new(
+            Settings {
+                algorithm,
+                space,
+                dimension: 5,
+                population_size: 20,
+                generations: 50,
+                seed: 7,
+            },
+            Vec::new(),
+        )
+        .unwrap();
+        let first = opt.ask().unwrap();
+        let initial_best = first
+            .iter()
+            .map(|x| sphere(x))
+            .fold(f64::INFINITY, f64::min);
+        opt.tell(&first.iter().map(|x| sphere(x)).collect::<Vec<_>>())
+            .unwrap();
+        while let Some(batch) = opt.ask() {
+            assert!(batch.iter().flatten().all(|v| v.abs() <= 5.12));
+            opt.tell(&batch.iter().map(|x| sphere(x)).collect::<Vec<_>>())
+                .unwrap();
+        }
+        let best = opt.best().unwrap().1;
+        println!("{}: {initial_best:.3e} -> {best:.3e}", algorithm.name());
+        assert!(best < initial_best / 10.0, "{}", algorithm.name());
+    }
+}
+
+#[test]
+fn a_wrong_number_of_costs_is_refused() {
+    let space = SearchBox {
+        init: [-1.0, 1.0],
+        bounds: [-1.0, 1.0],
+        boundary: Boundary::Clip,
+    };
+    let mut opt = Optimizer::new(
+        Settings {
+            algorithm: Algorithm::Random,
+            space,
+            dimension: 3,
+            population_size: 4,
+            generations: 2,
+            seed: 1,
+        },
+        Vec::new(),
+    )
+    .unwrap();
+    let batch = opt.ask().unwrap();
+    assert!(opt.tell(&[1.0]).unwrap_err().contains("expected 4 costs"));
+    opt.tell(&vec![1.0; batch.len()]).unwrap();
+}
+
+/// A small tuner config: 6 fireflies on a 150-step star.
+fn small_config(dir: &Path, label: &str, algorithm: &str, generations: usize) -> String {
+    std::fs::write(
+        dir.join("short-star.toml"),
+        "[scenario]\nname = \"short-star\"\nsteps = 150\ninitial_pose = [0.2, 0.1, -4.1243]\n\
+         [trajectory]\nkind = \"star\"\n[controller]\nkind = \"it2-pid\"\ngains = \"table2\"\n\
+         [disturbance]\nwheel_sine = { amplitude = 0.1, angular_frequency = 2.0 }\n",
+    )
+    .unwrap();
+    let path = dir.join(format!("tune-{label}.toml"));
+    std::fs::write(
+        &path,
+        format!(
+            "[tuner]\nname = \"small\"\nseed = 3\npopulation = 6\ngenerations = {generations}\n\
+             [algorithm]\n{algorithm}\n[search]\nstart = [\"table2\"]\n\
+             [objective]\nwheel_limit = {{ speed = 1.0, weight = 0.1 }}\n\
+             [[objective.scenario]]\nconfig = \"short-star.toml\"\n"
+        ),
+    )
+    .unwrap();
+    path.display().to_string()
+}
+
+const YANG: &str = "kind = \"firefly\"\nschedule = \"yang\"";
+const PAPER: &str = "kind = \"firefly\"\nschedule = \"paper\"";
+const DE: &str = "kind = \"differential-evolution\"";
+
+fn tune(args: &[&str]) -> Value {
+    let mut all = vec!["tune", "--json"];
+    all.extend_from_slice(args);
+    stdout_json(&it2track(&all))
+}
+
+fn read(path: impl AsRef<Path>) -> String {
+    std::fs::read_to_string(path.as_ref())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.as_ref().display()))
+}
+
+/// The history without its wall-clock column.
+fn history(dir: &Path) -> Vec<String> {
+    read(dir.join("history.csv"))
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+        .collect()
+}
+
+#[test]
+fn results_do_not_depend_on_the_number_of_workers() {
+    let dir = scratch_dir("tune-workers");
+    let config = small_config(&dir, "yang", YANG, 4);
+    let one = dir.join("one");
+    let two = dir.join("two");
+    let a = tune(&[
+        "--config",
+        &config,
+        "--workers",
+        "1",
+        "--out",
+        one.to_str().unwrap(),
+    ]);
+    let b = tune(&[
+        "--config",
+        &config,
+        "--workers",
+        "3",
+        "--out",
+        two.to_str().unwrap(),
+    ]);
+    assert_eq!(a["evaluations"], 24);
+    assert_eq!(a["gains"], b["gains"]);
+    assert_eq!(a["best_cost"], b["best_cost"]);
+    assert_eq!(read(one.join("gains.toml")), read(two.join("gains.toml")));
+    assert_eq!(history(&one), history(&two));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_resumed_run_equals_an_uninterrupted_one() {
+    let dir = scratch_dir("tune-resume");
+    for (label, algorithm) in [("yang", YANG), ("paper", PAPER), ("de", DE)] {
+        let config = small_config(&dir, label, algorithm, 4);
+        let whole = dir.join(format!("whole-{label}"));
+        let split = dir.join(format!("split-{label}"));
+        let full = tune(&["--config", &config, "--out", whole.to_str().unwrap()]);
+        let partial = it2track(&[
+            "tune",
+            "--config",
+            &config,
+            "--out",
+            split.to_str().unwrap(),
+            "--stop-after",
+            "2",
+        ]);
+        assert!(
+            partial.status.success(),
+            "{}",
+            String::from_utf8_lossy(&partial.stderr)
+        );
+        let resumed = tune(&["--resume", split.to_str().unwrap()]);
+        assert_eq!(resumed["generations"], 4);
+        assert_eq!(full["gains"], resumed["gains"], "{algorithm}");
+        assert_eq!(full["evaluations"], resumed["evaluations"], "{algorithm}");
+        assert_eq!(history(&whole), history(&split), "{algorithm}");
+        let state = |d: &Path| {
+            let v: Value = serde_json::from_str(&read(d.join("checkpoint.json"))).unwrap();
+            v["optimizer"].clone()
+        };
+        assert_eq!(state(&whole), state(&split), "{algorithm}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_evaluation_budget_is_the_configured_one() {
+    let dir = scratch_dir("tune-budget");
+    let random = small_config(&dir, "random", "kind = \"random\"", 3);
+    assert_eq!(
+        tune(&[
+            "--config",
+            &random,
+            "--out",
+            dir.join("r").to_str().unwrap()
+        ])["evaluations"],
+        18
+    );
+    let paper = small_config(&dir, "paper", PAPER, 3);
+    let evaluations = tune(&["--config", &paper, "--out", dir.join("p").to_str().unwrap()])
+        ["evaluations"]
+        .as_u64()
+        .unwrap();
+    // The initial population, then per generation at most n(n-1) moves and n random
+    // moves, and at least the brightest firefly's random move.
+    assert!(
+        (6 + 2..=6 + 2 * (30 + 6)).contains(&evaluations),
+        "{evaluations}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn tuned_gains_are_accepted_by_sim() {
+    let dir = scratch_dir("tune-gains");
+    let config = small_config(&dir, "yang", YANG, 2);
+    let out = dir.join("out");
+    let gains_out = dir.join("gains/best.toml");
+    let tuned = tune(&[
+        "--config",
+        &config,
+        "--out",
+        out.to_str().unwrap(),
+        "--gains-out",
+        gains_out.to_str().unwrap(),
+    ]);
+    assert_eq!(read(out.join("gains.toml")), read(&gains_out));
+    let sim = stdout_json(&it2track(&[
+        "sim",
+        "--config",
+        dir.join("short-star.toml").to_str().unwrap(),
+        "--gains",
+        gains_out.to_str().unwrap(),
+        "--json",
+        "--out",
+        dir.join("sim").to_str().unwrap(),
+    ]));
+    assert_eq!(sim["mse"]["path"], tuned["scenarios"][0]["mse"]["path"]);
+    assert!(read(&gains_out).contains("algorithm = \"firefly-yang\""));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn ctrl_c_stops_the_tuner_with_the_best_so_far_saved() {
+    let dir = scratch_dir("tune-ctrl-c");
+    let config = small_config(&dir, "yang", YANG, 100_000);
+    let out = dir.join("out");
+    let child = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .args(["tune", "--config", &config, "--out", out.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let checkpoint = out.join("checkpoint.json");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !checkpoint.exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no checkpoint after 60 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let pid = child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(stderr.contains("interrupted after generation"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(read(out.join("gains.toml")).contains("[gains]"));
+    let resumed = it2track(&[
+        "tune",
+        "--resume",
+        out.to_str().unwrap(),
+        "--stop-after",
+        "1",
+    ]);
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_pipeline_backend_equals_the_in_process_one() {
+    let dir = scratch_dir("tune-pipeline");
+    let config = small_config(&dir, "yang", YANG, 2);
+    let inproc_dir = dir.join("inproc");
+    let pipeline_dir = dir.join("pipeline");
+    let inproc = tune(&["--config", &config, "--out", inproc_dir.to_str().unwrap()]);
+    let pipeline = tune(&[
+        "--config",
+        &config,
+        "--backend",
+        "pipeline",
+        "--out",
+        pipeline_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(pipeline["backend"], "pipeline");
+    assert_eq!(inproc["gains"], pipeline["gains"]);
+    assert_eq!(inproc["best_cost"], pipeline["best_cost"]);
+    assert_eq!(inproc["scenarios"], pipeline["scenarios"]);
+    assert_eq!(history(&inproc_dir), history(&pipeline_dir));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn bad_tuner_configs_are_rejected_clearly() {
+    let dir = scratch_dir("tune-bad");
+    let base = read(small_config(&dir, "base", YANG, 2));
+    let cases: [(&str, &str, &str); 8] = [
+        (
+            "population = 6",
+            "population = 2",
+            "tuner.population: must be between 4 and 10000",
+        ),
+        ("seed = 3", "seed = 3\ncolour = 1", "unknown field `colour`"),
+        (
+            "schedule = \"yang\"",
+            "schedule = \"lazy\"",
+            "unknown variant `lazy`",
+        ),
+        (
+            "[search]",
+            "[search]\nbounds = [1.0, -1.0]",
+            "search.bounds: must be [low, high]",
+        ),
+        (
+            "[search]",
+            "[search]\ninit = [-9.0, 9.0]",
+            "search.init: [-9.0, 9.0] must lie within bounds",
+        ),
+        (
+            "start = [\"table2\"]",
+            "start = [[1.0, 2.0]]",
+            "search.start[0]: needs 24 finite values",
+        ),
+        (
+            "config = \"short-star.toml\"",
+            "config = \"nowhere.toml\"",
+            "objective.scenario[0].config",
+        ),
+        (
+            "[[objective.scenario]]",
+            "[algorithm.extra]\n[[objective.scenario]]",
+            "unknown field `extra`",
+        ),
+    ];
+    for (from, to, expected) in cases {
+        let path = dir.join("bad.toml");
+        assert!(base.contains(from), "{from}");
+        std::fs::write(&path, base.replacen(from, to, 1)).unwrap();
+        let output = it2track(&["tune", "--config", path.to_str().unwrap()]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{to}");
+        assert!(stderr.contains(expected), "{to}: {stderr}");
+        assert!(
+            stderr.contains("bad.toml"),
+            "the error names the file: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+    let output = it2track(&[
+        "tune",
+        "--resume",
+        dir.join("nothing-here").to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&output.stderr).contains("cannot read the checkpoint"));
+    std::fs::remove_dir_all(dir).unwrap();
+}
