@@ -2,6 +2,7 @@
 
 mod bench;
 mod pipeline;
+mod plot;
 mod report;
 mod tune;
 
@@ -71,6 +72,21 @@ enum Command {
         #[arg(long)]
         iox_config: PathBuf,
     },
+    /// Write figures (SVG and PNG) for a run or tuner directory, or for one IT2 block.
+    Plot {
+        /// A directory from sim, run (ticks.csv) or tune (history.csv); figures go to DIR/plots.
+        #[arg(required_unless_present = "fis")]
+        dir: Option<PathBuf>,
+        /// Plot one IT2 block (footprint of uncertainty and control surface) into --out.
+        #[arg(long, conflicts_with = "dir")]
+        fis: bool,
+        /// Block options from this scenario's controller instead of the defaults (with --fis).
+        #[arg(long, requires = "fis")]
+        config: Option<String>,
+        /// Output directory for --fis.
+        #[arg(long, default_value = "runs/fis/plots")]
+        out: PathBuf,
+    },
     /// Tune the controller's gains with the firefly algorithm (or DE, or random search).
     Tune(tune::TuneArgs),
     /// Measure the speed of the maths and print JSON.
@@ -93,6 +109,9 @@ struct EpisodeArgs {
     /// Output directory (default runs/sim-<scenario> for sim, runs/<scenario>-<pid> for run).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Skip writing the figures.
+    #[arg(long)]
+    no_plots: bool,
 }
 
 fn parse_pair(s: &str) -> Result<(f64, f64), String> {
@@ -144,18 +163,57 @@ fn service_plan(
     })
 }
 
-fn run_sim(config: &str, gains: Option<&PathBuf>, json: bool, out: Option<PathBuf>) -> Result<()> {
-    let scenario = load_scenario(config, gains)?;
+/// Writes a run directory's figures; the note says where they went.
+pub fn plot_note(dir: &std::path::Path, title: &str, skip: bool) -> Result<String> {
+    if skip {
+        return Ok(String::new());
+    }
+    let paths = plot::plot_dir(dir, Some(title))?;
+    Ok(format!(
+        "figures: {} ({} files)\n",
+        dir.join("plots").display(),
+        paths.len()
+    ))
+}
+
+fn run_sim(a: EpisodeArgs) -> Result<()> {
+    let EpisodeArgs {
+        config,
+        gains,
+        json,
+        out,
+        no_plots,
+    } = a;
+    let scenario = load_scenario(&config, gains.as_ref())?;
     let mut records = Vec::with_capacity(scenario.steps as usize);
     let result = simulate(&scenario, |r| records.push(*r)).map_err(anyhow::Error::msg)?;
     let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("sim-{}", scenario.name)));
     it2track_services::log::write_csv(&dir, &records, scenario.period)
         .map_err(anyhow::Error::msg)?;
+    let note = plot_note(&dir, &scenario.name, no_plots)?;
     if json {
         println!("{}", report::json(&scenario, &result));
     } else {
         print!("{}", report::table(&scenario, &result));
         println!("per-tick log: {}", dir.join("ticks.csv").display());
+        print!("{note}");
+    }
+    Ok(())
+}
+
+fn run_plot(
+    dir: Option<PathBuf>,
+    fis: bool,
+    config: Option<&str>,
+    out: &std::path::Path,
+) -> Result<()> {
+    let paths = match (dir, fis) {
+        (_, true) => plot::save_all(&plot::fis_figures(&fis_config(config)?)?, out)?,
+        (Some(dir), false) => plot::plot_dir(&dir, None)?,
+        (None, false) => bail!("give a run directory, or --fis"),
+    };
+    for p in paths {
+        println!("{}", p.display());
     }
     Ok(())
 }
@@ -211,7 +269,13 @@ fn run_fis(
 fn main() {
     let cli = Cli::parse();
     let outcome = match cli.command {
-        Command::Sim(a) => run_sim(&a.config, a.gains.as_ref(), a.json, a.out),
+        Command::Sim(a) => run_sim(a),
+        Command::Plot {
+            dir,
+            fis,
+            config,
+            out,
+        } => run_plot(dir, fis, config.as_deref(), &out),
         Command::Fis {
             input,
             surface,
@@ -227,6 +291,7 @@ fn main() {
             gains: episode.gains,
             json: episode.json,
             out: episode.out,
+            no_plots: episode.no_plots,
             realtime,
             tick_ms,
         }),

@@ -29,6 +29,7 @@ pub struct RunOptions {
     pub gains: Option<PathBuf>,
     pub json: bool,
     pub out: Option<PathBuf>,
+    pub no_plots: bool,
     pub realtime: bool,
     pub tick_ms: Option<u64>,
 }
@@ -204,6 +205,7 @@ pub fn run(options: RunOptions) -> Result<()> {
     let (result, timing) = pipeline.episode(reset, scenario.steps, pacing)?;
     let run_dir = pipeline.run_dir.clone();
     drop(pipeline);
+    let note = crate::plot_note(&run_dir, &scenario.name, options.no_plots)?;
     if options.json {
         let mut value = crate::report::json(&scenario, &result);
         value["run_dir"] = json!(run_dir.display().to_string());
@@ -215,6 +217,7 @@ pub fn run(options: RunOptions) -> Result<()> {
             "run directory: {} (ticks.csv, result.json)",
             run_dir.display()
         );
+        print!("{note}");
     }
     Ok(())
 }

@@ -27,8 +27,9 @@ pub enum Backend {
 
 #[derive(clap::Args)]
 pub struct TuneArgs {
-    /// Tuner config file, or the name of an embedded one (tune/star, tune/infinity,
-    /// tune/kanayama-star, tune/kanayama-infinity).
+    /// Tuner config file, or the name of an embedded one (tune/star, tune/star-de,
+    /// tune/infinity, tune/infinity-de, tune/kanayama-star, tune/kanayama-infinity,
+    /// tune/paper-star, tune/paper-star-pairwise).
     #[arg(long, default_value = "tune/star", conflicts_with = "resume")]
     config: String,
     /// Seed (default: the config's).

@@ -371,16 +371,24 @@ impl Scenario {
     }
 
     /// Replaces the controller's gains with a gain file's (from `--gains`): the 24 IT2
-    /// gains, or `k_x`, `k_y`, `k_theta` for Kanayama.
-    pub fn with_gain_file(mut self, file: &GainFile) -> Result<Scenario, String> {
-        match &mut self.controller {
+    /// gains, or `k_x`, `k_y`, `k_theta`, which make the controller Kanayama's.
+    pub fn with_gain_file(self, file: &GainFile) -> Result<Scenario, String> {
+        let kanayama_file = file
+            .gains
+            .keys()
+            .all(|k| KANAYAMA_GAIN_NAMES.contains(&k.as_str()));
+        let mut s = match self.controller {
+            ControllerSpec::It2Pid { .. } if kanayama_file => self.with_kanayama(),
+            _ => self,
+        };
+        match &mut s.controller {
             ControllerSpec::It2Pid { gains, .. } => {
                 *gains = file.gains()?;
-                self.gains_reducer = file.reducer().map(str::to_string);
+                s.gains_reducer = file.reducer().map(str::to_string);
             }
             ControllerSpec::Kanayama(g) => *g = file.kanayama(*g)?,
         }
-        Ok(self)
+        Ok(s)
     }
 
     /// The controller's tunable parameters, in gain-file order.

@@ -10,11 +10,19 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Tuner configs compiled into the binary, by name.
-pub const EMBEDDED_TUNERS: [(&str, &str); 4] = [
+pub const EMBEDDED_TUNERS: [(&str, &str); 8] = [
     ("tune/star", include_str!("../../configs/tune/star.toml")),
+    (
+        "tune/star-de",
+        include_str!("../../configs/tune/star-de.toml"),
+    ),
     (
         "tune/infinity",
         include_str!("../../configs/tune/infinity.toml"),
+    ),
+    (
+        "tune/infinity-de",
+        include_str!("../../configs/tune/infinity-de.toml"),
     ),
     (
         "tune/kanayama-star",
@@ -23,6 +31,14 @@ pub const EMBEDDED_TUNERS: [(&str, &str); 4] = [
     (
         "tune/kanayama-infinity",
         include_str!("../../configs/tune/kanayama-infinity.toml"),
+    ),
+    (
+        "tune/paper-star",
+        include_str!("../../configs/tune/paper-star.toml"),
+    ),
+    (
+        "tune/paper-star-pairwise",
+        include_str!("../../configs/tune/paper-star-pairwise.toml"),
     ),
 ];
 

@@ -5,6 +5,7 @@ mod cli;
 mod config_errors;
 mod fixtures;
 mod pipeline;
+mod plots;
 mod properties;
 mod pyit2fls;
 mod tuner;

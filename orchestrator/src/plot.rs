@@ -1,0 +1,483 @@
+//! Figures (SVG and PNG) from a run's `ticks.csv`, a tuner's `history.csv`, or one IT2
+//! block: the paper's Figs. 10-19 and more.
+
+use anyhow::{anyhow, bail, Context, Result};
+use it2track_services::fuzzy::FisConfig;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+/// Log-scale panels show values below this as this.
+const LOG_FLOOR: f64 = 1e-14;
+
+const BLACK_: RGBColor = RGBColor(0, 0, 0);
+const BLUE_: RGBColor = RGBColor(0, 90, 181);
+const RED_: RGBColor = RGBColor(220, 50, 32);
+const GREEN_: RGBColor = RGBColor(0, 140, 70);
+const ORANGE_: RGBColor = RGBColor(230, 130, 0);
+const PALETTE: [RGBColor; 7] = [
+    BLUE_,
+    RED_,
+    GREEN_,
+    ORANGE_,
+    RGBColor(120, 60, 160),
+    RGBColor(100, 100, 100),
+    RGBColor(0, 160, 200),
+];
+
+/// One curve, or a shaded band between two curves.
+pub struct Series {
+    label: String,
+    color: RGBColor,
+    dashed: bool,
+    points: Vec<(f64, f64)>,
+    /// With a band, `points` is the lower edge and this the upper.
+    upper: Option<Vec<(f64, f64)>>,
+}
+
+fn line(label: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
+    Series {
+        label: label.to_string(),
+        color,
+        dashed: false,
+        points,
+        upper: None,
+    }
+}
+
+fn dashed(label: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
+    Series {
+        dashed: true,
+        ..line(label, color, points)
+    }
+}
+
+pub struct Panel {
+    x_label: String,
+    y_label: String,
+    log_y: bool,
+    series: Vec<Series>,
+}
+
+fn panel(x_label: &str, y_label: &str, series: Vec<Series>) -> Panel {
+    Panel {
+        x_label: x_label.to_string(),
+        y_label: y_label.to_string(),
+        log_y: false,
+        series,
+    }
+}
+
+/// Panels stacked top to bottom under one title.
+pub struct Figure {
+    name: &'static str,
+    title: String,
+    panels: Vec<Panel>,
+}
+
+fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        let v = if log { v.max(LOG_FLOOR) } else { v };
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return if log { (LOG_FLOOR, 1.0) } else { (-1.0, 1.0) };
+    }
+    if log {
+        return (lo / 2.0, hi * 2.0);
+    }
+    let pad = if hi > lo { 0.05 * (hi - lo) } else { 0.5 };
+    (lo - pad, hi + pad)
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let all = || {
+        p.series
+            .iter()
+            .flat_map(|s| s.points.iter().chain(s.upper.iter().flatten()))
+    };
+    let (x0, x1) = range(all().map(|q| q.0), false);
+    let (y0, y1) = range(all().map(|q| q.1), p.log_y);
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .margin(12)
+        .x_label_area_size(48)
+        .y_label_area_size(86);
+    let style = |size| ("sans-serif", size).into_font();
+    macro_rules! finish {
+        ($chart:expr, $floor:expr, $format:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .y_label_formatter($format)
+                .x_desc(p.x_label.as_str())
+                .y_desc(p.y_label.as_str())
+                .label_style(style(17))
+                .axis_desc_style(style(19))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()?;
+            let floor = $floor;
+            for s in &p.series {
+                let color = s.color;
+                let points = s.points.iter().map(|&(x, y)| (x, floor(y)));
+                let drawn = if let Some(upper) = &s.upper {
+                    let outline: Vec<(f64, f64)> = points
+                        .chain(upper.iter().rev().map(|&(x, y)| (x, floor(y))))
+                        .collect();
+                    chart.draw_series(std::iter::once(Polygon::new(outline, color.mix(0.3))))?
+                } else if s.dashed {
+                    chart.draw_series(DashedLineSeries::new(points, 8, 5, color.stroke_width(2)))?
+                } else {
+                    chart.draw_series(LineSeries::new(points, color.stroke_width(2)))?
+                };
+                drawn.label(s.label.as_str()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
+                });
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK_)
+                .label_font(style(16))
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()?;
+        }};
+    }
+    if p.log_y {
+        finish!(
+            builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?,
+            |y: f64| y.max(LOG_FLOOR),
+            &|v: &f64| format!("{v:.0e}")
+        );
+    } else {
+        finish!(
+            builder.build_cartesian_2d(x0..x1, y0..y1)?,
+            |y: f64| y,
+            &|v: &f64| format!("{}", (v * 1e6).round() / 1e6)
+        );
+    }
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, figure: &Figure) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let body = root.titled(&figure.title, ("sans-serif", 24).into_font())?;
+    let panels = body.split_evenly((figure.panels.len(), 1));
+    for (area, p) in panels.iter().zip(&figure.panels) {
+        draw_panel(area, p)?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// Writes `figure` as `<dir>/<name>.svg` and `.png`; returns both paths.
+pub fn save(figure: &Figure, dir: &Path) -> Result<[PathBuf; 2]> {
+    // Registering twice is harmless; the font is compiled in.
+    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+        .map_err(|_| anyhow!("the embedded font is invalid"))?;
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let size = (1000, 360 * figure.panels.len().max(2) as u32);
+    let svg = dir.join(format!("{}.svg", figure.name));
+    let png = dir.join(format!("{}.png", figure.name));
+    draw(SVGBackend::new(&svg, size).into_drawing_area(), figure)
+        .with_context(|| format!("{}", svg.display()))?;
+    draw(BitMapBackend::new(&png, size).into_drawing_area(), figure)
+        .with_context(|| format!("{}", png.display()))?;
+    Ok([svg, png])
+}
+
+/// The `ticks.csv` columns the figures use.
+#[derive(Deserialize)]
+struct Row {
+    time: f64,
+    ref_x: f64,
+    ref_y: f64,
+    ref_theta: f64,
+    x: f64,
+    y: f64,
+    theta: f64,
+    error_x: f64,
+    error_y: f64,
+    error_theta: f64,
+    command_right: f64,
+    command_left: f64,
+    applied_right: f64,
+    applied_left: f64,
+}
+
+fn read_rows(path: &Path) -> Result<Vec<Row>> {
+    let mut reader =
+        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let rows = reader
+        .deserialize()
+        .enumerate()
+        .map(|(i, r)| r.with_context(|| format!("{}: row {}", path.display(), i + 2)))
+        .collect::<Result<Vec<Row>>>()?;
+    if rows.is_empty() {
+        bail!("{}: no ticks to plot", path.display());
+    }
+    Ok(rows)
+}
+
+/// The paper's episode figures from a run's rows.
+fn episode_figures(rows: &[Row], name: &str) -> Vec<Figure> {
+    let series = |f: &dyn Fn(&Row) -> f64| rows.iter().map(|r| (r.time, f(r))).collect();
+    let t = "time (s)";
+    let mut sums = [0.0; 3];
+    let mut mse: [Vec<(f64, f64)>; 4] = Default::default();
+    for (k, r) in rows.iter().enumerate() {
+        for (s, e) in sums.iter_mut().zip([r.error_x, r.error_y, r.error_theta]) {
+            *s += e * e;
+        }
+        let n = (k + 1) as f64;
+        for (axis, curve) in mse.iter_mut().enumerate() {
+            let value = if axis == 3 {
+                sums.iter().sum::<f64>() / n
+            } else {
+                sums[axis] / n
+            };
+            curve.push((r.time, value));
+        }
+    }
+    let [mse_x, mse_y, mse_theta, mse_path] = mse;
+    vec![
+        Figure {
+            name: "path",
+            title: format!("{name}: reference and actual path"),
+            panels: vec![panel(
+                "x (m)",
+                "y (m)",
+                vec![
+                    dashed(
+                        "reference",
+                        BLACK_,
+                        rows.iter().map(|r| (r.ref_x, r.ref_y)).collect(),
+                    ),
+                    line("robot", BLUE_, rows.iter().map(|r| (r.x, r.y)).collect()),
+                ],
+            )],
+        },
+        Figure {
+            name: "states",
+            title: format!("{name}: pose against the reference"),
+            panels: vec![
+                panel(
+                    t,
+                    "x (m)",
+                    vec![
+                        dashed("x_r", BLACK_, series(&|r| r.ref_x)),
+                        line("x", BLUE_, series(&|r| r.x)),
+                    ],
+                ),
+                panel(
+                    t,
+                    "y (m)",
+                    vec![
+                        dashed("y_r", BLACK_, series(&|r| r.ref_y)),
+                        line("y", BLUE_, series(&|r| r.y)),
+                    ],
+                ),
+                panel(
+                    t,
+                    "theta (rad)",
+                    vec![
+                        dashed("theta_r", BLACK_, series(&|r| r.ref_theta)),
+                        line("theta", BLUE_, series(&|r| r.theta)),
+                    ],
+                ),
+            ],
+        },
+        Figure {
+            name: "wheels",
+            title: format!("{name}: wheel velocities"),
+            panels: vec![
+                panel(
+                    t,
+                    "v_R (m/s)",
+                    vec![
+                        line("commanded", BLUE_, series(&|r| r.command_right)),
+                        dashed("applied", RED_, series(&|r| r.applied_right)),
+                    ],
+                ),
+                panel(
+                    t,
+                    "v_L (m/s)",
+                    vec![
+                        line("commanded", BLUE_, series(&|r| r.command_left)),
+                        dashed("applied", RED_, series(&|r| r.applied_left)),
+                    ],
+                ),
+            ],
+        },
+        Figure {
+            name: "errors",
+            title: format!("{name}: tracking errors (robot frame)"),
+            panels: vec![
+                panel(
+                    t,
+                    "e_x (m)",
+                    vec![line("e_x", BLUE_, series(&|r| r.error_x))],
+                ),
+                panel(
+                    t,
+                    "e_y (m)",
+                    vec![line("e_y", RED_, series(&|r| r.error_y))],
+                ),
+                panel(
+                    t,
+                    "e_theta (rad)",
+                    vec![line("e_theta", GREEN_, series(&|r| r.error_theta))],
+                ),
+            ],
+        },
+        Figure {
+            name: "mse",
+            title: format!("{name}: MSE up to time t"),
+            panels: vec![Panel {
+                log_y: true,
+                ..panel(
+                    t,
+                    "MSE (m^2, rad^2)",
+                    vec![
+                        line("MSE x", BLUE_, mse_x),
+                        line("MSE y", RED_, mse_y),
+                        line("MSE theta", GREEN_, mse_theta),
+                        dashed("MSE path", BLACK_, mse_path),
+                    ],
+                )
+            }],
+        },
+    ]
+}
+
+#[derive(Deserialize)]
+struct HistoryRow {
+    generation: f64,
+    best: f64,
+    mean: f64,
+}
+
+fn convergence_figure(path: &Path, name: &str) -> Result<Figure> {
+    let mut reader =
+        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let rows = reader
+        .deserialize()
+        .collect::<Result<Vec<HistoryRow>, _>>()
+        .with_context(|| format!("{}", path.display()))?;
+    Ok(Figure {
+        name: "convergence",
+        title: format!("{name}: tuner convergence"),
+        panels: vec![Panel {
+            log_y: true,
+            ..panel(
+                "generation",
+                "objective",
+                vec![
+                    line(
+                        "best so far",
+                        BLUE_,
+                        rows.iter().map(|r| (r.generation, r.best)).collect(),
+                    ),
+                    dashed(
+                        "population mean",
+                        RED_,
+                        rows.iter().map(|r| (r.generation, r.mean)).collect(),
+                    ),
+                ],
+            )
+        }],
+    })
+}
+
+/// One IT2 block: the footprint of uncertainty of its input sets and slices of its
+/// control surface.
+pub fn fis_figures(config: &FisConfig) -> Result<Vec<Figure>> {
+    let grid: Vec<f64> = (0..=200).map(|i| -1.0 + i as f64 / 100.0).collect();
+    let names = ["NB", "NM", "NS", "Z", "PS", "PM", "PB"];
+    let sets = config
+        .sets()
+        .iter()
+        .zip(names)
+        .zip(PALETTE)
+        .map(|((set, name), color)| {
+            let membership: Vec<_> = grid.iter().map(|&x| (x, set.membership(x))).collect();
+            Series {
+                label: name.to_string(),
+                color,
+                dashed: false,
+                points: membership.iter().map(|(x, m)| (*x, m.lower)).collect(),
+                upper: Some(membership.iter().map(|(x, m)| (*x, m.upper)).collect()),
+            }
+        })
+        .collect();
+    let mut fis = config.build().map_err(anyhow::Error::msg)?;
+    let slices = [-1.0, -0.5, 0.0, 0.5, 1.0]
+        .into_iter()
+        .zip(PALETTE)
+        .map(|(de, color)| {
+            let points = grid
+                .iter()
+                .map(|&e| (e, fis.evaluate(e, de).crisp))
+                .collect();
+            line(&format!("DE = {de}"), color, points)
+        })
+        .collect();
+    Ok(vec![
+        Figure {
+            name: "fis-footprint",
+            title: "IT2 input sets: footprint of uncertainty".into(),
+            panels: vec![panel("E (normalised)", "membership", sets)],
+        },
+        Figure {
+            name: "fis-surface",
+            title: format!("IT2 block output, reducer {}", config.reducer.name()),
+            panels: vec![panel("E (normalised)", "crisp output", slices)],
+        },
+    ])
+}
+
+/// Writes every figure the directory's files allow into `<dir>/plots`; returns the paths.
+/// `title` names the run in the figures (default: the directory's name).
+pub fn plot_dir(dir: &Path, title: Option<&str>) -> Result<Vec<PathBuf>> {
+    let name = title.map_or_else(
+        || {
+            dir.file_name()
+                .map_or("run".to_string(), |n| n.to_string_lossy().to_string())
+        },
+        str::to_string,
+    );
+    let mut figures = Vec::new();
+    let ticks = dir.join("ticks.csv");
+    if ticks.exists() {
+        figures.extend(episode_figures(&read_rows(&ticks)?, &name));
+    }
+    let history = dir.join("history.csv");
+    if history.exists() {
+        figures.push(convergence_figure(&history, &name)?);
+    }
+    if figures.is_empty() {
+        bail!(
+            "{}: nothing to plot (no ticks.csv from sim or run, no history.csv from tune)",
+            dir.display()
+        );
+    }
+    save_all(&figures, &dir.join("plots"))
+}
+
+pub fn save_all(figures: &[Figure], dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut paths = Vec::new();
+    for f in figures {
+        paths.extend(save(f, dir)?);
+    }
+    Ok(paths)
+}

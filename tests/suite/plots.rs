@@ -1,0 +1,100 @@
+//! Figures: every file exists, is a valid SVG or PNG of sensible size, and bad input is
+//! named.
+
+use crate::cli::{it2track, scratch_dir};
+use std::path::Path;
+
+const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
+
+/// Checks `<dir>/<name>.svg` and `.png`: SVG text with plotted paths, a PNG of the
+/// expected width whose pixels are not all one colour.
+fn assert_figure(dir: &Path, name: &str) {
+    let svg = std::fs::read_to_string(dir.join(format!("{name}.svg")))
+        .unwrap_or_else(|e| panic!("{name}.svg: {e}"));
+    assert!(
+        svg.contains("<svg") && svg.trim_end().ends_with("</svg>"),
+        "{name}.svg"
+    );
+    assert!(
+        svg.matches("<polyline").count() + svg.matches("<polygon").count() >= 2,
+        "{name}.svg has no curves"
+    );
+    assert!(svg.contains("<text"), "{name}.svg has no labels");
+    let png = std::fs::read(dir.join(format!("{name}.png"))).unwrap();
+    assert_eq!(png[..8], PNG_SIGNATURE, "{name}.png");
+    let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    let height = u32::from_be_bytes(png[20..24].try_into().unwrap());
+    assert_eq!(width, 1000, "{name}.png");
+    assert!((700..=1200).contains(&height), "{name}.png height {height}");
+    assert!(png.len() > 20_000, "{name}.png is only {} bytes", png.len());
+}
+
+#[test]
+fn sim_writes_the_paper_figures() {
+    let dir = scratch_dir("plots-sim");
+    let out = it2track(&[
+        "sim",
+        "--config",
+        "paper/star-robust",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("figures:"));
+    let plots = dir.join("plots");
+    for name in ["path", "states", "wheels", "errors", "mse"] {
+        assert_figure(&plots, name);
+    }
+    let svg = std::fs::read_to_string(plots.join("states.svg")).unwrap();
+    for label in ["time (s)", "x (m)", "theta (rad)", "star-robust"] {
+        assert!(svg.contains(label), "states.svg lacks {label:?}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn plot_draws_a_block_and_a_tuner_history() {
+    let dir = scratch_dir("plots-fis");
+    let out = it2track(&["plot", "--fis", "--out", dir.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_figure(&dir, "fis-footprint");
+    assert_figure(&dir, "fis-surface");
+    let tune = dir.join("tune");
+    std::fs::create_dir_all(&tune).unwrap();
+    std::fs::write(
+        tune.join("history.csv"),
+        "generation,evaluations,best,mean,elapsed_s\n1,20,1e-2,5e-1,0.1\n2,40,5e-3,1e-1,0.2\n3,60,4e-3,2e-2,0.3\n",
+    )
+    .unwrap();
+    let out = it2track(&["plot", tune.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_figure(&tune.join("plots"), "convergence");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn plot_names_what_it_cannot_read() {
+    let dir = scratch_dir("plots-bad");
+    let out = it2track(&["plot", dir.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nothing to plot"));
+    std::fs::write(dir.join("ticks.csv"), "tick,time\n0,zero\n").unwrap();
+    let out = it2track(&["plot", dir.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("ticks.csv: row 2"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
