@@ -84,6 +84,8 @@ pub struct It2Pid {
     fis: It2Fis,
     period: f64,
     derivative_start: DerivativeStart,
+    /// With feed-forward: the half wheelbase the reference speeds are mixed with.
+    feed_forward: Option<f64>,
     integrators: [f64; 3],
     previous_error: Option<[f64; 3]>,
 }
@@ -98,12 +100,14 @@ impl It2Pid {
         fis: &FisConfig,
         period: f64,
         derivative_start: DerivativeStart,
+        feed_forward: Option<f64>,
     ) -> Result<Self, String> {
         Ok(It2Pid {
             gains,
             fis: fis.build()?,
             period,
             derivative_start,
+            feed_forward,
             integrators: [0.0; 3],
             previous_error: None,
         })
@@ -137,10 +141,14 @@ impl It2Pid {
             );
             u[axis] = self.integrators[axis] + g.pd_output * pd.crisp;
         }
-        let [right, left] = self
+        let [mut right, mut left] = self
             .gains
             .mixing()
             .map(|w| w[0] * u[0] + w[1] * u[1] + w[2] * u[2]);
+        if let Some(half_wheelbase) = self.feed_forward {
+            right += reference.v - reference.omega * half_wheelbase;
+            left += reference.v + reference.omega * half_wheelbase;
+        }
         ControllerOutput {
             command: WheelCommand { right, left },
             error,
@@ -209,6 +217,7 @@ mod tests {
             &FisConfig::default(),
             0.1,
             DerivativeStart::Zero,
+            None,
         )
         .unwrap();
         let reference = ReferenceSample::default();

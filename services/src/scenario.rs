@@ -21,30 +21,53 @@ pub struct ConfigError {
     pub problem: String,
 }
 
+/// `("DIR/NAME", contents of configs/DIR/NAME.toml)` for each name.
+#[macro_export]
+macro_rules! embed_configs {
+    ($dir:literal: $($name:literal),* $(,)?) => {
+        [$((
+            concat!($dir, "/", $name),
+            include_str!(concat!("../../configs/", $dir, "/", $name, ".toml")),
+        )),*]
+    };
+}
+
 /// Scenario files compiled into the binary, by name.
-pub const EMBEDDED_SCENARIOS: [(&str, &str); 5] = [
-    ("paper/star", include_str!("../../configs/paper/star.toml")),
+pub const EMBEDDED_SCENARIOS: [(&str, &str); 9] = {
+    let [a, b, c, d, e] = embed_configs!("paper": "star", "infinity", "infinity-aligned", "star-robust", "infinity-robust");
+    let [f, g, h, i] =
+        embed_configs!("feedforward": "star", "star-robust", "infinity-aligned", "infinity-robust");
+    [a, b, c, d, e, f, g, h, i]
+};
+
+/// Gain sets compiled into the binary, by name (without the `gains/` directory).
+pub const EMBEDDED_GAINS: [(&str, &str); 7] = [
+    ("table2", include_str!("../../configs/gains/table2.toml")),
     (
-        "paper/infinity",
-        include_str!("../../configs/paper/infinity.toml"),
+        "tuned-star",
+        include_str!("../../configs/gains/tuned-star.toml"),
     ),
     (
-        "paper/infinity-aligned",
-        include_str!("../../configs/paper/infinity-aligned.toml"),
+        "tuned-infinity",
+        include_str!("../../configs/gains/tuned-infinity.toml"),
     ),
     (
-        "paper/star-robust",
-        include_str!("../../configs/paper/star-robust.toml"),
+        "tuned-star-ff",
+        include_str!("../../configs/gains/tuned-star-ff.toml"),
     ),
     (
-        "paper/infinity-robust",
-        include_str!("../../configs/paper/infinity-robust.toml"),
+        "tuned-infinity-ff",
+        include_str!("../../configs/gains/tuned-infinity-ff.toml"),
+    ),
+    (
+        "kanayama-star",
+        include_str!("../../configs/gains/kanayama-star.toml"),
+    ),
+    (
+        "kanayama-infinity",
+        include_str!("../../configs/gains/kanayama-infinity.toml"),
     ),
 ];
-
-/// Gain sets compiled into the binary, by name.
-pub const EMBEDDED_GAINS: [(&str, &str); 1] =
-    [("table2", include_str!("../../configs/gains/table2.toml"))];
 
 /// The scenario `it2track` runs when none is named.
 pub const DEFAULT_SCENARIO: &str = "paper/star";
@@ -89,6 +112,9 @@ pub enum ControllerSection {
         fis: FisConfig,
         #[serde(default = "default_derivative_start")]
         derivative_start: DerivativeStart,
+        /// Add the reference's own wheel speeds to the command (not in the paper).
+        #[serde(default)]
+        feed_forward: bool,
     },
     Kanayama {
         #[serde(default)]
@@ -129,6 +155,7 @@ pub enum ControllerSpec {
         gains: Gains,
         fis: FisConfig,
         derivative_start: DerivativeStart,
+        feed_forward: bool,
     },
     Kanayama(KanayamaGains),
 }
@@ -325,6 +352,7 @@ impl Scenario {
                 gains,
                 fis,
                 derivative_start,
+                feed_forward,
             } => {
                 fis.build().map_err(|p| fail("controller.fis", p))?;
                 let (gain_file, gain_label) = resolve_gains(gains, &origin)?;
@@ -336,6 +364,7 @@ impl Scenario {
                         gains: values,
                         fis: *fis,
                         derivative_start: *derivative_start,
+                        feed_forward: *feed_forward,
                     },
                     gain_file.reducer().map(str::to_string),
                 )
@@ -470,11 +499,13 @@ impl Scenario {
                 gains,
                 fis,
                 derivative_start,
+                feed_forward,
             } => Controller::It2Pid(Box::new(It2Pid::new(
                 *gains,
                 fis,
                 self.period,
                 *derivative_start,
+                feed_forward.then_some(self.plant.half_wheelbase),
             )?)),
             ControllerSpec::Kanayama(g) => Controller::Kanayama(*g),
         })

@@ -10,37 +10,11 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Tuner configs compiled into the binary, by name.
-pub const EMBEDDED_TUNERS: [(&str, &str); 8] = [
-    ("tune/star", include_str!("../../configs/tune/star.toml")),
-    (
-        "tune/star-de",
-        include_str!("../../configs/tune/star-de.toml"),
-    ),
-    (
-        "tune/infinity",
-        include_str!("../../configs/tune/infinity.toml"),
-    ),
-    (
-        "tune/infinity-de",
-        include_str!("../../configs/tune/infinity-de.toml"),
-    ),
-    (
-        "tune/kanayama-star",
-        include_str!("../../configs/tune/kanayama-star.toml"),
-    ),
-    (
-        "tune/kanayama-infinity",
-        include_str!("../../configs/tune/kanayama-infinity.toml"),
-    ),
-    (
-        "tune/paper-star",
-        include_str!("../../configs/tune/paper-star.toml"),
-    ),
-    (
-        "tune/paper-star-pairwise",
-        include_str!("../../configs/tune/paper-star-pairwise.toml"),
-    ),
-];
+pub const EMBEDDED_TUNERS: [(&str, &str); 12] = crate::embed_configs!("tune":
+    "star", "star-de", "star-ff", "infinity", "infinity-de", "infinity-ff",
+    "kanayama-star", "kanayama-infinity",
+    "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
+);
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -74,3 +74,91 @@ fn simulation_is_deterministic_with_noise() {
     let clean = simulate(&Scenario::load("paper/star-robust").unwrap(), |_| {}).unwrap();
     assert_ne!(a.metrics.mse.path, clean.metrics.mse.path);
 }
+
+/// The MSE_path of an embedded scenario under a committed gain set.
+fn mse_with(scenario: &str, gains: &str) -> f64 {
+    let text = std::fs::read_to_string(format!("../configs/gains/{gains}.toml")).unwrap();
+    let file: it2track_services::gains::GainFile = toml::from_str(&text).unwrap();
+    let scenario = Scenario::load(scenario)
+        .unwrap()
+        .with_gain_file(&file)
+        .unwrap();
+    let result = simulate(&scenario, |_| {}).unwrap();
+    assert!(!result.diverged);
+    result.metrics.mse.path
+}
+
+#[test]
+fn committed_gain_sets_reproduce_their_provenance_and_beat_the_paper() {
+    // (gain set, nominal scenario, robust scenario, paper nominal, paper robust)
+    let cases = [
+        (
+            "tuned-star",
+            "paper/star",
+            "paper/star-robust",
+            3.0401e-5,
+            4.135e-3,
+        ),
+        (
+            "tuned-infinity",
+            "paper/infinity-aligned",
+            "paper/infinity-robust",
+            5.0333e-7,
+            1.793e-3,
+        ),
+        (
+            "tuned-star-ff",
+            "feedforward/star",
+            "feedforward/star-robust",
+            3.0401e-5,
+            4.135e-3,
+        ),
+        (
+            "tuned-infinity-ff",
+            "feedforward/infinity-aligned",
+            "feedforward/infinity-robust",
+            5.0333e-7,
+            1.793e-3,
+        ),
+        (
+            "kanayama-star",
+            "paper/star",
+            "paper/star-robust",
+            3.0401e-5,
+            4.135e-3,
+        ),
+        (
+            "kanayama-infinity",
+            "paper/infinity-aligned",
+            "paper/infinity-robust",
+            5.0333e-7,
+            1.793e-3,
+        ),
+    ];
+    for (gains, nominal, robust, paper_nominal, paper_robust) in cases {
+        let text = std::fs::read_to_string(format!("../configs/gains/{gains}.toml")).unwrap();
+        let recorded: toml::Table = toml::from_str(&text).unwrap();
+        let mse = recorded["provenance"]["mse_path"].as_table().unwrap();
+        for (scenario, paper) in [(nominal, paper_nominal), (robust, paper_robust)] {
+            let ours = mse_with(scenario, gains);
+            let name = Scenario::load(scenario).unwrap().name;
+            assert_eq!(
+                ours,
+                mse[&name].as_float().unwrap(),
+                "{gains} on {scenario}"
+            );
+            assert!(
+                ours < paper,
+                "{gains} on {scenario}: {ours} vs paper {paper}"
+            );
+        }
+    }
+}
+
+#[test]
+fn feed_forward_tracks_the_nominal_paths_exactly() {
+    for name in ["feedforward/star", "feedforward/infinity-aligned"] {
+        let (ours, _) = path_mse(name);
+        assert!(ours < 1e-9, "{name}: {ours}");
+    }
+}

@@ -1,0 +1,22 @@
+#!/bin/sh
+# Regenerates the README's figures from the embedded configs and the committed gain sets:
+#   cargo build --release && sh docs/figures/regenerate.sh
+set -eu
+bin=${IT2TRACK:-target/release/it2track}
+out=docs/figures
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+"$bin" sim --config paper/star --out "$work/star" >/dev/null
+"$bin" sim --config paper/star-robust --gains configs/gains/tuned-star.toml --out "$work/star-robust" >/dev/null
+"$bin" sim --config paper/infinity-robust --gains configs/gains/tuned-infinity.toml --out "$work/infinity-robust" >/dev/null
+"$bin" plot --fis --out "$work/fis" >/dev/null
+"$bin" tune --config tune/paper-star --out "$work/tune" >/dev/null
+"$bin" plot "$work/tune" >/dev/null
+cp "$work/star/plots/path.png" "$out/star-table2-path.png"
+cp "$work/star-robust/plots/path.png" "$out/star-robust-tuned-path.png"
+cp "$work/star-robust/plots/errors.png" "$out/star-robust-tuned-errors.png"
+cp "$work/star-robust/plots/wheels.png" "$out/star-robust-tuned-wheels.png"
+cp "$work/infinity-robust/plots/path.png" "$out/infinity-robust-tuned-path.png"
+cp "$work/infinity-robust/plots/mse.png" "$out/infinity-robust-tuned-mse.png"
+cp "$work/fis/fis-footprint.png" "$work/fis/fis-surface.png" "$out/"
+cp "$work/tune/plots/convergence.png" "$out/paper-star-convergence.png"
