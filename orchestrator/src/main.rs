@@ -89,7 +89,14 @@ enum Command {
     },
     /// Tune the controller's gains with the firefly algorithm (or DE, or random search).
     Tune(tune::TuneArgs),
-    /// Measure the speed of the maths and print JSON.
+    /// One process of the bench's raw iceoryx2 ring (started by `bench`; not for direct use).
+    #[command(hide = true)]
+    BenchHop {
+        index: usize,
+        #[arg(long)]
+        iox_config: PathBuf,
+    },
+    /// Measure the speed of the maths and of the pipeline beside a raw iceoryx2 ring; print JSON.
     Bench(bench::BenchArgs),
 }
 
@@ -313,6 +320,7 @@ fn main() {
         }),
         Command::Tune(args) => tune::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::BenchHop { index, iox_config } => bench::ring_hop(index, &iox_config),
     };
     if let Err(e) = outcome {
         eprintln!("error: {e:#}");

@@ -63,14 +63,14 @@ fn clean_stale_runs() {
 }
 
 /// The run's iceoryx2 resources: a prefix and a root path nobody else uses.
-struct Isolation {
+pub struct Isolation {
     prefix: String,
     root: PathBuf,
-    config_file: PathBuf,
+    pub config_file: PathBuf,
 }
 
 impl Isolation {
-    fn create(run_dir: &Path) -> Result<Isolation> {
+    pub fn create(run_dir: &Path) -> Result<Isolation> {
         let pid = std::process::id();
         let prefix = prefix_for(pid);
         let root = std::env::temp_dir()
@@ -93,7 +93,7 @@ impl Isolation {
     }
 
     /// Deletes every shared-memory file and the root directory of the run.
-    fn remove(&self) {
+    pub fn remove(&self) {
         if let Ok(entries) = std::fs::read_dir("/dev/shm") {
             for e in entries.flatten() {
                 if e.file_name().to_string_lossy().starts_with(&self.prefix) {

@@ -9,7 +9,7 @@ use it2track_types::messages::{open_topic, tick_kind, topics, EpisodeReset, Tick
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Set once SIGINT or SIGTERM arrives; the handler is installed on first use.
 pub fn stop_flag() -> Result<Arc<AtomicBool>, String> {
@@ -26,6 +26,24 @@ pub fn stop_flag() -> Result<Arc<AtomicBool>, String> {
 
 /// How often a waiting service checks its stop flag and its parent.
 const POLL: Duration = Duration::from_millis(50);
+
+/// How long a waiting process polls its inputs, yielding the CPU, before it blocks: a
+/// blocking wake-up costs 8-14 us per hop, a poll about 1 us.
+const SPIN: Duration = Duration::from_micros(100);
+
+/// Polls `ready`, yielding between polls, for at most [`SPIN`].
+fn spin_until(ready: impl Fn() -> bool) -> bool {
+    let end = Instant::now() + SPIN;
+    loop {
+        if ready() {
+            return true;
+        }
+        if Instant::now() >= end {
+            return false;
+        }
+        std::thread::yield_now();
+    }
+}
 
 /// One process's connection to the run.
 pub struct Runtime {
@@ -150,16 +168,65 @@ impl<T: Payload> Input<T> {
         Ok(out)
     }
 
-    /// Waits up to `timeout` for a wake-up on this input alone.
+    /// Waits up to `timeout` for samples on this input alone: polls briefly, then blocks.
     pub fn wait(&self, timeout: Duration) -> Result<(), String> {
+        if spin_until(|| self.has_samples()) {
+            return Ok(());
+        }
         self.listener
             .timed_wait(|_| {}, timeout)
             .map(|_| ())
             .map_err(|e| format!("wait failed: {e:?}"))
     }
+}
 
-    pub fn listener(&self) -> &Listener<ipc::Service> {
+/// An input a process can poll and sleep on.
+pub trait Waitable {
+    fn listener(&self) -> &Listener<ipc::Service>;
+    /// True when a sample is waiting (or the check itself failed: the drain will say why).
+    fn has_samples(&self) -> bool;
+}
+
+impl<T: Payload> Waitable for Input<T> {
+    fn listener(&self) -> &Listener<ipc::Service> {
         &self.listener
+    }
+
+    fn has_samples(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(true)
+    }
+}
+
+/// Calls `on_wake` whenever an input has samples, and at least every `POLL`, until it
+/// returns `false`, a signal arrives or the parent is gone. Between wake-ups it polls the
+/// inputs for [`SPIN`], then sleeps on their events.
+pub fn wait_loop(
+    rt: &Runtime,
+    inputs: &[&dyn Waitable],
+    mut on_wake: impl FnMut() -> Result<bool, String>,
+) -> Result<(), String> {
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("cannot create waitset: {e:?}"))?;
+    let _guards = inputs
+        .iter()
+        .map(|i| waitset.attach_notification(i.listener()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| format!("cannot attach listener: {e:?}"))?;
+    loop {
+        if !spin_until(|| inputs.iter().any(|i| i.has_samples())) {
+            // A signal interrupts the wait itself; the stop flag tells it apart from a failure.
+            let waited =
+                waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, POLL);
+            if rt.should_stop() {
+                return Ok(());
+            }
+            waited.map_err(|e| format!("wait failed: {e:?}"))?;
+        }
+        if rt.should_stop() || !on_wake()? {
+            return Ok(());
+        }
     }
 }
 
@@ -232,37 +299,27 @@ pub enum ClockEvent {
     Tick(Tick),
 }
 
-/// The service loop. It sleeps until the clock or another input wakes the process (or
-/// `POLL` passes), checks the clock's ticks for order, pairs each reset tick with its
+/// The service loop. It sleeps until its inputs (the clock, for a service without other
+/// inputs) wake the process or `POLL` passes, checks the clock's ticks for order, pairs each reset tick with its
 /// [`EpisodeReset`], and hands the events to `on_wake`, which drains its other inputs and
 /// acts. It ends on a shutdown tick, a signal, or a lost parent.
 pub fn serve(
     rt: &Runtime,
     service: &str,
     ticks: &Input<Tick>,
-    inputs: &[&Listener<ipc::Service>],
+    inputs: &[&dyn Waitable],
     mut on_wake: impl FnMut(&[ClockEvent]) -> Result<(), String>,
 ) -> Result<(), String> {
     let resets = Input::<EpisodeReset>::open(rt, topics::EPISODE)?;
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| format!("cannot create waitset: {e:?}"))?;
-    let _guards = std::iter::once(ticks.listener())
-        .chain(inputs.iter().copied())
-        .map(|l| waitset.attach_notification(l))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| format!("cannot attach listener: {e:?}"))?;
+    // `inputs` are what wake the service; with none, the clock does. A data-driven service
+    // reads the clock when its data wakes it (a tick precedes the data it causes).
+    let mut all: Vec<&dyn Waitable> = inputs.to_vec();
+    if inputs.is_empty() {
+        all.push(ticks);
+    }
     let mut clock = Sequence::default();
     let mut announced: Vec<EpisodeReset> = Vec::new();
-    loop {
-        // A signal interrupts the wait itself; the stop flag tells it apart from a failure.
-        let waited =
-            waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, POLL);
-        if rt.should_stop() {
-            return Ok(());
-        }
-        waited.map_err(|e| format!("wait failed: {e:?}"))?;
+    wait_loop(rt, &all, || {
         let received = ticks.drain()?;
         let mut events = Vec::with_capacity(received.len());
         let mut shutdown = false;
@@ -299,8 +356,6 @@ pub fn serve(
             }
         }
         on_wake(&events)?;
-        if shutdown {
-            return Ok(());
-        }
-    }
+        Ok(!shutdown)
+    })
 }

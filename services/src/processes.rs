@@ -175,7 +175,8 @@ fn plant(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let out = Output::<PoseMsg>::open(rt, topics::POSE)?;
     let mut inbox = Inbox::new();
     let mut state: Option<(Scenario, it2track_types::Pose)> = None;
-    serve(rt, "plant", &ticks, &[wheels.listener()], |events| {
+    // The clock wakes the plant; the wheels of tick k wait for tick k+1.
+    serve(rt, "plant", &ticks, &[], |events| {
         inbox.receive(wheels.drain()?);
         for event in events {
             match event {
@@ -211,40 +212,34 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let ticks = Input::<Tick>::open(rt, topics::TICK)?;
     let mut injector = None;
     let (mut pose_inbox, mut command_inbox) = (Inbox::new(), Inbox::new());
-    serve(
-        rt,
-        "disturbance",
-        &ticks,
-        &[poses.listener(), commands.listener()],
-        |events| {
-            for event in events {
-                if let ClockEvent::Reset(r) = event {
-                    let scenario = plan.scenario(r)?;
-                    injector = Some(Disturbance::new(scenario.disturbance, scenario.period));
-                    pose_inbox.reset("disturbance", r.episode)?;
-                    command_inbox.reset("disturbance", r.episode)?;
-                }
+    serve(rt, "disturbance", &ticks, &[&poses, &commands], |events| {
+        for event in events {
+            if let ClockEvent::Reset(r) = event {
+                let scenario = plan.scenario(r)?;
+                injector = Some(Disturbance::new(scenario.disturbance, scenario.period));
+                pose_inbox.reset("disturbance", r.episode)?;
+                command_inbox.reset("disturbance", r.episode)?;
             }
-            pose_inbox.receive(poses.drain()?);
-            command_inbox.receive(commands.drain()?);
-            let Some(injector) = injector.as_mut() else {
-                return Ok(());
-            };
-            for p in pose_inbox.take("disturbance", topics::POSE)? {
-                let pose = injector.measure(p.tick, p.pose);
-                measured.send(PoseMsg { pose, ..p })?;
-            }
-            for c in command_inbox.take("disturbance", topics::CONTROL)? {
-                let command = injector.disturb_command(c.tick, c.command);
-                wheels.send(WheelMsg {
-                    episode: c.episode,
-                    tick: c.tick,
-                    command,
-                })?;
-            }
-            Ok(())
-        },
-    )
+        }
+        pose_inbox.receive(poses.drain()?);
+        command_inbox.receive(commands.drain()?);
+        let Some(injector) = injector.as_mut() else {
+            return Ok(());
+        };
+        for p in pose_inbox.take("disturbance", topics::POSE)? {
+            let pose = injector.measure(p.tick, p.pose);
+            measured.send(PoseMsg { pose, ..p })?;
+        }
+        for c in command_inbox.take("disturbance", topics::CONTROL)? {
+            let command = injector.disturb_command(c.tick, c.command);
+            wheels.send(WheelMsg {
+                episode: c.episode,
+                tick: c.tick,
+                command,
+            })?;
+        }
+        Ok(())
+    })
 }
 
 fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
@@ -260,7 +255,7 @@ fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
         rt,
         "controller",
         &ticks,
-        &[references.listener(), measured.listener()],
+        &[&references, &measured],
         |events| {
             for event in events {
                 if let ClockEvent::Reset(r) = event {
@@ -404,14 +399,9 @@ fn logger(rt: &Runtime, plan: &Plan, run_dir: &Path) -> Result<(), String> {
         wheels: Inbox::new(),
     };
     let mut current: Option<LoggerEpisode> = None;
-    let listeners = [
-        references.listener(),
-        poses.listener(),
-        measured.listener(),
-        controls.listener(),
-        wheels.listener(),
-    ];
-    serve(rt, "logger", &ticks, &listeners, |events| {
+    // The wheels of tick k are its last sample: everything else of tick k was published
+    // before them (the controller and the disturbance needed it), so they alone wake the logger.
+    serve(rt, "logger", &ticks, &[&wheels], |events| {
         for event in events {
             match event {
                 ClockEvent::Reset(r) => {

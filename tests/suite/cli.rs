@@ -134,3 +134,29 @@ fn bad_input_gives_a_clear_error_and_no_panic() {
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
     }
 }
+
+#[test]
+fn bench_reports_the_maths_and_the_pipeline_beside_the_raw_ring() {
+    let json = stdout_json(&it2track(&["bench", "--repeats", "3"]));
+    assert!(
+        json["block_evaluation_101_points"]["centroid-km"]["median_s"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    let pipeline = &json["pipeline"];
+    for key in [
+        "lockstep_ticks_per_s",
+        "pipeline_vs_raw_ring",
+        "pipeline_vs_inproc_episode",
+    ] {
+        let v = pipeline[key].as_f64().unwrap_or(f64::NAN);
+        assert!(v.is_finite() && v > 0.0, "{key}: {pipeline}");
+    }
+    assert!(
+        pipeline["raw_ring_6_hops"]["cycles_per_s"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+}
