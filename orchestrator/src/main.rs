@@ -3,12 +3,14 @@
 mod bench;
 mod pipeline;
 mod plot;
+mod replay;
 mod report;
 mod tune;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use it2track_services::fuzzy::FisConfig;
+use it2track_services::log::{EpisodeSource, LogHeader};
 use it2track_services::processes::Plan;
 use it2track_services::scenario::{keyed_error, load_gain_file, Scenario, DEFAULT_SCENARIO};
 use it2track_services::sim::simulate;
@@ -86,6 +88,13 @@ enum Command {
         /// Output directory for --fis.
         #[arg(long, default_value = "runs/fis/plots")]
         out: PathBuf,
+    },
+    /// Re-run a recorded episode (RUN_DIR/ticks.bin) through every service's step function
+    /// and check that the log comes out bit for bit.
+    Replay {
+        dir: PathBuf,
+        #[arg(long)]
+        json: bool,
     },
     /// Tune the controller's gains with the firefly algorithm (or DE, or random search).
     Tune(tune::TuneArgs),
@@ -195,8 +204,13 @@ fn run_sim(a: EpisodeArgs) -> Result<()> {
     let mut records = Vec::with_capacity(scenario.steps as usize);
     let result = simulate(&scenario, |r| records.push(*r)).map_err(anyhow::Error::msg)?;
     let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("sim-{}", scenario.name)));
-    it2track_services::log::write_csv(&dir, &records, scenario.period)
-        .map_err(anyhow::Error::msg)?;
+    let source = EpisodeSource {
+        config: Some(pipeline::absolute_arg(&config)),
+        gains: gains.map(|g| pipeline::absolute_arg(&g.display().to_string())),
+        ..EpisodeSource::default()
+    };
+    let header = LogHeader::new(0, &scenario.name, scenario.period, source);
+    it2track_services::log::write_log(&dir, &header, &records).map_err(anyhow::Error::msg)?;
     let note = plot_note(&dir, &scenario.name, no_plots)?;
     if json {
         println!("{}", report::json(&scenario, &result));
@@ -309,9 +323,15 @@ fn main() {
             tuning,
             run_dir,
             iox_config,
-        } => service_plan(config, gains, tuning).and_then(|plan| {
+        } => service_plan(config.clone(), gains.clone(), tuning.clone()).and_then(|plan| {
             let args = it2track_services::processes::ServiceArgs {
                 plan,
+                source: EpisodeSource {
+                    config,
+                    gains: gains.map(|g| g.display().to_string()),
+                    tuning,
+                    ..EpisodeSource::default()
+                },
                 run_dir,
                 iox_config,
             };
@@ -319,6 +339,7 @@ fn main() {
                 .map_err(|e| anyhow::anyhow!("service {name}: {e}"))
         }),
         Command::Tune(args) => tune::run(args),
+        Command::Replay { dir, json } => replay::run(&dir, json),
         Command::Bench(args) => bench::run(args),
         Command::BenchHop { index, iox_config } => bench::ring_hop(index, &iox_config),
     };

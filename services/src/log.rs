@@ -1,7 +1,170 @@
-//! The per-tick log: one CSV row per tick, the same from the simulator and the logger.
+//! The per-tick log, the same from the simulator and the logger: `ticks.csv` for pandas and
+//! spreadsheets, and `ticks.bin`, a bincode header then one record per tick, which `replay`
+//! reads back bit for bit.
 
+use crate::controller::ControllerOutput;
 use crate::sim::TickRecord;
+use it2track_types::{Pose, ReferenceSample, TrackingError, WheelCommand};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
 use std::path::Path;
+
+pub const CSV_FILE: &str = "ticks.csv";
+pub const BINARY_FILE: &str = "ticks.bin";
+/// First field of every binary log.
+pub const BINARY_MAGIC: &str = "it2track tick log";
+pub const BINARY_VERSION: u32 = 1;
+
+/// What the episode ran, so that `replay` can rebuild it.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct EpisodeSource {
+    /// Scenario file (absolute) or embedded name, for a single run.
+    pub config: Option<String>,
+    /// `--gains` file (absolute), if any.
+    pub gains: Option<String>,
+    /// Tuner config, for an episode of a tuning run.
+    pub tuning: Option<String>,
+    /// The episode reset: scenario index and parameters (empty: the scenario's own gains).
+    pub scenario_index: u32,
+    pub parameters: Vec<f64>,
+}
+
+/// The binary log's header.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LogHeader {
+    pub magic: String,
+    pub version: u32,
+    pub interface_version: u32,
+    pub episode: u64,
+    pub scenario: String,
+    pub period: f64,
+    pub source: EpisodeSource,
+}
+
+impl LogHeader {
+    pub fn new(episode: u64, scenario: &str, period: f64, source: EpisodeSource) -> Self {
+        LogHeader {
+            magic: BINARY_MAGIC.into(),
+            version: BINARY_VERSION,
+            interface_version: it2track_types::messages::INTERFACE_VERSION,
+            episode,
+            scenario: scenario.into(),
+            period,
+            source,
+        }
+    }
+}
+
+/// One tick of the binary log: [`TickRecord`] as plain arrays.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LogRow {
+    pub tick: u64,
+    /// x, y, theta, v, omega.
+    pub reference: [f64; 5],
+    pub pose: [f64; 3],
+    pub measured: [f64; 3],
+    pub error: [f64; 3],
+    pub signals: [f64; 3],
+    /// right, left.
+    pub command: [f64; 2],
+    pub applied: [f64; 2],
+}
+
+fn pose_of([x, y, theta]: [f64; 3]) -> Pose {
+    Pose { x, y, theta }
+}
+
+impl From<&TickRecord> for LogRow {
+    fn from(r: &TickRecord) -> Self {
+        let p = |p: &Pose| [p.x, p.y, p.theta];
+        let c = &r.controller;
+        LogRow {
+            tick: r.tick,
+            reference: [
+                r.reference.pose.x,
+                r.reference.pose.y,
+                r.reference.pose.theta,
+                r.reference.v,
+                r.reference.omega,
+            ],
+            pose: p(&r.pose),
+            measured: p(&r.measured),
+            error: r.error.as_array(),
+            signals: c.signals,
+            command: [c.command.right, c.command.left],
+            applied: [r.applied.right, r.applied.left],
+        }
+    }
+}
+
+impl LogRow {
+    pub fn record(&self) -> TickRecord {
+        let [x, y, theta, v, omega] = self.reference;
+        let [ex, ey, etheta] = self.error;
+        TickRecord {
+            tick: self.tick,
+            reference: ReferenceSample {
+                pose: Pose { x, y, theta },
+                v,
+                omega,
+            },
+            pose: pose_of(self.pose),
+            measured: pose_of(self.measured),
+            error: TrackingError {
+                x: ex,
+                y: ey,
+                theta: etheta,
+            },
+            controller: ControllerOutput {
+                command: WheelCommand {
+                    right: self.command[0],
+                    left: self.command[1],
+                },
+                error: TrackingError {
+                    x: ex,
+                    y: ey,
+                    theta: etheta,
+                },
+                signals: self.signals,
+            },
+            applied: WheelCommand {
+                right: self.applied[0],
+                left: self.applied[1],
+            },
+        }
+    }
+}
+
+/// Reads a binary log: its header and every complete record (a record cut short by a crash
+/// ends the log).
+pub fn read_binary(path: &Path) -> Result<(LogHeader, Vec<LogRow>), String> {
+    let label = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|e| format!("{label}: {e}"))?;
+    let mut reader = std::io::BufReader::new(file);
+    let config = bincode::config::standard();
+    let header: LogHeader = bincode::serde::decode_from_std_read(&mut reader, config)
+        .map_err(|e| format!("{label}: not an it2track binary log ({e})"))?;
+    if header.magic != BINARY_MAGIC || header.version != BINARY_VERSION {
+        return Err(format!(
+            "{label}: not an it2track binary log of version {BINARY_VERSION} (magic {:?}, version {})",
+            header.magic, header.version
+        ));
+    }
+    let mut rows = Vec::new();
+    loop {
+        match bincode::serde::decode_from_std_read::<LogRow, _, _>(&mut reader, config) {
+            Ok(row) => rows.push(row),
+            Err(bincode::error::DecodeError::UnexpectedEnd { .. }) => break,
+            Err(bincode::error::DecodeError::Io { inner, .. })
+                if inner.kind() == std::io::ErrorKind::UnexpectedEof =>
+            {
+                break
+            }
+            Err(e) => return Err(format!("{label}: record {}: {e}", rows.len())),
+        }
+    }
+    Ok((header, rows))
+}
 
 pub const CSV_HEADER: [&str; 23] = [
     "tick",
@@ -59,40 +222,53 @@ pub fn csv_row(record: &TickRecord, period: f64) -> [String; 23] {
     ]
 }
 
-/// Writes the per-tick records as `ticks.csv` under `dir`.
-pub fn write_csv(dir: &Path, records: &[TickRecord], period: f64) -> Result<(), String> {
-    let mut log = TickLog::create(dir)?;
+/// Writes the per-tick records as `ticks.csv` and `ticks.bin` under `dir`.
+pub fn write_log(dir: &Path, header: &LogHeader, records: &[TickRecord]) -> Result<(), String> {
+    let mut log = TickLog::create(dir, header)?;
     for r in records {
-        log.append(r, period)?;
+        log.append(r)?;
     }
     Ok(())
 }
 
-/// `ticks.csv` being written, flushed after every row so a crash loses at most one tick.
+/// `ticks.csv` and `ticks.bin` being written, both flushed after every tick so a crash
+/// loses at most one tick.
 pub struct TickLog {
-    writer: csv::Writer<std::fs::File>,
-    path: String,
+    csv: csv::Writer<std::fs::File>,
+    binary: std::fs::File,
+    period: f64,
+    dir: String,
 }
 
 impl TickLog {
-    pub fn create(dir: &Path) -> Result<TickLog, String> {
-        let path = dir.join("ticks.csv");
-        let label = path.display().to_string();
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        let mut writer = csv::Writer::from_path(&path).map_err(|e| format!("{label}: {e}"))?;
-        writer
-            .write_record(CSV_HEADER)
-            .map_err(|e| format!("{label}: {e}"))?;
+    pub fn create(dir: &Path, header: &LogHeader) -> Result<TickLog, String> {
+        let label = dir.display().to_string();
+        let fail = |e: &dyn std::fmt::Display| format!("{label}: {e}");
+        std::fs::create_dir_all(dir).map_err(|e| fail(&e))?;
+        let mut csv = csv::Writer::from_path(dir.join(CSV_FILE)).map_err(|e| fail(&e))?;
+        csv.write_record(CSV_HEADER).map_err(|e| fail(&e))?;
+        csv.flush().map_err(|e| fail(&e))?;
+        let mut binary = std::fs::File::create(dir.join(BINARY_FILE)).map_err(|e| fail(&e))?;
+        bincode::serde::encode_into_std_write(header, &mut binary, bincode::config::standard())
+            .map_err(|e| fail(&e))?;
         Ok(TickLog {
-            writer,
-            path: label,
+            csv,
+            binary,
+            period: header.period,
+            dir: label,
         })
     }
 
-    pub fn append(&mut self, record: &TickRecord, period: f64) -> Result<(), String> {
-        self.writer
-            .write_record(csv_row(record, period))
-            .and_then(|_| self.writer.flush().map_err(csv::Error::from))
-            .map_err(|e| format!("{}: {e}", self.path))
+    pub fn append(&mut self, record: &TickRecord) -> Result<(), String> {
+        let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", self.dir);
+        self.csv
+            .write_record(csv_row(record, self.period))
+            .map_err(|e| fail(&e))?;
+        self.csv.flush().map_err(|e| fail(&e))?;
+        // One write per record, so a crash leaves whole records and at most one partial.
+        let bytes =
+            bincode::serde::encode_to_vec(LogRow::from(record), bincode::config::standard())
+                .map_err(|e| fail(&e))?;
+        self.binary.write_all(&bytes).map_err(|e| fail(&e))
     }
 }

@@ -3,7 +3,7 @@
 use crate::controller::Controller;
 use crate::disturbance::Disturbance;
 use crate::ipc::{serve, Admit, ClockEvent, Input, Output, Runtime, Sequence};
-use crate::log::TickLog;
+use crate::log::{EpisodeSource, LogHeader, TickLog};
 use crate::metrics::MetricsAccumulator;
 use crate::scenario::Scenario;
 use crate::sim::{EpisodeResult, TickRecord};
@@ -61,6 +61,8 @@ impl Plan {
 /// Where a service finds its plan, the run directory and the run's iceoryx2 config.
 pub struct ServiceArgs {
     pub plan: Plan,
+    /// The arguments the plan came from, recorded in the binary log.
+    pub source: EpisodeSource,
     pub run_dir: PathBuf,
     pub iox_config: PathBuf,
 }
@@ -72,7 +74,7 @@ pub fn run_service(name: &str, args: ServiceArgs) -> Result<(), String> {
         "plant" => plant(&rt, &args.plan),
         "disturbance" => disturbance(&rt, &args.plan),
         "controller" => controller(&rt, &args.plan),
-        "logger" => logger(&rt, &args.plan, &args.run_dir),
+        "logger" => logger(&rt, &args.plan, &args.source, &args.run_dir),
         other => Err(format!(
             "unknown service {other:?} (services: {})",
             SERVICES.join(", ")
@@ -382,7 +384,7 @@ struct LoggerInboxes {
     wheels: Inbox<WheelMsg>,
 }
 
-fn logger(rt: &Runtime, plan: &Plan, run_dir: &Path) -> Result<(), String> {
+fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> Result<(), String> {
     let ticks = Input::<Tick>::open(rt, topics::TICK)?;
     let references = Input::<ReferenceMsg>::open(rt, topics::REFERENCE)?;
     let poses = Input::<PoseMsg>::open(rt, topics::POSE)?;
@@ -405,10 +407,22 @@ fn logger(rt: &Runtime, plan: &Plan, run_dir: &Path) -> Result<(), String> {
         for event in events {
             match event {
                 ClockEvent::Reset(r) => {
+                    let scenario = plan.scenario(r)?;
+                    let count = (r.parameter_count as usize).min(r.parameters.len());
+                    let header = LogHeader::new(
+                        r.episode,
+                        &scenario.name,
+                        scenario.period,
+                        EpisodeSource {
+                            scenario_index: r.scenario,
+                            parameters: r.parameters[..count].to_vec(),
+                            ..source.clone()
+                        },
+                    );
                     current = Some(LoggerEpisode {
                         episode: r.episode,
-                        scenario: plan.scenario(r)?,
-                        log: TickLog::create(run_dir)?,
+                        log: TickLog::create(run_dir, &header)?,
+                        scenario,
                         metrics: MetricsAccumulator::default(),
                         parts: BTreeMap::new(),
                         next: 0,
@@ -510,7 +524,7 @@ fn record_complete_ticks(
             },
             applied: w.command,
         };
-        e.log.append(&record, e.scenario.period)?;
+        e.log.append(&record)?;
         done.send(TickDone {
             episode: e.episode,
             tick: e.next,

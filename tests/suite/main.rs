@@ -8,4 +8,5 @@ mod pipeline;
 mod plots;
 mod properties;
 mod pyit2fls;
+mod replay;
 mod tuner;

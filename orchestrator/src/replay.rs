@@ -1,0 +1,187 @@
+//! `it2track replay RUN_DIR`: feeds every logged tick's inputs back through each service's
+//! step function and checks that its logged outputs come out bit for bit.
+
+use anyhow::{anyhow, bail, Context, Result};
+use it2track_services::controller::tracking_error;
+use it2track_services::disturbance::Disturbance;
+use it2track_services::log::{read_binary, LogRow, BINARY_FILE};
+use it2track_services::processes::Plan;
+use it2track_services::tuning::Tuning;
+use it2track_types::messages::{EpisodeReset, MAX_PARAMETERS};
+use it2track_types::{Pose, WheelCommand};
+use serde_json::{json, Value};
+use std::path::Path;
+
+/// Mismatches of one service's outputs.
+#[derive(Default)]
+struct Check {
+    checked: u64,
+    mismatches: u64,
+    first: Option<String>,
+}
+
+impl Check {
+    /// Compares `replayed` with `logged` bit for bit (NaN equals NaN of the same bits).
+    fn compare(&mut self, tick: u64, what: &str, replayed: &[f64], logged: &[f64]) {
+        self.checked += 1;
+        let same = replayed
+            .iter()
+            .zip(logged)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            self.mismatches += 1;
+            self.first.get_or_insert_with(|| {
+                format!("tick {tick}: {what} logged {logged:?}, replayed {replayed:?}")
+            });
+        }
+    }
+
+    fn json(&self) -> Value {
+        json!({"checked": self.checked, "mismatches": self.mismatches, "first": self.first})
+    }
+}
+
+fn pose(p: [f64; 3]) -> Pose {
+    Pose {
+        x: p[0],
+        y: p[1],
+        theta: p[2],
+    }
+}
+
+fn plan_of(source: &it2track_services::log::EpisodeSource) -> Result<Plan> {
+    Ok(match (&source.config, &source.tuning) {
+        (Some(config), _) => {
+            let gains = source.gains.as_ref().map(std::path::PathBuf::from);
+            Plan::Scenario(Box::new(crate::load_scenario(config, gains.as_ref())?))
+        }
+        (None, Some(tuning)) => Plan::Objective(Box::new(Tuning::load(tuning)?.objective)),
+        (None, None) => bail!("the log names neither a scenario nor a tuner config"),
+    })
+}
+
+pub fn run(dir: &Path, json_output: bool) -> Result<()> {
+    let path = dir.join(BINARY_FILE);
+    let (header, rows) = read_binary(&path).map_err(|e| anyhow!(e))?;
+    let source = &header.source;
+    let plan = plan_of(source)
+        .with_context(|| format!("{}: cannot rebuild the logged episode", path.display()))?;
+    let mut parameters = [0.0; MAX_PARAMETERS];
+    let count = source.parameters.len().min(MAX_PARAMETERS);
+    parameters[..count].copy_from_slice(&source.parameters[..count]);
+    let scenario = plan
+        .scenario(&EpisodeReset {
+            episode: header.episode,
+            scenario: source.scenario_index,
+            parameter_count: count as u32,
+            parameters,
+        })
+        .map_err(|e| anyhow!(e))?;
+    let reference = scenario.reference();
+    let mut controller = scenario.controller().map_err(|e| anyhow!(e))?;
+    let mut disturbance = Disturbance::new(scenario.disturbance, scenario.period);
+    let [mut reference_check, mut plant_check, mut disturbance_check, mut controller_check, mut logger_check] =
+        <[Check; 5]>::default();
+    let mut previous: Option<&LogRow> = None;
+    for row in &rows {
+        let k = row.tick;
+        let r = reference.sample(k as usize);
+        reference_check.compare(
+            k,
+            "reference",
+            &[r.pose.x, r.pose.y, r.pose.theta, r.v, r.omega],
+            &row.reference,
+        );
+        let expected_pose = match previous {
+            None => scenario.initial_pose,
+            Some(p) => scenario.plant.step(
+                pose(p.pose),
+                WheelCommand {
+                    right: p.applied[0],
+                    left: p.applied[1],
+                },
+                scenario.period,
+            ),
+        };
+        plant_check.compare(
+            k,
+            "pose",
+            &[expected_pose.x, expected_pose.y, expected_pose.theta],
+            &row.pose,
+        );
+        let measured = disturbance.measure(k, pose(row.pose));
+        disturbance_check.compare(
+            k,
+            "measured pose",
+            &[measured.x, measured.y, measured.theta],
+            &row.measured,
+        );
+        let logged = row.record();
+        let out = controller.step(&logged.reference, &logged.measured);
+        let mut replayed = vec![out.command.right, out.command.left];
+        replayed.extend(out.signals);
+        let mut expected = row.command.to_vec();
+        expected.extend(row.signals);
+        controller_check.compare(k, "command and signals", &replayed, &expected);
+        let applied = disturbance.disturb_command(k, logged.controller.command);
+        disturbance_check.compare(
+            k,
+            "applied command",
+            &[applied.right, applied.left],
+            &row.applied,
+        );
+        let error = tracking_error(&logged.reference.pose, &logged.pose);
+        logger_check.compare(k, "tracking error", &error.as_array(), &row.error);
+        previous = Some(row);
+    }
+    let checks = [
+        ("reference", &reference_check),
+        ("plant", &plant_check),
+        ("disturbance", &disturbance_check),
+        ("controller", &controller_check),
+        ("logger", &logger_check),
+    ];
+    let reproduced = checks.iter().all(|(_, c)| c.mismatches == 0);
+    if json_output {
+        let services: serde_json::Map<String, Value> = checks
+            .iter()
+            .map(|(n, c)| (n.to_string(), c.json()))
+            .collect();
+        println!(
+            "{}",
+            json!({"log": path.display().to_string(), "scenario": header.scenario,
+                   "episode": header.episode, "ticks": rows.len(), "reproduced": reproduced,
+                   "services": services})
+        );
+    } else {
+        println!(
+            "{}: episode {} of {}, {} ticks",
+            path.display(),
+            header.episode,
+            header.scenario,
+            rows.len()
+        );
+        for (name, c) in checks {
+            println!(
+                "  {name:<12} {} checks, {} mismatches{}",
+                c.checked,
+                c.mismatches,
+                c.first
+                    .as_ref()
+                    .map_or(String::new(), |f| format!("; first: {f}"))
+            );
+        }
+        println!(
+            "{}",
+            if reproduced {
+                "reproduced bit for bit"
+            } else {
+                "NOT reproduced"
+            }
+        );
+    }
+    if !reproduced {
+        bail!("{}: the log is not reproduced", path.display());
+    }
+    Ok(())
+}
