@@ -3,6 +3,7 @@
 mod bench;
 mod pipeline;
 mod plot;
+mod ps;
 mod replay;
 mod report;
 mod tune;
@@ -88,6 +89,11 @@ enum Command {
         /// Output directory for --fis.
         #[arg(long, default_value = "runs/fis/plots")]
         out: PathBuf,
+    },
+    /// List the services of every running pipeline: pid, state, tick, restarts, last tick.
+    Ps {
+        #[arg(long)]
+        json: bool,
     },
     /// Re-run a recorded episode (RUN_DIR/ticks.bin) through every service's step function
     /// and check that the log comes out bit for bit.
@@ -340,6 +346,7 @@ fn main() {
         }),
         Command::Tune(args) => tune::run(args),
         Command::Replay { dir, json } => replay::run(&dir, json),
+        Command::Ps { json } => ps::run(json),
         Command::Bench(args) => bench::run(args),
         Command::BenchHop { index, iox_config } => bench::ring_hop(index, &iox_config),
     };

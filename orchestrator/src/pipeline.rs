@@ -19,6 +19,37 @@ use std::time::{Duration, Instant};
 const START_TIMEOUT: Duration = Duration::from_secs(20);
 const TICK_TIMEOUT: Duration = Duration::from_secs(10);
 
+/// The run's status for `it2track ps`, beside its iceoryx2 resources.
+pub const STATUS_FILE: &str = "status.json";
+/// How often a running pipeline rewrites its status.
+const STATUS_INTERVAL: Duration = Duration::from_millis(200);
+
+/// The root under which every run keeps its iceoryx2 resources, one directory per orchestrator pid.
+pub fn runs_root() -> PathBuf {
+    std::env::temp_dir().join("it2track-iox")
+}
+
+/// What `it2track ps` reads.
+#[derive(serde::Serialize, serde::Deserialize)]
+pub struct RunStatus {
+    pub orchestrator_pid: u32,
+    pub run_dir: PathBuf,
+    pub iox_config: PathBuf,
+    pub episode: u64,
+    /// The last tick the logger completed, if any.
+    pub tick: Option<u64>,
+    /// Seconds since the Unix epoch when `tick` completed.
+    pub tick_time_s: f64,
+    pub services: Vec<ServiceStatus>,
+}
+
+#[derive(serde::Serialize, serde::Deserialize)]
+pub struct ServiceStatus {
+    pub name: String,
+    pub pid: u32,
+    pub restarts: u32,
+}
+
 /// Prefix of every iceoryx2 resource of a run of this orchestrator process.
 fn prefix_for(pid: u32) -> String {
     format!("it2t{pid}_")
@@ -52,7 +83,7 @@ fn clean_stale_runs() {
             let _ = std::fs::remove_file(entry.path());
         }
     }
-    if let Ok(roots) = std::fs::read_dir(std::env::temp_dir().join("it2track-iox")) {
+    if let Ok(roots) = std::fs::read_dir(runs_root()) {
         for root in roots.flatten() {
             let pid = root.file_name().to_string_lossy().parse::<u32>().ok();
             if pid.is_some_and(|p| !Path::new(&format!("/proc/{p}")).exists()) {
@@ -73,9 +104,7 @@ impl Isolation {
     pub fn create(run_dir: &Path) -> Result<Isolation> {
         let pid = std::process::id();
         let prefix = prefix_for(pid);
-        let root = std::env::temp_dir()
-            .join("it2track-iox")
-            .join(pid.to_string());
+        let root = runs_root().join(pid.to_string());
         std::fs::create_dir_all(&root)?;
         let config_file = run_dir.join("iceoryx2.toml");
         std::fs::write(
@@ -90,6 +119,11 @@ impl Isolation {
             root,
             config_file,
         })
+    }
+
+    /// Where `it2track ps` finds the run's status.
+    pub fn status_file(&self) -> PathBuf {
+        self.root.join(STATUS_FILE)
     }
 
     /// Deletes every shared-memory file and the root directory of the run.
@@ -224,6 +258,9 @@ pub fn run(options: RunOptions) -> Result<()> {
 
 /// The ports the orchestrator drives the services with.
 struct Clock {
+    status: RunStatus,
+    status_file: PathBuf,
+    status_written: Instant,
     rt: Runtime,
     ticks: Output<Tick>,
     resets: Output<EpisodeReset>,
@@ -264,7 +301,27 @@ impl Pipeline {
         };
         let (ticks, resets, done, results) = open()?;
         let services = Services::spawn(plan_args, &pipeline.run_dir, iox)?;
+        let status = RunStatus {
+            orchestrator_pid: std::process::id(),
+            run_dir: pipeline.run_dir.clone(),
+            iox_config: iox.clone(),
+            episode: 0,
+            tick: None,
+            tick_time_s: 0.0,
+            services: services
+                .children
+                .iter()
+                .map(|(name, child)| ServiceStatus {
+                    name: name.to_string(),
+                    pid: child.id(),
+                    restarts: 0,
+                })
+                .collect(),
+        };
         let clock = pipeline.clock.insert(Clock {
+            status,
+            status_file: pipeline.isolation.status_file(),
+            status_written: Instant::now(),
             rt,
             ticks,
             resets,
@@ -273,6 +330,7 @@ impl Pipeline {
             services,
         });
         wait_for_subscribers(&clock.rt, &mut clock.services)?;
+        clock.write_status()?;
         Ok(pipeline)
     }
 
@@ -315,7 +373,13 @@ impl Pipeline {
                 tick_kind::STEP
             };
             c.ticks.send(tick(k, kind)).map_err(|e| anyhow!(e))?;
-            if wait_done(&c.rt, &c.done, &mut c.services, episode, k)?.episode_over == 1 {
+            let done = wait_done(&c.rt, &c.done, &mut c.services, episode, k)?;
+            c.status.episode = episode;
+            c.status.tick = Some(k);
+            if c.status_written.elapsed() >= STATUS_INTERVAL {
+                c.write_status()?;
+            }
+            if done.episode_over == 1 {
                 break;
             }
         }
@@ -333,6 +397,19 @@ impl Pipeline {
             None => json!({"mode": "lockstep", "elapsed_s": start.elapsed().as_secs_f64()}),
         };
         Ok((EpisodeResult::from(&result), timing))
+    }
+}
+
+impl Clock {
+    fn write_status(&mut self) -> Result<()> {
+        self.status.tick_time_s = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        let tmp = self.status_file.with_extension("tmp");
+        std::fs::write(&tmp, serde_json::to_string(&self.status)?)?;
+        std::fs::rename(&tmp, &self.status_file)?;
+        self.status_written = Instant::now();
+        Ok(())
     }
 }
 

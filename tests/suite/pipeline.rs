@@ -270,3 +270,72 @@ fn a_killed_orchestrators_leftovers_are_cleaned_by_the_next_start() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// `ps --json` rows of the run whose orchestrator is `pid`.
+fn ps_rows(pid: u32) -> Vec<Value> {
+    let output = it2track(&["ps", "--json"]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let rows: Vec<Value> = serde_json::from_slice(&output.stdout).unwrap();
+    rows.into_iter().filter(|r| r["run"] == pid).collect()
+}
+
+#[test]
+fn ps_lists_a_running_pipeline_and_sees_a_stopped_service() {
+    let dir = scratch_dir("ps");
+    let mut child = start_slow_run(&dir.join("run"));
+    let pid = child.id();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let rows = loop {
+        let rows = ps_rows(pid);
+        if rows.len() == 5
+            && rows
+                .iter()
+                .all(|r| r["state"] == "running" && r["tick"].is_u64())
+        {
+            break rows;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "ps never showed five running services: {rows:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let names: Vec<&str> = rows.iter().map(|r| r["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        ["reference", "plant", "disturbance", "controller", "logger"]
+    );
+    for r in &rows {
+        assert_eq!(r["restarts"], 0);
+        assert!(r["pid"].as_u64().unwrap() > 0);
+    }
+    let controller = rows[3]["pid"].to_string();
+    assert!(Command::new("kill")
+        .args(["-STOP", &controller])
+        .status()
+        .unwrap()
+        .success());
+    let stopped = ps_rows(pid)
+        .into_iter()
+        .find(|r| r["name"] == "controller")
+        .unwrap();
+    assert!(Command::new("kill")
+        .args(["-CONT", &controller])
+        .status()
+        .unwrap()
+        .success());
+    assert_eq!(stopped["state"], "stopped", "{stopped}");
+    let later = ps_rows(pid);
+    assert!(later[0]["tick"].as_u64() >= rows[0]["tick"].as_u64());
+    let interrupt = Command::new("kill")
+        .args(["-INT", &pid.to_string()])
+        .status();
+    assert!(interrupt.unwrap().success());
+    child.wait().unwrap();
+    assert_eq!(shm_leftovers(pid), Vec::<String>::new());
+    std::fs::remove_dir_all(dir).unwrap();
+}

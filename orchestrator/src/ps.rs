@@ -1,0 +1,135 @@
+//! `it2track ps`: the services of every running pipeline on this machine, from each run's
+//! status file, the processes' states and the run's iceoryx2 node list.
+
+use crate::pipeline::{runs_root, RunStatus, STATUS_FILE};
+use anyhow::Result;
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use serde_json::{json, Value};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The kernel's one-letter state of a process, as a word; `gone` if it does not exist.
+fn process_state(pid: u32) -> &'static str {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return "gone";
+    };
+    // The state follows the command name, which is in parentheses and may hold spaces.
+    match stat
+        .rsplit_once(')')
+        .and_then(|(_, rest)| rest.trim().chars().next())
+    {
+        Some('R') => "running",
+        Some('S') | Some('D') | Some('I') => "sleeping",
+        Some('T') | Some('t') => "stopped",
+        Some('Z') => "zombie",
+        _ => "unknown",
+    }
+}
+
+/// iceoryx2's view of the run's nodes: name -> alive or dead.
+fn node_states(iox_config: &Path) -> BTreeMap<String, &'static str> {
+    let mut states = BTreeMap::new();
+    let Some(text) = iox_config.to_str() else {
+        return states;
+    };
+    let Ok(file) = FilePath::new(text.as_bytes()) else {
+        return states;
+    };
+    let Ok(config) = Config::from_file(&file) else {
+        return states;
+    };
+    let _ = Node::<ipc::Service>::list(&config, |node| {
+        let (details, state) = match &node {
+            NodeState::Alive(view) => (view.details().clone(), "alive"),
+            NodeState::Dead(view) => (view.details().clone(), "dead"),
+            _ => (None, "inaccessible"),
+        };
+        if let Some(d) = details {
+            states.insert(d.name().to_string(), state);
+        }
+        CallbackProgression::Continue
+    });
+    states
+}
+
+fn runs() -> Vec<RunStatus> {
+    let Ok(entries) = std::fs::read_dir(runs_root()) else {
+        return Vec::new();
+    };
+    let mut runs: Vec<RunStatus> = entries
+        .flatten()
+        .filter_map(|e| std::fs::read_to_string(e.path().join(STATUS_FILE)).ok())
+        .filter_map(|text| serde_json::from_str::<RunStatus>(&text).ok())
+        .filter(|r| process_state(r.orchestrator_pid) != "gone")
+        .collect();
+    runs.sort_by_key(|r| r.orchestrator_pid);
+    runs
+}
+
+pub fn run(json_output: bool) -> Result<()> {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64());
+    let mut rows: Vec<Value> = Vec::new();
+    for run in runs() {
+        let nodes = node_states(&run.iox_config);
+        for s in &run.services {
+            let process = process_state(s.pid);
+            let node = nodes.get(&s.name).copied().unwrap_or("missing");
+            // A process the kernel stopped, or whose node iceoryx2 sees dead, is not serving.
+            let state = match (process, node) {
+                ("gone", _) | (_, "dead") => "dead",
+                ("stopped", _) => "stopped",
+                ("zombie", _) => "exited",
+                (_, "alive") => "running",
+                _ => "starting",
+            };
+            rows.push(json!({
+                "run": run.orchestrator_pid,
+                "run_dir": run.run_dir.display().to_string(),
+                "name": s.name,
+                "pid": s.pid,
+                "state": state,
+                "process": process,
+                "node": node,
+                "episode": run.episode,
+                "tick": run.tick,
+                "restarts": s.restarts,
+                "last_heartbeat_s": run.tick.map(|_| now - run.tick_time_s),
+            }));
+        }
+    }
+    if json_output {
+        println!("{}", Value::Array(rows));
+        return Ok(());
+    }
+    if rows.is_empty() {
+        println!("no running it2track pipelines");
+        return Ok(());
+    }
+    println!(
+        "{:<8} {:<12} {:>8} {:<9} {:>8} {:>6} {:>9} {:>14}",
+        "run", "service", "pid", "state", "episode", "tick", "restarts", "last tick (s)"
+    );
+    for r in &rows {
+        let text = |key: &str| match &r[key] {
+            Value::String(s) => s.clone(),
+            other => other.to_string(),
+        };
+        println!(
+            "{:<8} {:<12} {:>8} {:<9} {:>8} {:>6} {:>9} {:>14}",
+            text("run"),
+            text("name"),
+            text("pid"),
+            text("state"),
+            text("episode"),
+            text("tick"),
+            text("restarts"),
+            r["last_heartbeat_s"]
+                .as_f64()
+                .map_or("-".to_string(), |a| format!("{a:.2} ago"))
+        );
+    }
+    Ok(())
+}
