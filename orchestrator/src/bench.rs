@@ -1,7 +1,7 @@
 //! `it2track bench`: timings of the maths and of the pipeline beside a raw iceoryx2 ring,
 //! printed as JSON.
 
-use crate::pipeline::{Isolation, Pipeline};
+use crate::pipeline::{Isolation, Launch, Pipeline};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use iceoryx2::prelude::*;
@@ -188,8 +188,10 @@ fn raw_ring(cycles: u64, repeats: usize) -> Result<Value> {
 fn pipeline_episodes(repeats: usize) -> Result<Value> {
     let dir = std::env::temp_dir().join(format!("it2track-bench-run-{}", std::process::id()));
     let scenario = Scenario::load("paper/infinity-aligned")?;
-    let mut pipeline =
-        Pipeline::start(&["--config".into(), "paper/infinity-aligned".into()], &dir)?;
+    let mut pipeline = Pipeline::start(
+        &Launch::plan(vec!["--config".into(), "paper/infinity-aligned".into()]),
+        &dir,
+    )?;
     let mut episode = 0;
     let mut failure = Ok(());
     let timing = time(repeats, 1.0, || {

@@ -3,20 +3,24 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
-use it2track_services::ipc::{Input, Output, Payload, Runtime};
+use it2track_services::ipc::{Input, Output, Payload, Runtime, ORCHESTRATOR_PID_VAR};
 use it2track_services::processes::SERVICES;
+use it2track_services::scenario::ServiceSpec;
 use it2track_services::sim::EpisodeResult;
 use it2track_types::messages::{
     open_topic, tick_kind, topics, ControlMsg, EpisodeReset, EpisodeResultMsg, PoseMsg,
     ReferenceMsg, Tick, TickDone, WheelMsg,
 };
 use serde_json::json;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// How long a service may take to connect, and a tick to complete.
 const START_TIMEOUT: Duration = Duration::from_secs(20);
+/// How long the orchestrator waits for external (hardware) services to connect.
+const EXTERNAL_START_TIMEOUT: Duration = Duration::from_secs(300);
 const TICK_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// The run's status for `it2track ps`, beside its iceoryx2 resources.
@@ -139,32 +143,107 @@ impl Isolation {
     }
 }
 
+/// What the services run, and how each is provided.
+pub struct Launch {
+    /// The plan every `it2track service` gets: `--config F [--gains G]` or `--tuning T`.
+    pub plan_args: Vec<String>,
+    /// The scenario, for `IT2TRACK_CONFIG`.
+    pub config: Option<String>,
+    /// Services started from another command, or external.
+    pub services: BTreeMap<String, ServiceSpec>,
+}
+
+impl Launch {
+    pub fn plan(plan_args: Vec<String>) -> Launch {
+        Launch {
+            plan_args,
+            config: None,
+            services: BTreeMap::new(),
+        }
+    }
+
+    pub fn external(&self) -> Vec<&str> {
+        SERVICES
+            .into_iter()
+            .filter(|n| self.services.get(*n).is_some_and(|s| s.external))
+            .collect()
+    }
+}
+
 struct Services {
     children: Vec<(&'static str, Child)>,
 }
 
+/// The file `program` names: a path, or a name looked up on `PATH`.
+fn find_program(program: &str) -> Option<PathBuf> {
+    let is_file = |p: &Path| p.is_file();
+    if program.contains('/') {
+        return Some(PathBuf::from(program)).filter(|p| is_file(p));
+    }
+    std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|dir| dir.join(program))
+            .find(|p| is_file(p))
+    })
+}
+
 impl Services {
-    /// Starts every service with `plan_args` (what it runs: `--config F [--gains G]` or
-    /// `--tuning T`).
-    fn spawn(plan_args: &[String], run_dir: &Path, iox: &Path) -> Result<Services> {
+    /// Starts every service that is not external; checks every program first, so that a
+    /// missing one fails before anything starts.
+    fn spawn(launch: &Launch, run_dir: &Path, iox: &Path) -> Result<Services> {
         let exe = std::env::current_exe().context("cannot find the it2track executable")?;
-        let mut children = Vec::new();
-        for name in SERVICES {
-            let mut command = Command::new(&exe);
-            command
-                .args(["service", name])
-                .args(plan_args)
-                .arg("--run-dir")
-                .arg(run_dir)
-                .arg("--iox-config")
-                .arg(iox)
-                .stdin(Stdio::null());
-            let child = command
-                .spawn()
-                .with_context(|| format!("cannot start service {name}"))?;
-            children.push((name, child));
+        for (name, spec) in &launch.services {
+            if let Some(program) = spec.command.as_ref().map(|c| &c[0]) {
+                if find_program(program).is_none() {
+                    bail!("cannot start service {name} ({program}): no such program");
+                }
+            }
         }
-        Ok(Services { children })
+        let mut services = Services {
+            children: Vec::new(),
+        };
+        for name in SERVICES {
+            let spec = launch.services.get(name).cloned().unwrap_or_default();
+            if spec.external {
+                continue;
+            }
+            let mut command = match &spec.command {
+                Some(program) => {
+                    let mut c = Command::new(&program[0]);
+                    c.args(&program[1..]);
+                    c
+                }
+                None => {
+                    let mut c = Command::new(&exe);
+                    c.args(["service", name]).args(&launch.plan_args);
+                    c.arg("--run-dir").arg(run_dir).arg("--iox-config").arg(iox);
+                    c
+                }
+            };
+            command
+                .args(&spec.args)
+                .envs(&spec.env)
+                .env("IT2TRACK_SERVICE", name)
+                .env(ORCHESTRATOR_PID_VAR, std::process::id().to_string())
+                .env("IT2TRACK_IOX_CONFIG", iox)
+                .env("IT2TRACK_RUN_DIR", run_dir)
+                .env("IT2TRACK_CONFIG", launch.config.clone().unwrap_or_default())
+                .stdin(Stdio::null());
+            let child = command.spawn().with_context(|| {
+                format!(
+                    "cannot start service {name} ({})",
+                    spec.command.as_ref().map_or("it2track service", |c| &c[0])
+                )
+            });
+            match child {
+                Ok(child) => services.children.push((name, child)),
+                Err(e) => {
+                    services.reap(Duration::ZERO);
+                    return Err(e);
+                }
+            }
+        }
+        Ok(services)
     }
 
     /// An error naming the first service that has exited.
@@ -219,19 +298,27 @@ pub fn run(options: RunOptions) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(&run_id));
-    let mut plan_args = vec!["--config".to_string(), absolute_arg(&options.config)];
+    let config = absolute_arg(&options.config);
+    let mut plan_args = vec!["--config".to_string(), config.clone()];
     if let Some(g) = &options.gains {
         plan_args.extend([
             "--gains".to_string(),
             absolute_arg(&g.display().to_string()),
         ]);
     }
-    let mut pipeline = Pipeline::start(&plan_args, &run_dir)?;
+    let launch = Launch {
+        plan_args,
+        config: Some(config),
+        services: scenario.services.clone(),
+    };
+    let mut pipeline = Pipeline::start(&launch, &run_dir)?;
     let period = options
         .tick_ms
         .map(|ms| ms as f64 / 1000.0)
         .unwrap_or(scenario.period);
-    let pacing = (options.realtime || options.tick_ms.is_some()).then_some(period);
+    // Hardware keeps its own time: with an external service the clock is always paced.
+    let paced = options.realtime || options.tick_ms.is_some() || !launch.external().is_empty();
+    let pacing = paced.then_some(period);
     let reset = EpisodeReset {
         episode: 0,
         ..EpisodeReset::default()
@@ -277,7 +364,7 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
-    pub fn start(plan_args: &[String], run_dir: &Path) -> Result<Pipeline> {
+    pub fn start(launch: &Launch, run_dir: &Path) -> Result<Pipeline> {
         clean_stale_runs();
         std::fs::create_dir_all(run_dir)
             .with_context(|| format!("cannot create {}", run_dir.display()))?;
@@ -300,7 +387,15 @@ impl Pipeline {
             ))
         };
         let (ticks, resets, done, results) = open()?;
-        let services = Services::spawn(plan_args, &pipeline.run_dir, iox)?;
+        let services = Services::spawn(launch, &pipeline.run_dir, iox)?;
+        let external = launch.external();
+        if !external.is_empty() {
+            eprintln!(
+                "waiting for external service(s) {}: load the iceoryx2 config {}",
+                external.join(", "),
+                iox.display()
+            );
+        }
         let status = RunStatus {
             orchestrator_pid: std::process::id(),
             run_dir: pipeline.run_dir.clone(),
@@ -329,7 +424,12 @@ impl Pipeline {
             results,
             services,
         });
-        wait_for_subscribers(&clock.rt, &mut clock.services)?;
+        let timeout = if external.is_empty() {
+            START_TIMEOUT
+        } else {
+            EXTERNAL_START_TIMEOUT
+        };
+        wait_for_subscribers(&clock.rt, &mut clock.services, timeout)?;
         clock.write_status()?;
         Ok(pipeline)
     }
@@ -430,22 +530,22 @@ impl Drop for Pipeline {
 }
 
 /// Waits until every topic has all its subscribers: after that no sample is lost.
-fn wait_for_subscribers(rt: &Runtime, services: &mut Services) -> Result<()> {
-    let start = Instant::now();
-    wait_for::<Tick>(rt, services, start, topics::TICK, 5)?;
-    wait_for::<EpisodeReset>(rt, services, start, topics::EPISODE, 5)?;
-    wait_for::<ReferenceMsg>(rt, services, start, topics::REFERENCE, 2)?;
-    wait_for::<PoseMsg>(rt, services, start, topics::POSE, 2)?;
-    wait_for::<PoseMsg>(rt, services, start, topics::MEASURED_POSE, 2)?;
-    wait_for::<ControlMsg>(rt, services, start, topics::CONTROL, 2)?;
-    wait_for::<WheelMsg>(rt, services, start, topics::WHEELS, 2)?;
-    wait_for::<TickDone>(rt, services, start, topics::TICK_DONE, 1)
+fn wait_for_subscribers(rt: &Runtime, services: &mut Services, timeout: Duration) -> Result<()> {
+    let deadline = Instant::now() + timeout;
+    wait_for::<Tick>(rt, services, deadline, topics::TICK, 5)?;
+    wait_for::<EpisodeReset>(rt, services, deadline, topics::EPISODE, 5)?;
+    wait_for::<ReferenceMsg>(rt, services, deadline, topics::REFERENCE, 2)?;
+    wait_for::<PoseMsg>(rt, services, deadline, topics::POSE, 2)?;
+    wait_for::<PoseMsg>(rt, services, deadline, topics::MEASURED_POSE, 2)?;
+    wait_for::<ControlMsg>(rt, services, deadline, topics::CONTROL, 2)?;
+    wait_for::<WheelMsg>(rt, services, deadline, topics::WHEELS, 2)?;
+    wait_for::<TickDone>(rt, services, deadline, topics::TICK_DONE, 1)
 }
 
 fn wait_for<T: Payload>(
     rt: &Runtime,
     services: &mut Services,
-    start: Instant,
+    deadline: Instant,
     name: &str,
     count: usize,
 ) -> Result<()> {
@@ -459,8 +559,8 @@ fn wait_for<T: Payload>(
         if rt.should_stop() {
             bail!("interrupted during start-up");
         }
-        if start.elapsed() > START_TIMEOUT {
-            bail!("{name}: {have} of {count} subscribers connected within {START_TIMEOUT:?}");
+        if Instant::now() > deadline {
+            bail!("{name}: only {have} of {count} subscribers connected in time");
         }
         std::thread::sleep(Duration::from_millis(2));
     }

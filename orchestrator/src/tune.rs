@@ -230,10 +230,10 @@ pub fn run(args: TuneArgs) -> Result<()> {
     let mut evaluator: Box<dyn Evaluator> = match args.backend {
         Backend::Pipeline => Box::new(ThroughPipeline {
             pipeline: crate::pipeline::Pipeline::start(
-                &[
+                &crate::pipeline::Launch::plan(vec![
                     "--tuning".to_string(),
                     crate::pipeline::absolute_arg(&state.config_source),
-                ],
+                ]),
                 &dir.join("pipeline"),
             )?,
             objective: tuning.objective.clone(),

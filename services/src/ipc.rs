@@ -64,6 +64,18 @@ pub fn load_run_config(path: &Path) -> Result<Config, String> {
         .map_err(|e| format!("{text}: cannot load the iceoryx2 config: {e:?}"))
 }
 
+/// Environment variable with the pid of the orchestrator that started this process.
+pub const ORCHESTRATOR_PID_VAR: &str = "IT2TRACK_ORCHESTRATOR_PID";
+
+/// The process whose exit ends this one: the orchestrator named in the environment (so a
+/// child that starts after its orchestrator died notices), else the parent at start.
+fn orchestrator_pid() -> u32 {
+    std::env::var(ORCHESTRATOR_PID_VAR)
+        .ok()
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(std::os::unix::process::parent_id)
+}
+
 impl Runtime {
     /// Loads the run config, installs the SIGINT/SIGTERM flag and creates the node.
     pub fn start(iox_config: &Path, name: &str) -> Result<Runtime, String> {
@@ -80,7 +92,7 @@ impl Runtime {
             node,
             config,
             stop,
-            parent: std::os::unix::process::parent_id(),
+            parent: orchestrator_pid(),
         })
     }
 

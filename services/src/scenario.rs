@@ -126,6 +126,24 @@ fn default_derivative_start() -> DerivativeStart {
     DerivativeStart::Zero
 }
 
+/// How the orchestrator provides one service: its own `it2track service NAME` unless told
+/// otherwise.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServiceSpec {
+    /// Program and arguments to start instead (a driver in any language).
+    pub command: Option<Vec<String>>,
+    /// Extra arguments after `command`.
+    #[serde(default)]
+    pub args: Vec<String>,
+    /// Extra environment variables.
+    #[serde(default)]
+    pub env: BTreeMap<String, String>,
+    /// Started by someone else (hardware): the orchestrator waits for it and paces the clock.
+    #[serde(default)]
+    pub external: bool,
+}
+
 /// The paper's reported values for this experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -145,6 +163,8 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub disturbance: DisturbanceConfig,
     pub paper: Option<PaperValues>,
+    #[serde(default)]
+    pub services: BTreeMap<String, ServiceSpec>,
 }
 
 /// The controller with its gains resolved.
@@ -177,6 +197,8 @@ pub struct Scenario {
     pub paper: Option<PaperValues>,
     /// The reducer recorded in the gain file's provenance, if any.
     pub gains_reducer: Option<String>,
+    /// Services provided other than by `it2track service NAME`.
+    pub services: BTreeMap<String, ServiceSpec>,
 }
 
 /// Where relative references in a config resolve.
@@ -382,6 +404,33 @@ impl Scenario {
                 (ControllerSpec::Kanayama(*g), None)
             }
         };
+        for (name, spec) in &file.services {
+            let key = format!("services.{name}");
+            if !crate::processes::SERVICES.contains(&name.as_str()) {
+                return Err(fail(
+                    &key,
+                    format!(
+                        "unknown service (services: {})",
+                        crate::processes::SERVICES.join(", ")
+                    ),
+                ));
+            }
+            match (&spec.command, spec.external) {
+                (Some(c), _) if c.is_empty() || c[0].is_empty() => {
+                    return Err(fail(
+                        &format!("{key}.command"),
+                        "must name a program".into(),
+                    ))
+                }
+                (Some(_), true) => {
+                    return Err(fail(
+                        &key,
+                        "an external service is not started, so it takes no command".into(),
+                    ))
+                }
+                _ => {}
+            }
+        }
         let [x, y, theta] = s.initial_pose;
         Ok(Scenario {
             name: s.name.clone(),
@@ -396,6 +445,7 @@ impl Scenario {
             disturbance: file.disturbance,
             paper: file.paper,
             gains_reducer,
+            services: file.services,
         })
     }
 

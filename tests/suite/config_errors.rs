@@ -176,3 +176,44 @@ fn a_missing_file_is_named() {
         "{e}"
     );
 }
+
+#[test]
+fn bad_service_entries_are_rejected() {
+    fn with(table: &'static str) -> impl Fn(&str) -> String {
+        move |s| format!("{s}\n{table}\n")
+    }
+    let e = error_of(with("[services.planet]\ncommand = [\"x\"]"));
+    assert_names(&e, &["services.planet", "unknown service", "plant"]);
+    let e = error_of(with("[services.plant]\ncommand = []"));
+    assert_names(&e, &["services.plant.command", "must name a program"]);
+    let e = error_of(with("[services.plant]\ncommand = [\"x\"]\nexternal = true"));
+    assert_names(&e, &["services.plant", "takes no command"]);
+    let e = error_of(with("[services.plant]\ncmd = [\"x\"]"));
+    assert_names(&e, &["unknown field `cmd`"]);
+}
+
+#[test]
+fn a_missing_driver_program_fails_before_anything_starts() {
+    let dir = crate::cli::scratch_dir("missing-driver");
+    let config = dir.join("star.toml");
+    std::fs::write(
+        &config,
+        format!("{BASE}\n[services.plant]\ncommand = [\"/nonexistent/plant-driver\"]\n"),
+    )
+    .unwrap();
+    let output = crate::cli::it2track(&[
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        dir.join("run").to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(
+        stderr.contains("cannot start service plant (/nonexistent/plant-driver)"),
+        "{stderr}"
+    );
+    assert!(!dir.join("run/ticks.csv").exists(), "nothing may have run");
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -3,6 +3,7 @@
 
 mod cli;
 mod config_errors;
+mod driver;
 mod fixtures;
 mod pipeline;
 mod plots;

@@ -1,0 +1,302 @@
+"""Stand-in hardware driver for the it2track plant, in Python.
+
+This process takes the place of the simulated robot plant in an it2track pipeline run. It talks
+to the other services over iceoryx2 0.10 shared memory, following docs/interfaces.md: it
+subscribes to `it2track/tick`, `it2track/episode` and `it2track/disturbance/wheels`, and
+publishes the robot's pose on `it2track/plant/pose` (and notifies the event service of the same
+name after each sample). The "hardware" here is the same differential-drive model as the Rust
+plant (Euler step along the new heading, same float operations in the same order), so a run
+with this driver should match a simulated run bit for bit. Replace `integrate` (and the reset to
+the initial pose) with calls to a real robot to drive one.
+
+The orchestrator starts it when a scenario names it as the plant's command:
+
+    [services.plant]
+    command = ["python3", "examples/python/plant_driver.py"]
+
+and passes these environment variables:
+
+    IT2TRACK_SERVICE     the service replaced: "plant"
+    IT2TRACK_IOX_CONFIG  the run's iceoryx2 config file (loaded before creating the node)
+    IT2TRACK_RUN_DIR     the run directory
+    IT2TRACK_CONFIG      the scenario: must be a TOML file path here (not an embedded name)
+    IT2TRACK_ORCHESTRATOR_PID  the orchestrator: the driver exits when it is no longer its parent
+
+With `external = true` instead, start it by hand with the same variables set.
+
+From the scenario it uses `[scenario] initial_pose` and `period`, and `[plant] half_wheelbase`.
+It exits 0 on the shutdown tick, on SIGINT/SIGTERM or when its parent process is gone, and
+exits 1 with a message on stderr on any error.
+
+Requires `pip install iceoryx2==0.10.0` and Python 3.11 or newer.
+"""
+
+import os
+
+# The orchestrator's pid, if it started us; else our parent at start (read first, so a
+# parent that dies during startup is noticed).
+PARENT_PID = int(os.environ.get("IT2TRACK_ORCHESTRATOR_PID") or os.getppid())
+
+import ctypes
+import math
+import signal
+import sys
+import tomllib
+
+import iceoryx2 as iox
+
+TICK_STEP, TICK_FINAL, TICK_SHUTDOWN, TICK_RESET = 0, 1, 2, 3
+
+
+# Payloads: repr(C), little-endian, alignment 8 (docs/interfaces.md, "Payloads").
+class Tick(ctypes.Structure):
+    _fields_ = [
+        ("episode", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("kind", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::Tick"
+
+
+class EpisodeReset(ctypes.Structure):
+    _fields_ = [
+        ("episode", ctypes.c_uint64),
+        ("scenario", ctypes.c_uint32),
+        ("parameter_count", ctypes.c_uint32),
+        ("parameters", ctypes.c_double * 24),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::EpisodeReset"
+
+
+class PoseMsg(ctypes.Structure):
+    _fields_ = [
+        ("episode", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("x", ctypes.c_double),
+        ("y", ctypes.c_double),
+        ("theta", ctypes.c_double),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::PoseMsg"
+
+
+class WheelMsg(ctypes.Structure):
+    _fields_ = [
+        ("episode", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("right", ctypes.c_double),
+        ("left", ctypes.c_double),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::WheelMsg"
+
+
+class DriverError(Exception):
+    pass
+
+
+def load_scenario():
+    """Returns (initial_pose, period, half_wheelbase) from the scenario file."""
+    path = os.environ.get("IT2TRACK_CONFIG", "")
+    try:
+        with open(path, "rb") as f:
+            cfg = tomllib.load(f)
+    except OSError:
+        raise DriverError(
+            f"IT2TRACK_CONFIG={path!r} is not a readable file; this driver needs a scenario "
+            "file, not an embedded scenario name"
+        )
+    except tomllib.TOMLDecodeError as e:
+        raise DriverError(f"cannot parse scenario {path}: {e}")
+
+    scenario = cfg.get("scenario", {})
+    plant = dict(cfg.get("plant", {}))
+    try:
+        pose = tuple(float(v) for v in scenario["initial_pose"])
+        if len(pose) != 3:
+            raise ValueError
+    except (KeyError, TypeError, ValueError):
+        raise DriverError(f"{path}: [scenario] initial_pose must be [x, y, theta]")
+    period = float(scenario.get("period", 0.1))
+    half_wheelbase = float(plant.pop("half_wheelbase", 0.1))
+    if not (period > 0.0 and half_wheelbase > 0.0):
+        raise DriverError(f"{path}: period and half_wheelbase must be positive")
+
+    # Refuse plant options this driver does not implement rather than silently ignoring them.
+    if plant.pop("integration", "euler-new-heading") != "euler-new-heading":
+        raise DriverError(f"{path}: [plant] integration: only \"euler-new-heading\" is supported")
+    if [float(v) for v in plant.pop("wheel_scale", [1.0, 1.0])] != [1.0, 1.0]:
+        raise DriverError(f"{path}: [plant] wheel_scale other than [1, 1] is not supported")
+    if plant:
+        raise DriverError(f"{path}: [plant] {', '.join(sorted(plant))} not supported by this driver")
+    return pose, period, half_wheelbase
+
+
+def integrate(pose, right, left, half_wheelbase, period):
+    """One step of the Rust plant's model; keep the operation order for identical results."""
+    x, y, theta = pose
+    v = 0.5 * (left + right)
+    omega = (left - right) / (2.0 * half_wheelbase)
+    theta = theta + omega * period
+    x = x + v * math.cos(theta) * period
+    y = y + v * math.sin(theta) * period
+    return (x, y, theta)
+
+
+def receive_all(subscriber, payload_type):
+    """Drains a subscriber, returning copies of the payloads in arrival order."""
+    out = []
+    while True:
+        sample = subscriber.receive()
+        if sample is None:
+            return out
+        msg = payload_type()
+        ctypes.memmove(ctypes.byref(msg), sample.payload_ptr, ctypes.sizeof(msg))
+        sample.delete()
+        out.append(msg)
+
+
+def open_pubsub(node, name, payload_type):
+    return (
+        node.service_builder(iox.ServiceName.new(name))
+        .publish_subscribe(payload_type)
+        .subscriber_max_buffer_size(16)
+        .history_size(0)
+        .max_publishers(4)
+        .max_subscribers(8)
+        .max_nodes(16)
+        .enable_safe_overflow(True)
+        .open_or_create()
+    )
+
+
+def open_event(node, name):
+    return (
+        node.service_builder(iox.ServiceName.new(name))
+        .event()
+        .max_notifiers(8)
+        .max_listeners(8)
+        .max_nodes(16)
+        .open_or_create()
+    )
+
+
+def run():
+    service = os.environ.get("IT2TRACK_SERVICE", "plant")
+    if service != "plant":
+        raise DriverError(f"IT2TRACK_SERVICE={service!r}: this driver only replaces the plant")
+    initial_pose, period, half_wheelbase = load_scenario()
+    iox_config = os.environ.get("IT2TRACK_IOX_CONFIG")
+    if not iox_config:
+        raise DriverError("IT2TRACK_IOX_CONFIG is not set (the run's iceoryx2 config file)")
+
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stop.append(signum))
+
+    iox.set_log_level_from_env_or(iox.LogLevel.Warn)
+    node = (
+        iox.NodeBuilder.new()
+        .config(iox.config.from_file(iox.FilePath.new(iox_config)))
+        .name(iox.NodeName.new("plant"))
+        .signal_handling_mode(iox.SignalHandlingMode.Disabled)
+        .create(iox.ServiceType.Ipc)
+    )
+
+    # All ports first: the orchestrator waits for every subscriber before tick 0.
+    tick_sub = open_pubsub(node, "it2track/tick", Tick).subscriber_builder().buffer_size(16).create()
+    tick_listener = open_event(node, "it2track/tick").listener_builder().create()
+    episode_sub = (
+        open_pubsub(node, "it2track/episode", EpisodeReset).subscriber_builder().buffer_size(16).create()
+    )
+    wheel_sub = (
+        open_pubsub(node, "it2track/disturbance/wheels", WheelMsg)
+        .subscriber_builder()
+        .buffer_size(16)
+        .create()
+    )
+    pose_pub = open_pubsub(node, "it2track/plant/pose", PoseMsg).publisher_builder().create()
+    pose_notifier = open_event(node, "it2track/plant/pose").notifier_builder().create()
+
+    episode = None  # current episode, None before the first reset
+    pose = initial_pose
+    next_wheel = 0  # tick of the next WheelMsg expected in this episode
+    inbox = []  # received WheelMsg samples not integrated yet
+    resets = {}  # received EpisodeReset samples by episode
+
+    while True:
+        try:
+            tick_listener.timed_wait(iox.Duration.from_millis(50))
+        except iox.ListenerWaitError:
+            pass  # interrupted by a signal; checked below
+        if stop or os.getppid() != PARENT_PID:
+            return 0
+        ticks = receive_all(tick_sub, Tick)
+        inbox.extend(receive_all(wheel_sub, WheelMsg))
+
+        for tick in ticks:
+            if tick.kind == TICK_SHUTDOWN:
+                return 0
+            if tick.kind == TICK_RESET:
+                for msg in receive_all(episode_sub, EpisodeReset):
+                    resets[msg.episode] = msg
+                reset = resets.pop(tick.episode, None)
+                if reset is None:
+                    raise DriverError(f"it2track/episode: no EpisodeReset for episode {tick.episode}")
+                if reset.scenario != 0:
+                    raise DriverError(
+                        f"it2track/episode: episode {tick.episode} selects scenario "
+                        f"{reset.scenario}; this driver only knows IT2TRACK_CONFIG (scenario 0)"
+                    )
+                episode, pose, next_wheel = tick.episode, initial_pose, 0
+                inbox = [w for w in inbox if w.episode >= episode]
+            elif tick.kind in (TICK_STEP, TICK_FINAL):
+                if tick.episode != episode:
+                    if episode is not None and tick.episode < episode:
+                        continue  # a stale tick of an earlier episode
+                    expected = "a reset tick" if episode is None else f"episode {episode}"
+                    raise DriverError(
+                        f"it2track/tick: expected {expected}, got episode {tick.episode} "
+                        f"tick {tick.tick} before its reset"
+                    )
+                # Apply the wheel speeds received since the last tick, each over one period.
+                for wheel in inbox:
+                    if wheel.episode < episode:
+                        continue
+                    if wheel.episode != episode or wheel.tick != next_wheel:
+                        raise DriverError(
+                            f"it2track/disturbance/wheels: expected episode {episode} tick "
+                            f"{next_wheel}, got episode {wheel.episode} tick {wheel.tick}"
+                        )
+                    pose = integrate(pose, wheel.right, wheel.left, half_wheelbase, period)
+                    next_wheel += 1
+                inbox = []
+                pose_pub.send_copy(PoseMsg(episode, tick.tick, *pose))
+                pose_notifier.notify()
+            else:
+                raise DriverError(f"it2track/tick: unknown kind {tick.kind}")
+
+
+def main():
+    try:
+        return run()
+    except DriverError as e:
+        print(f"plant_driver: {e}", file=sys.stderr)
+    except Exception as e:  # iceoryx2 errors (service creation, sending) and the like
+        print(f"plant_driver: {type(e).__name__}: {e}", file=sys.stderr)
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
