@@ -333,7 +333,7 @@ impl Scenario {
 
     fn parse(text: &str, origin: Origin) -> Result<Scenario, ConfigError> {
         let label = origin.label();
-        let file: ScenarioFile = parse_toml(text, &label)?;
+        let mut file: ScenarioFile = parse_toml(text, &label)?;
         let fail = |key: &str, problem: String| error(&label, key, problem);
         let s = &file.scenario;
         if s.steps == 0 || s.steps > 10_000_000 {
@@ -359,6 +359,24 @@ impl Scenario {
                 "scenario.divergence_limit",
                 format!("must be positive (got {})", s.divergence_limit),
             ));
+        }
+        if let Trajectory::Waypoints {
+            points,
+            file: Some(csv),
+        } = &mut file.trajectory
+        {
+            if !points.is_empty() {
+                return Err(fail(
+                    "trajectory",
+                    "give the waypoints as points or as a file, not both".into(),
+                ));
+            }
+            let path = match &origin {
+                Origin::File(p) => p.parent().unwrap_or(Path::new(".")).join(&*csv),
+                Origin::Embedded(_) => PathBuf::from(&*csv),
+            };
+            *points =
+                crate::trajectory::read_waypoints(&path).map_err(|p| fail("trajectory.file", p))?;
         }
         file.trajectory
             .validate()

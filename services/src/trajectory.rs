@@ -3,6 +3,7 @@
 use it2track_types::{Pose, ReferenceSample};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+use std::path::Path;
 
 /// A reference path as a function of time.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,7 +42,13 @@ pub enum Trajectory {
         speed: f64,
     },
     /// Piecewise-linear through `[t, x, y]` points with increasing `t`; held after the last.
-    Waypoints { points: Vec<[f64; 3]> },
+    /// The points are given inline, or as a CSV `file` with columns `t,x,y` (read when the
+    /// scenario loads, relative to the scenario file).
+    Waypoints {
+        #[serde(default)]
+        points: Vec<[f64; 3]>,
+        file: Option<String>,
+    },
 }
 
 mod defaults {
@@ -105,7 +112,7 @@ impl Trajectory {
                 start[0] + speed * t * heading.cos(),
                 start[1] + speed * t * heading.sin(),
             ],
-            Trajectory::Waypoints { points } => {
+            Trajectory::Waypoints { points, .. } => {
                 let first = points[0];
                 if t <= first[0] {
                     return [first[1], first[2]];
@@ -185,7 +192,7 @@ impl Trajectory {
                 finite("heading", *heading)?;
                 finite("speed", *speed)
             }
-            Trajectory::Waypoints { points } => {
+            Trajectory::Waypoints { points, .. } => {
                 if points.len() < 2 {
                     return Err(format!(
                         "points needs at least 2 entries (got {})",
@@ -209,6 +216,24 @@ impl Trajectory {
             }
         }
     }
+}
+
+/// Reads `t,x,y` rows (with that header) from a CSV file.
+pub fn read_waypoints(path: &Path) -> Result<Vec<[f64; 3]>, String> {
+    let label = path.display().to_string();
+    let mut reader = csv::Reader::from_path(path).map_err(|e| format!("{label}: {e}"))?;
+    let header = reader.headers().map_err(|e| format!("{label}: {e}"))?;
+    if header.iter().map(str::trim).collect::<Vec<_>>() != ["t", "x", "y"] {
+        return Err(format!(
+            "{label}: the header must be t,x,y (got {})",
+            header.iter().collect::<Vec<_>>().join(",")
+        ));
+    }
+    reader
+        .deserialize::<[f64; 3]>()
+        .enumerate()
+        .map(|(i, row)| row.map_err(|e| format!("{label}: row {}: {e}", i + 2)))
+        .collect()
 }
 
 /// The sampled reference of one episode, `steps + 1` samples at `t_k = k T`.
@@ -319,6 +344,7 @@ mod tests {
     fn waypoints_interpolate_and_hold() {
         let t = Trajectory::Waypoints {
             points: vec![[0.0, 0.0, 0.0], [1.0, 1.0, 2.0], [3.0, 1.0, 0.0]],
+            file: None,
         };
         assert_eq!(t.position(0.5), [0.5, 1.0]);
         assert_eq!(t.position(2.0), [1.0, 1.0]);
@@ -331,6 +357,7 @@ mod tests {
     fn waypoints_must_increase_in_time() {
         let t = Trajectory::Waypoints {
             points: vec![[0.0, 0.0, 0.0], [0.0, 1.0, 2.0]],
+            file: None,
         };
         assert!(t.validate().unwrap_err().contains("points[1]"));
     }

@@ -217,3 +217,51 @@ fn a_missing_driver_program_fails_before_anything_starts() {
     assert!(!dir.join("run/ticks.csv").exists(), "nothing may have run");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn waypoints_load_from_a_csv_file_beside_the_scenario() {
+    let dir = crate::cli::scratch_dir("waypoints-csv");
+    let scenario = |trajectory: &str| {
+        let path = dir.join("square.toml");
+        std::fs::write(
+            &path,
+            BASE.replace("kind = \"star\"", trajectory)
+                .replace("steps = 600", "steps = 200"),
+        )
+        .unwrap();
+        Scenario::load(path.to_str().unwrap())
+    };
+    std::fs::write(
+        dir.join("square.csv"),
+        "t,x,y\n0,0,0\n5,1,0\n10,1,1\n15,0,1\n20,0,0\n",
+    )
+    .unwrap();
+    let from_file = scenario("kind = \"waypoints\"\nfile = \"square.csv\"").unwrap();
+    let inline = scenario(
+        "kind = \"waypoints\"\npoints = [[0, 0, 0], [5, 1, 0], [10, 1, 1], [15, 0, 1], [20, 0, 0]]",
+    )
+    .unwrap();
+    assert_eq!(
+        from_file.reference().samples(),
+        inline.reference().samples()
+    );
+
+    std::fs::write(dir.join("square.csv"), "t,x,y\n0,0,0\n5,one,0\n").unwrap();
+    let e = scenario("kind = \"waypoints\"\nfile = \"square.csv\"")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("trajectory.file") && e.contains("square.csv: row 3"),
+        "{e}"
+    );
+    std::fs::write(dir.join("square.csv"), "time,x,y\n0,0,0\n").unwrap();
+    let e = scenario("kind = \"waypoints\"\nfile = \"square.csv\"")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("the header must be t,x,y"), "{e}");
+    let e = scenario("kind = \"waypoints\"\nfile = \"missing.csv\"")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing.csv"), "{e}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
