@@ -1,6 +1,7 @@
 //! `it2track`: simulate, inspect and benchmark the IT2 fuzzy-PID tracking loop.
 
 mod bench;
+mod mcap_log;
 mod pipeline;
 mod plot;
 mod ps;
@@ -217,6 +218,7 @@ fn run_sim(a: EpisodeArgs) -> Result<()> {
     };
     let header = LogHeader::new(0, &scenario.name, scenario.period, source);
     it2track_services::log::write_log(&dir, &header, &records).map_err(anyhow::Error::msg)?;
+    mcap_log::write(&dir)?;
     let note = plot_note(&dir, &scenario.name, no_plots)?;
     if json {
         println!("{}", report::json(&scenario, &result));

@@ -326,6 +326,7 @@ pub fn run(options: RunOptions) -> Result<()> {
     let (result, timing) = pipeline.episode(reset, scenario.steps, pacing)?;
     let run_dir = pipeline.run_dir.clone();
     drop(pipeline);
+    crate::mcap_log::write(&run_dir)?;
     let note = crate::plot_note(&run_dir, &scenario.name, options.no_plots)?;
     if options.json {
         let mut value = crate::report::json(&scenario, &result);
@@ -335,7 +336,7 @@ pub fn run(options: RunOptions) -> Result<()> {
     } else {
         print!("{}", crate::report::table(&scenario, &result));
         println!(
-            "run directory: {} (ticks.csv, result.json)",
+            "run directory: {} (ticks.csv, ticks.bin, ticks.mcap, result.json)",
             run_dir.display()
         );
         print!("{note}");

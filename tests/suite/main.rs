@@ -5,6 +5,7 @@ mod cli;
 mod config_errors;
 mod driver;
 mod fixtures;
+mod mcap_log;
 mod pipeline;
 mod plots;
 mod properties;
