@@ -160,3 +160,20 @@ fn bench_reports_the_maths_and_the_pipeline_beside_the_raw_ring() {
             > 0.0
     );
 }
+
+/// Runs `sim` or `run` on `config` into `out` without figures; panics with stderr on failure.
+pub fn episode_into(command: &str, config: &str, out: &std::path::Path) {
+    let output = it2track(&[
+        command,
+        "--config",
+        config,
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}

@@ -1,7 +1,7 @@
 //! The MCAP log, read back with the `mcap` crate: every channel has a schema, and every
 //! message matches the binary log.
 
-use crate::cli::{it2track, scratch_dir};
+use crate::cli::{episode_into, scratch_dir};
 use it2track_services::log::{read_binary, BINARY_FILE};
 use std::collections::BTreeMap;
 
@@ -10,19 +10,7 @@ fn the_mcap_log_has_every_channel_and_every_tick_of_the_log() {
     let dir = scratch_dir("mcap");
     for (command, config) in [("sim", "paper/star-robust"), ("run", "paper/star")] {
         let out = dir.join(command);
-        let output = it2track(&[
-            command,
-            "--config",
-            config,
-            "--no-plots",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert!(
-            output.status.success(),
-            "{}",
-            String::from_utf8_lossy(&output.stderr)
-        );
+        episode_into(command, config, &out);
         let (_, rows) = read_binary(&out.join(BINARY_FILE)).unwrap();
         let bytes = std::fs::read(out.join("ticks.mcap")).unwrap();
         let mut counts: BTreeMap<String, usize> = BTreeMap::new();

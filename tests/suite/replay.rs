@@ -1,7 +1,7 @@
 //! `replay`: a recorded episode comes out of every step function bit for bit, and a log
 //! that does not is named.
 
-use crate::cli::{it2track, scratch_dir, stdout_json};
+use crate::cli::{episode_into, it2track, scratch_dir, stdout_json};
 use it2track_services::log::{read_binary, write_log, BINARY_FILE};
 use std::path::Path;
 
@@ -17,19 +17,7 @@ fn sim_and_pipeline_logs_are_reproduced_bit_for_bit() {
         ("run", "paper/infinity-robust"),
     ] {
         let out = dir.join(command);
-        let status = it2track(&[
-            command,
-            "--config",
-            config,
-            "--no-plots",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert!(
-            status.status.success(),
-            "{}",
-            String::from_utf8_lossy(&status.stderr)
-        );
+        episode_into(command, config, &out);
         let json = stdout_json(&replay(&out));
         assert_eq!(json["reproduced"], true, "{json}");
         for service in ["reference", "plant", "disturbance", "controller", "logger"] {
