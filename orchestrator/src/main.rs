@@ -7,6 +7,7 @@ mod plot;
 mod ps;
 mod replay;
 mod report;
+mod study;
 mod tune;
 
 use anyhow::{bail, Context, Result};
@@ -103,6 +104,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Studies beyond the paper's single runs.
+    #[command(subcommand)]
+    Study(StudyCommand),
     /// Tune the controller's gains with the firefly algorithm (or DE, or random search).
     Tune(tune::TuneArgs),
     /// One process of the bench's raw iceoryx2 ring (started by `bench`; not for direct use).
@@ -114,6 +118,12 @@ enum Command {
     },
     /// Measure the speed of the maths and of the pipeline beside a raw iceoryx2 ring; print JSON.
     Bench(bench::BenchArgs),
+}
+
+#[derive(Subcommand)]
+enum StudyCommand {
+    /// MSE distribution over many random start poses and disturbance phases.
+    MonteCarlo(study::MonteCarloArgs),
 }
 
 /// What `sim` and `run` take alike.
@@ -349,6 +359,7 @@ fn main() {
         Command::Tune(args) => tune::run(args),
         Command::Replay { dir, json } => replay::run(&dir, json),
         Command::Ps { json } => ps::run(json),
+        Command::Study(StudyCommand::MonteCarlo(args)) => study::monte_carlo(args),
         Command::Bench(args) => bench::run(args),
         Command::BenchHop { index, iox_config } => bench::ring_hop(index, &iox_config),
     };

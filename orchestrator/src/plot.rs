@@ -17,7 +17,7 @@ const BLUE_: RGBColor = RGBColor(0, 90, 181);
 const RED_: RGBColor = RGBColor(220, 50, 32);
 const GREEN_: RGBColor = RGBColor(0, 140, 70);
 const ORANGE_: RGBColor = RGBColor(230, 130, 0);
-const PALETTE: [RGBColor; 7] = [
+pub const PALETTE: [RGBColor; 7] = [
     BLUE_,
     RED_,
     GREEN_,
@@ -37,7 +37,7 @@ pub struct Series {
     upper: Option<Vec<(f64, f64)>>,
 }
 
-fn line(label: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
+pub fn line(label: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
     Series {
         label: label.to_string(),
         color,
@@ -55,16 +55,18 @@ fn dashed(label: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
 }
 
 pub struct Panel {
-    x_label: String,
-    y_label: String,
-    log_y: bool,
-    series: Vec<Series>,
+    pub x_label: String,
+    pub y_label: String,
+    pub log_x: bool,
+    pub log_y: bool,
+    pub series: Vec<Series>,
 }
 
-fn panel(x_label: &str, y_label: &str, series: Vec<Series>) -> Panel {
+pub fn panel(x_label: &str, y_label: &str, series: Vec<Series>) -> Panel {
     Panel {
         x_label: x_label.to_string(),
         y_label: y_label.to_string(),
+        log_x: false,
         log_y: false,
         series,
     }
@@ -72,9 +74,9 @@ fn panel(x_label: &str, y_label: &str, series: Vec<Series>) -> Panel {
 
 /// Panels stacked top to bottom under one title.
 pub struct Figure {
-    name: &'static str,
-    title: String,
-    panels: Vec<Panel>,
+    pub name: &'static str,
+    pub title: String,
+    pub panels: Vec<Panel>,
 }
 
 fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
@@ -103,7 +105,7 @@ where
             .iter()
             .flat_map(|s| s.points.iter().chain(s.upper.iter().flatten()))
     };
-    let (x0, x1) = range(all().map(|q| q.0), false);
+    let (x0, x1) = range(all().map(|q| q.0), p.log_x);
     let (y0, y1) = range(all().map(|q| q.1), p.log_y);
     let mut builder = ChartBuilder::on(area);
     builder
@@ -112,10 +114,11 @@ where
         .y_label_area_size(86);
     let style = |size| ("sans-serif", size).into_font();
     macro_rules! finish {
-        ($chart:expr, $floor:expr, $format:expr) => {{
+        ($chart:expr, $floor:expr, $x_format:expr, $format:expr) => {{
             let mut chart = $chart;
             chart
                 .configure_mesh()
+                .x_label_formatter($x_format)
                 .y_label_formatter($format)
                 .x_desc(p.x_label.as_str())
                 .y_desc(p.y_label.as_str())
@@ -150,18 +153,35 @@ where
                 .draw()?;
         }};
     }
-    if p.log_y {
-        finish!(
-            builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?,
-            |y: f64| y.max(LOG_FLOOR),
-            &|v: &f64| format!("{v:.0e}")
-        );
-    } else {
-        finish!(
+    let linear = &|v: &f64| format!("{}", (v * 1e6).round() / 1e6);
+    let log = &|v: &f64| format!("{v:.0e}");
+    let floor = |y: f64| y.max(LOG_FLOOR);
+    let x_floor = x0.max(LOG_FLOOR)..x1;
+    match (p.log_x, p.log_y) {
+        (false, false) => finish!(
             builder.build_cartesian_2d(x0..x1, y0..y1)?,
             |y: f64| y,
-            &|v: &f64| format!("{}", (v * 1e6).round() / 1e6)
-        );
+            linear,
+            linear
+        ),
+        (false, true) => finish!(
+            builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?,
+            floor,
+            linear,
+            log
+        ),
+        (true, false) => finish!(
+            builder.build_cartesian_2d(x_floor.log_scale(), y0..y1)?,
+            |y: f64| y,
+            log,
+            linear
+        ),
+        (true, true) => finish!(
+            builder.build_cartesian_2d(x_floor.log_scale(), (y0..y1).log_scale())?,
+            floor,
+            log,
+            log
+        ),
     }
     Ok(())
 }

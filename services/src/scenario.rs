@@ -257,6 +257,29 @@ pub fn load_gain_file(path: &Path) -> Result<GainFile, ConfigError> {
     parse_toml(&text, &label)
 }
 
+/// A gain file by path, or an embedded gain set by name.
+pub fn gain_file(path_or_name: &str) -> Result<GainFile, ConfigError> {
+    let path = Path::new(path_or_name);
+    if path.exists() {
+        return load_gain_file(path);
+    }
+    match EMBEDDED_GAINS.iter().find(|(n, _)| *n == path_or_name) {
+        Some((name, text)) => parse_toml(text, &format!("embedded:gains/{name}")),
+        None => Err(error(
+            path_or_name,
+            "file",
+            format!(
+                "no such file, and no embedded gain set of that name (embedded: {})",
+                EMBEDDED_GAINS
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        )),
+    }
+}
+
 /// Splits a `key: problem` message into a [`ConfigError`] of `file`.
 pub fn keyed_error(file: &str, message: &str) -> ConfigError {
     let (key, problem) = message.split_once(": ").unwrap_or(("gains", message));

@@ -98,3 +98,62 @@ fn plot_names_what_it_cannot_read() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn the_monte_carlo_study_compares_gain_sets_on_the_same_draws() {
+    let dir = scratch_dir("monte-carlo");
+    let out = it2track(&[
+        "study",
+        "monte-carlo",
+        "--config",
+        "paper/star-robust",
+        "--gains",
+        "table2",
+        "--gains",
+        "kanayama-star",
+        "--runs",
+        "12",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let sets = report["sets"].as_array().unwrap();
+    assert_eq!(sets.len(), 2);
+    for s in sets {
+        let m = &s["mse_path"];
+        assert!(m["p5"].as_f64().unwrap() <= m["p50"].as_f64().unwrap());
+        assert!(m["p50"].as_f64().unwrap() <= m["max"].as_f64().unwrap());
+    }
+    let csv = std::fs::read_to_string(dir.join("monte-carlo.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 24);
+    // Both gain sets start from the same 12 poses.
+    for i in 0..12 {
+        assert_eq!(rows[i][2..5], rows[i + 12][2..5]);
+    }
+    assert!(
+        rows[..12].iter().any(|r| r[2..5] != rows[0][2..5]),
+        "the starts vary"
+    );
+    assert_figure(&dir.join("plots"), "monte-carlo");
+    let bad = it2track(&[
+        "study",
+        "monte-carlo",
+        "--gains",
+        "no-such-gains",
+        "--runs",
+        "2",
+    ]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("no embedded gain set of that name"));
+    std::fs::remove_dir_all(dir).unwrap();
+}
