@@ -28,7 +28,7 @@ pub enum Backend {
 #[derive(clap::Args)]
 pub struct TuneArgs {
     /// Tuner config file, or the name of an embedded one: tune/NAME for NAME in star,
-    /// star-de, star-ff, infinity, infinity-de, infinity-ff, kanayama-star,
+    /// star-de, star-ff, star-robust, infinity, infinity-de, infinity-ff, kanayama-star,
     /// kanayama-infinity, paper-star, paper-star-pairwise, paper-star-de, paper-star-random.
     #[arg(long, default_value = "tune/star", conflicts_with = "resume")]
     config: String,

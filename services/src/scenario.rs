@@ -33,19 +33,24 @@ macro_rules! embed_configs {
 }
 
 /// Scenario files compiled into the binary, by name.
-pub const EMBEDDED_SCENARIOS: [(&str, &str); 9] = {
+pub const EMBEDDED_SCENARIOS: [(&str, &str); 13] = {
     let [a, b, c, d, e] = embed_configs!("paper": "star", "infinity", "infinity-aligned", "star-robust", "infinity-robust");
     let [f, g, h, i] =
         embed_configs!("feedforward": "star", "star-robust", "infinity-aligned", "infinity-robust");
-    [a, b, c, d, e, f, g, h, i]
+    let [j, k, l, m] = embed_configs!("robust-starts": "star-a", "star-b", "star-c", "star-d");
+    [a, b, c, d, e, f, g, h, i, j, k, l, m]
 };
 
 /// Gain sets compiled into the binary, by name (without the `gains/` directory).
-pub const EMBEDDED_GAINS: [(&str, &str); 7] = [
+pub const EMBEDDED_GAINS: [(&str, &str); 8] = [
     ("table2", include_str!("../../configs/gains/table2.toml")),
     (
         "tuned-star",
         include_str!("../../configs/gains/tuned-star.toml"),
+    ),
+    (
+        "tuned-star-robust",
+        include_str!("../../configs/gains/tuned-star-robust.toml"),
     ),
     (
         "tuned-infinity",

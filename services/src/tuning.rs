@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Tuner configs compiled into the binary, by name.
-pub const EMBEDDED_TUNERS: [(&str, &str); 12] = crate::embed_configs!("tune":
-    "star", "star-de", "star-ff", "infinity", "infinity-de", "infinity-ff",
+pub const EMBEDDED_TUNERS: [(&str, &str); 13] = crate::embed_configs!("tune":
+    "star", "star-de", "star-ff", "star-robust", "infinity", "infinity-de", "infinity-ff",
     "kanayama-star", "kanayama-infinity",
     "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
 );
