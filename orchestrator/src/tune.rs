@@ -29,7 +29,8 @@ pub enum Backend {
 pub struct TuneArgs {
     /// Tuner config file, or the name of an embedded one: tune/NAME for NAME in star,
     /// star-de, star-ff, star-robust, infinity, infinity-de, infinity-ff, kanayama-star,
-    /// kanayama-infinity, paper-star, paper-star-pairwise, paper-star-de, paper-star-random.
+    /// kanayama-infinity, paper-star, paper-star-pairwise, paper-star-de, paper-star-random,
+    /// type1-star-robust.
     #[arg(long, default_value = "tune/star", conflicts_with = "resume")]
     config: String,
     /// Seed (default: the config's).

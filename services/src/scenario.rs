@@ -33,12 +33,13 @@ macro_rules! embed_configs {
 }
 
 /// Scenario files compiled into the binary, by name.
-pub const EMBEDDED_SCENARIOS: [(&str, &str); 13] = {
+pub const EMBEDDED_SCENARIOS: [(&str, &str); 15] = {
     let [a, b, c, d, e] = embed_configs!("paper": "star", "infinity", "infinity-aligned", "star-robust", "infinity-robust");
     let [f, g, h, i] =
         embed_configs!("feedforward": "star", "star-robust", "infinity-aligned", "infinity-robust");
     let [j, k, l, m] = embed_configs!("robust-starts": "star-a", "star-b", "star-c", "star-d");
-    [a, b, c, d, e, f, g, h, i, j, k, l, m]
+    let [n, o] = embed_configs!("type1": "star", "star-robust");
+    [a, b, c, d, e, f, g, h, i, j, k, l, m, n, o]
 };
 
 /// Gain sets compiled into the binary, by name (without the `gains/` directory).

@@ -1,5 +1,6 @@
 //! Tuner configs (TOML) and the objective a candidate gain set is scored on.
 
+use crate::fuzzy::FisConfig;
 use crate::gains::GainFile;
 use crate::optimize::{Algorithm, Boundary, Optimizer, SearchBox, Settings};
 use crate::scenario::{
@@ -10,10 +11,11 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Tuner configs compiled into the binary, by name.
-pub const EMBEDDED_TUNERS: [(&str, &str); 13] = crate::embed_configs!("tune":
+pub const EMBEDDED_TUNERS: [(&str, &str); 14] = crate::embed_configs!("tune":
     "star", "star-de", "star-ff", "star-robust", "infinity", "infinity-de", "infinity-ff",
     "kanayama-star", "kanayama-infinity",
     "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
+    "type1-star-robust",
 );
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -125,6 +127,9 @@ pub struct ObjectiveSection {
     #[serde(default = "default_divergence_penalty")]
     pub divergence_penalty: f64,
     pub wheel_limit: Option<WheelLimit>,
+    /// Replaces the fuzzy-block options of every scenario's IT2 PID (for example
+    /// `centre_spread = 0` to tune the type-1 controller on the same scenarios).
+    pub fis: Option<FisConfig>,
     pub scenario: Vec<ObjectiveTerm>,
 }
 
@@ -325,6 +330,13 @@ impl Tuning {
             }
             let scenario = Scenario::load(&beside(path, &term.config))
                 .map_err(|e| fail(&format!("{key}.config"), e.to_string()))?;
+            let mut scenario = scenario;
+            if let (Some(options), ControllerSpec::It2Pid { fis, .. }) =
+                (o.fis, &mut scenario.controller)
+            {
+                options.build().map_err(|p| fail("objective.fis", p))?;
+                *fis = options;
+            }
             let scenario = match (o.controller, &scenario.controller) {
                 (TunedController::Kanayama, _) => scenario.with_kanayama(),
                 (TunedController::It2Pid, ControllerSpec::It2Pid { .. }) => scenario,

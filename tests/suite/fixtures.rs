@@ -141,7 +141,9 @@ fn committed_gain_sets_reproduce_their_provenance_and_beat_the_paper() {
         let mse = recorded["provenance"]["mse_path"].as_table().unwrap();
         for (scenario, paper) in [(nominal, paper_nominal), (robust, paper_robust)] {
             let ours = mse_with(scenario, gains);
+            // A type-1 set was tuned on the paper's scenarios with the footprint set to zero.
             let name = Scenario::load(scenario).unwrap().name;
+            let name = name.trim_end_matches("-type1").to_string();
             assert_eq!(
                 ours,
                 mse[&name].as_float().unwrap(),

@@ -465,3 +465,18 @@ fn bad_tuner_configs_are_rejected_clearly() {
     assert!(String::from_utf8_lossy(&output.stderr).contains("cannot read the checkpoint"));
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn the_objective_can_replace_every_scenarios_fuzzy_options() {
+    let text = "[tuner]\nname = \"t1\"\n[objective]\nfis = { centre_spread = 0.0 }\n\
+                [[objective.scenario]]\nconfig = \"paper/star\"\n";
+    let tuning = it2track_services::tuning::Tuning::parse(text, "t1.toml", None).unwrap();
+    let table2 = it2track_services::gains::TABLE_II.to_vec();
+    let cost = tuning.objective.evaluate(&table2).unwrap().cost;
+    let type1 = it2track_services::scenario::Scenario::load("type1/star").unwrap();
+    let expected = it2track_services::sim::simulate(&type1, |_| {}).unwrap();
+    assert_eq!(cost, expected.metrics.mse.path);
+    let bad = text.replace("centre_spread = 0.0", "grid_points = 1");
+    let e = it2track_services::tuning::Tuning::parse(&bad, "t1.toml", None).unwrap_err();
+    assert!(e.to_string().contains("objective.fis"), "{e}");
+}
