@@ -176,14 +176,13 @@ struct Services {
 
 /// The file `program` names: a path, or a name looked up on `PATH`.
 fn find_program(program: &str) -> Option<PathBuf> {
-    let is_file = |p: &Path| p.is_file();
     if program.contains('/') {
-        return Some(PathBuf::from(program)).filter(|p| is_file(p));
+        return Some(PathBuf::from(program)).filter(|p| p.is_file());
     }
     std::env::var_os("PATH").and_then(|paths| {
         std::env::split_paths(&paths)
             .map(|dir| dir.join(program))
-            .find(|p| is_file(p))
+            .find(|p| p.is_file())
     })
 }
 

@@ -67,11 +67,6 @@ pub fn monte_carlo(args: MonteCarloArgs) -> Result<()> {
         bail!("--position-spread and --heading-spread must be non-negative");
     }
     let base = Scenario::load(&args.config)?;
-    let labels: Vec<String> = if args.gains.is_empty() {
-        vec!["scenario gains".into()]
-    } else {
-        args.gains.clone()
-    };
     let mut sets = Vec::new();
     for name in &args.gains {
         let file = gain_file(name)?;
@@ -79,10 +74,10 @@ pub fn monte_carlo(args: MonteCarloArgs) -> Result<()> {
             .clone()
             .with_gain_file(&file)
             .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
-        sets.push(scenario);
+        sets.push((name.clone(), scenario));
     }
     if sets.is_empty() {
-        sets.push(base.clone());
+        sets.push(("scenario gains".to_string(), base.clone()));
     }
     let dir = args
         .out
@@ -92,7 +87,7 @@ pub fn monte_carlo(args: MonteCarloArgs) -> Result<()> {
     let mut csv = String::from("gains,run,x0,y0,theta0,mse_path,diverged\n");
     let mut summaries = Vec::new();
     let mut curves = Vec::new();
-    for ((label, scenario), color) in labels.iter().zip(&sets).zip(plot::PALETTE) {
+    for ((label, scenario), color) in sets.iter().zip(plot::PALETTE.iter().cycle()) {
         let results = (0..args.runs)
             .into_par_iter()
             .map(|i| {
@@ -113,7 +108,7 @@ pub fn monte_carlo(args: MonteCarloArgs) -> Result<()> {
         let n = mse.len() as f64;
         curves.push(plot::line(
             label,
-            color,
+            *color,
             mse.iter()
                 .enumerate()
                 .map(|(k, m)| (*m, (k + 1) as f64 / n))

@@ -104,54 +104,37 @@ impl GainFile {
         }
     }
 
-    /// The 24 gains; every name must be present, known and finite.
-    pub fn gains(&self) -> Result<Gains, String> {
-        if let Some(unknown) = self
-            .gains
-            .keys()
-            .find(|k| !GAIN_NAMES.contains(&k.as_str()))
-        {
+    /// The gains named `names`, in that order; every name must be present and finite, and
+    /// no other name may appear.
+    fn values<const N: usize>(&self, names: &[&str; N]) -> Result<[f64; N], String> {
+        if let Some(unknown) = self.gains.keys().find(|k| !names.contains(&k.as_str())) {
             return Err(format!(
                 "gains.{unknown}: unknown gain (expected one of {})",
-                GAIN_NAMES.join(", ")
+                names.join(", ")
             ));
         }
-        let mut values = [0.0; 24];
-        for (slot, name) in values.iter_mut().zip(GAIN_NAMES) {
+        let mut values = [0.0; N];
+        for (slot, name) in values.iter_mut().zip(names) {
             let v = *self
                 .gains
-                .get(name)
+                .get(*name)
                 .ok_or_else(|| format!("gains.{name}: missing"))?;
             if !v.is_finite() {
                 return Err(format!("gains.{name}: must be finite (got {v})"));
             }
             *slot = v;
         }
-        Ok(Gains(values))
+        Ok(values)
     }
 
-    /// Kanayama's `k_x`, `k_y`, `k_theta`; all three must be present and finite.
+    /// The 24 gains.
+    pub fn gains(&self) -> Result<Gains, String> {
+        self.values(&GAIN_NAMES).map(Gains)
+    }
+
+    /// Kanayama's `k_x`, `k_y`, `k_theta`, over `base`.
     pub fn kanayama(&self, base: KanayamaGains) -> Result<KanayamaGains, String> {
-        let mut values = [0.0; 3];
-        for (slot, name) in values.iter_mut().zip(KANAYAMA_GAIN_NAMES) {
-            let v = *self.gains.get(name).ok_or_else(|| {
-                format!("gains.{name}: missing (a Kanayama gain file holds k_x, k_y, k_theta)")
-            })?;
-            if !v.is_finite() {
-                return Err(format!("gains.{name}: must be finite (got {v})"));
-            }
-            *slot = v;
-        }
-        if let Some(unknown) = self
-            .gains
-            .keys()
-            .find(|k| !KANAYAMA_GAIN_NAMES.contains(&k.as_str()))
-        {
-            return Err(format!(
-                "gains.{unknown}: not a Kanayama gain (expected k_x, k_y, k_theta)"
-            ));
-        }
-        let [k_x, k_y, k_theta] = values;
+        let [k_x, k_y, k_theta] = self.values(&KANAYAMA_GAIN_NAMES)?;
         Ok(KanayamaGains {
             k_x,
             k_y,
