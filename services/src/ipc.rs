@@ -2,7 +2,10 @@
 //! inputs and outputs, and the wait loop. Written once; the services supply step logic.
 
 use iceoryx2::port::{
-    listener::Listener, notifier::Notifier, publisher::Publisher, subscriber::Subscriber,
+    listener::{Listener, ListenerWaitError},
+    notifier::Notifier,
+    publisher::Publisher,
+    subscriber::Subscriber,
 };
 use iceoryx2::prelude::*;
 use it2track_types::messages::{open_topic, tick_kind, topics, EpisodeReset, Tick};
@@ -185,10 +188,12 @@ impl<T: Payload> Input<T> {
         if spin_until(|| self.has_samples()) {
             return Ok(());
         }
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map(|_| ())
-            .map_err(|e| format!("wait failed: {e:?}"))
+        match self.listener.timed_wait(|_| {}, timeout) {
+            // A signal cut the wait short; the caller's loop checks its stop flag, which the
+            // signal-handling thread may set a moment later.
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(format!("wait failed: {e:?}")),
+        }
     }
 }
 
