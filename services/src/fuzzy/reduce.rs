@@ -89,24 +89,24 @@ fn no_firing(x: &[f64]) -> Reduced {
 /// accumulated in four fixed lanes. The order is the same on every call and at every
 /// vector width (no fused multiply-add), so results are reproducible bit for bit.
 #[multiversion::multiversion(targets("x86_64+avx2"))]
-#[allow(clippy::needless_range_loop)] // four parallel arrays, indexed alike
 fn sums2(x: &[f64], w1: &[f64], w2: &[f64]) -> [f64; 4] {
+    let (w1, w2) = (&w1[..x.len()], &w2[..x.len()]);
     let mut acc = [[0.0f64; 4]; 4];
-    let chunks = x.len() / 4;
-    for c in 0..chunks {
+    let mut add = |k: usize, x: f64, w1: f64, w2: f64| {
+        acc[0][k] += x * w1;
+        acc[1][k] += w1;
+        acc[2][k] += x * w2;
+        acc[3][k] += w2;
+    };
+    let (xs, w1s, w2s) = (x.chunks_exact(4), w1.chunks_exact(4), w2.chunks_exact(4));
+    let rest = (xs.remainder(), w1s.remainder(), w2s.remainder());
+    for ((x, w1), w2) in xs.zip(w1s).zip(w2s) {
         for k in 0..4 {
-            let i = 4 * c + k;
-            acc[0][k] += x[i] * w1[i];
-            acc[1][k] += w1[i];
-            acc[2][k] += x[i] * w2[i];
-            acc[3][k] += w2[i];
+            add(k, x[k], w1[k], w2[k]);
         }
     }
-    for (k, i) in (4 * chunks..x.len()).enumerate() {
-        acc[0][k] += x[i] * w1[i];
-        acc[1][k] += w1[i];
-        acc[2][k] += x[i] * w2[i];
-        acc[3][k] += w2[i];
+    for k in 0..rest.0.len() {
+        add(k, rest.0[k], rest.1[k], rest.2[k]);
     }
     acc.map(|a| (a[0] + a[1]) + (a[2] + a[3]))
 }
