@@ -22,3 +22,5 @@ cp "$work/infinity-robust/plots/mse.png" "$out/infinity-robust-tuned-mse.png"
 cp "$work/fis/fis-footprint.png" "$work/fis/fis-surface.png" "$out/"
 cp "$work/tune/plots/convergence.png" "$out/paper-star-convergence.png"
 cp "$work/mc/plots/monte-carlo.png" "$out/star-robust-monte-carlo.png"
+"$bin" study it2-vs-type1 --runs 200 --out "$work/t1" >/dev/null
+cp "$work/t1/plots/it2-vs-type1.png" "$out/star-robust-it2-vs-type1.png"

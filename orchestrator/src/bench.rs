@@ -44,7 +44,7 @@ fn time(repeats: usize, per: f64, mut f: impl FnMut()) -> Value {
     })
 }
 
-fn block_evaluation(reducer: TypeReducer, repeats: usize) -> Value {
+pub(crate) fn block_evaluation(reducer: TypeReducer, repeats: usize) -> Value {
     let mut fis = FisConfig {
         reducer,
         ..FisConfig::default()
@@ -65,7 +65,7 @@ fn block_evaluation(reducer: TypeReducer, repeats: usize) -> Value {
     })
 }
 
-fn episode(reducer: TypeReducer, repeats: usize) -> Result<Value> {
+pub(crate) fn episode(reducer: TypeReducer, repeats: usize) -> Result<Value> {
     let mut scenario = Scenario::load("paper/infinity-aligned")?;
     if let ControllerSpec::It2Pid { fis, .. } = &mut scenario.controller {
         fis.reducer = reducer;

@@ -7,6 +7,7 @@ mod plot;
 mod ps;
 mod replay;
 mod report;
+mod report_page;
 mod study;
 mod tune;
 
@@ -15,7 +16,7 @@ use clap::{Parser, Subcommand};
 use it2track_services::fuzzy::FisConfig;
 use it2track_services::log::{EpisodeSource, LogHeader};
 use it2track_services::processes::Plan;
-use it2track_services::scenario::{keyed_error, load_gain_file, Scenario, DEFAULT_SCENARIO};
+use it2track_services::scenario::{gain_file, keyed_error, Scenario, DEFAULT_SCENARIO};
 use it2track_services::sim::simulate;
 use it2track_services::tuning::Tuning;
 use std::path::PathBuf;
@@ -104,6 +105,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// One self-contained HTML page: the paper's experiments run now beside its tables, the
+    /// baselines, every figure, the studies, and the configs, machine and version.
+    Report(report_page::ReportArgs),
     /// Studies beyond the paper's single runs.
     #[command(subcommand)]
     Study(StudyCommand),
@@ -123,7 +127,13 @@ enum Command {
 #[derive(Subcommand)]
 enum StudyCommand {
     /// MSE distribution over many random start poses and disturbance phases.
-    MonteCarlo(study::MonteCarloArgs),
+    MonteCarlo(study::monte_carlo::MonteCarloArgs),
+    /// IT2 against type-1 (zero footprint) on equal tuning budgets, under sensor noise,
+    /// wheel-radius and wheelbase mismatch and the paper's disturbance.
+    #[command(name = "it2-vs-type1")]
+    It2VsType1(study::type1::Type1Args),
+    /// The type reducers compared on accuracy, speed and closed-loop MSE.
+    Reducers(study::reducers::ReducersArgs),
 }
 
 /// What `sim` and `run` take alike.
@@ -133,7 +143,8 @@ struct EpisodeArgs {
     /// paper/infinity-aligned, paper/star-robust, paper/infinity-robust).
     #[arg(long, default_value = DEFAULT_SCENARIO)]
     config: String,
-    /// Gain-set file replacing the scenario's gains.
+    /// Gain-set file replacing the scenario's gains, or the name of an embedded set
+    /// (table2, tuned-star, tuned-star-robust, tuned-infinity, kanayama-star, ...).
     #[arg(long)]
     gains: Option<PathBuf>,
     /// Print one JSON object instead of the table.
@@ -171,7 +182,7 @@ pub fn load_scenario(config: &str, gains: Option<&PathBuf>) -> Result<Scenario> 
     let scenario = Scenario::load(config)?;
     let scenario = match gains {
         Some(path) => {
-            let file = load_gain_file(path)?;
+            let file = gain_file(&path.display().to_string())?;
             scenario
                 .with_gain_file(&file)
                 .map_err(|e| keyed_error(&path.display().to_string(), &e))?
@@ -209,6 +220,20 @@ pub fn plot_note(dir: &std::path::Path, title: &str, skip: bool) -> Result<Strin
     ))
 }
 
+/// Runs `scenario` in-process and writes its tick log (CSV, binary, MCAP) to `dir`.
+pub fn sim_to_dir(
+    scenario: &Scenario,
+    source: EpisodeSource,
+    dir: &std::path::Path,
+) -> Result<it2track_services::sim::EpisodeResult> {
+    let mut records = Vec::with_capacity(scenario.steps as usize);
+    let result = simulate(scenario, |r| records.push(*r)).map_err(anyhow::Error::msg)?;
+    let header = LogHeader::new(0, &scenario.name, scenario.period, source);
+    it2track_services::log::write_log(dir, &header, &records).map_err(anyhow::Error::msg)?;
+    mcap_log::write(dir)?;
+    Ok(result)
+}
+
 fn run_sim(a: EpisodeArgs) -> Result<()> {
     let EpisodeArgs {
         config,
@@ -218,17 +243,13 @@ fn run_sim(a: EpisodeArgs) -> Result<()> {
         no_plots,
     } = a;
     let scenario = load_scenario(&config, gains.as_ref())?;
-    let mut records = Vec::with_capacity(scenario.steps as usize);
-    let result = simulate(&scenario, |r| records.push(*r)).map_err(anyhow::Error::msg)?;
     let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("sim-{}", scenario.name)));
     let source = EpisodeSource {
         config: Some(pipeline::absolute_arg(&config)),
         gains: gains.map(|g| pipeline::absolute_arg(&g.display().to_string())),
         ..EpisodeSource::default()
     };
-    let header = LogHeader::new(0, &scenario.name, scenario.period, source);
-    it2track_services::log::write_log(&dir, &header, &records).map_err(anyhow::Error::msg)?;
-    mcap_log::write(&dir)?;
+    let result = sim_to_dir(&scenario, source, &dir)?;
     let note = plot_note(&dir, &scenario.name, no_plots)?;
     if json {
         println!("{}", report::json(&scenario, &result));
@@ -359,7 +380,16 @@ fn main() {
         Command::Tune(args) => tune::run(args),
         Command::Replay { dir, json } => replay::run(&dir, json),
         Command::Ps { json } => ps::run(json),
-        Command::Study(StudyCommand::MonteCarlo(args)) => study::monte_carlo(args),
+        Command::Study(StudyCommand::MonteCarlo(args)) => {
+            study::monte_carlo::run(&args).map(|o| o.print(args.output.json))
+        }
+        Command::Study(StudyCommand::It2VsType1(args)) => {
+            study::type1::run(&args).map(|o| o.print(args.output.json))
+        }
+        Command::Study(StudyCommand::Reducers(args)) => {
+            study::reducers::run(&args).map(|o| o.print(args.output.json))
+        }
+        Command::Report(args) => report_page::run(&args),
         Command::Bench(args) => bench::run(args),
         Command::BenchHop { index, iox_config } => bench::ring_hop(index, &iox_config),
     };

@@ -153,8 +153,17 @@ where
                 .draw()?;
         }};
     }
-    let linear = &|v: &f64| format!("{}", (v * 1e6).round() / 1e6);
-    let log = &|v: &f64| format!("{v:.0e}");
+    // Adding 0.0 turns -0 into 0.
+    let linear = &|v: &f64| format!("{}", (v * 1e6).round() / 1e6 + 0.0);
+    // Label 1, 2 and 5 times powers of ten only: the minor ticks would crowd each other.
+    let log = &|v: &f64| {
+        let label = format!("{v:.0e}");
+        if ["1e", "2e", "5e"].iter().any(|p| label.starts_with(p)) {
+            label
+        } else {
+            String::new()
+        }
+    };
     let floor = |y: f64| y.max(LOG_FLOOR);
     let x_floor = x0.max(LOG_FLOOR)..x1;
     match (p.log_x, p.log_y) {

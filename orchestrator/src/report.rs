@@ -77,3 +77,78 @@ pub fn json(scenario: &Scenario, result: &EpisodeResult) -> Value {
         "paper": scenario.paper.as_ref().map(|p| json!({"source": p.source, "mse": p.mse})),
     })
 }
+
+/// A table printed on the terminal and rendered into the HTML report.
+#[derive(Debug, Clone, Default)]
+pub struct Table {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    pub fn new(header: &[&str]) -> Self {
+        Table {
+            header: header.iter().map(|h| h.to_string()).collect(),
+            rows: Vec::new(),
+        }
+    }
+
+    pub fn push(&mut self, row: Vec<String>) {
+        self.rows.push(row);
+    }
+
+    /// Columns padded to their widest cell; the first left-aligned, the rest right-aligned.
+    pub fn text(&self) -> String {
+        let cells = std::iter::once(&self.header).chain(&self.rows);
+        let mut widths = vec![0; self.header.len()];
+        for row in cells.clone() {
+            for (w, cell) in widths.iter_mut().zip(row) {
+                *w = (*w).max(cell.chars().count());
+            }
+        }
+        let mut out = String::new();
+        for row in cells {
+            let line: Vec<String> = row
+                .iter()
+                .zip(&widths)
+                .enumerate()
+                .map(|(i, (cell, &w))| {
+                    if i == 0 {
+                        format!("{cell:<w$}")
+                    } else {
+                        format!("{cell:>w$}")
+                    }
+                })
+                .collect();
+            out += line.join("  ").trim_end();
+            out.push('\n');
+        }
+        out
+    }
+}
+
+/// The result of a study: what it did, its table, its data and its figures.
+pub struct StudyOutcome {
+    pub title: String,
+    /// One paragraph: the setup, so the table can be read alone.
+    pub setup: String,
+    pub table: Table,
+    pub json: Value,
+    /// Output directory with the study's CSV and figures.
+    pub dir: std::path::PathBuf,
+    /// PNG figures, for the report.
+    pub figures: Vec<std::path::PathBuf>,
+}
+
+impl StudyOutcome {
+    /// Prints the JSON, or the setup, the table and where the files went.
+    pub fn print(&self, json_output: bool) {
+        if json_output {
+            println!("{}", self.json);
+            return;
+        }
+        println!("{}\n{}\n", self.title, self.setup);
+        print!("{}", self.table.text());
+        println!("files: {}", self.dir.display());
+    }
+}

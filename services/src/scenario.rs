@@ -43,7 +43,7 @@ pub const EMBEDDED_SCENARIOS: [(&str, &str); 15] = {
 };
 
 /// Gain sets compiled into the binary, by name (without the `gains/` directory).
-pub const EMBEDDED_GAINS: [(&str, &str); 8] = [
+pub const EMBEDDED_GAINS: [(&str, &str); 9] = [
     ("table2", include_str!("../../configs/gains/table2.toml")),
     (
         "tuned-star",
@@ -52,6 +52,10 @@ pub const EMBEDDED_GAINS: [(&str, &str); 8] = [
     (
         "tuned-star-robust",
         include_str!("../../configs/gains/tuned-star-robust.toml"),
+    ),
+    (
+        "type1-star-robust",
+        include_str!("../../configs/gains/type1-star-robust.toml"),
     ),
     (
         "tuned-infinity",

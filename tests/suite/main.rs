@@ -11,4 +11,5 @@ mod plots;
 mod properties;
 mod pyit2fls;
 mod replay;
+mod report;
 mod tuner;

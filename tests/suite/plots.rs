@@ -8,7 +8,7 @@ const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n
 
 /// Checks `<dir>/<name>.svg` and `.png`: SVG text with plotted paths, a PNG of the
 /// expected width whose pixels are not all one colour.
-fn assert_figure(dir: &Path, name: &str) {
+pub fn assert_figure(dir: &Path, name: &str) {
     let svg = std::fs::read_to_string(dir.join(format!("{name}.svg")))
         .unwrap_or_else(|e| panic!("{name}.svg: {e}"));
     assert!(

@@ -1,6 +1,6 @@
 //! Properties of the fuzzy systems that hold for every input.
 
-use it2track_services::fuzzy::reduce::{endpoints_at, wu_mendel_bounds};
+use it2track_services::fuzzy::reduce::{self, wu_mendel_bounds, Reduced};
 use it2track_services::fuzzy::{FisConfig, RuleBase, SetShape, TNorm, TypeReducer};
 use proptest::prelude::*;
 
@@ -36,21 +36,6 @@ fn any_config() -> impl Strategy<Value = FisConfig> {
         })
 }
 
-/// The exact centroid: every switch point tried.
-fn exhaustive(x: &[f64], lower: &[f64], upper: &[f64]) -> (f64, f64) {
-    let (mut c_l, mut c_r) = (f64::INFINITY, f64::NEG_INFINITY);
-    for k in 0..=x.len() {
-        let (l, r) = endpoints_at(x, lower, upper, k, k);
-        if l.is_finite() {
-            c_l = c_l.min(l);
-        }
-        if r.is_finite() {
-            c_r = c_r.max(r);
-        }
-    }
-    (c_l, c_r)
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
 
@@ -77,12 +62,8 @@ proptest! {
         let mut fis = FisConfig { reducer: TypeReducer::CentroidKm, ..config }.build().unwrap();
         let out = fis.evaluate(e, de);
         let (lower, upper) = fis.footprint(e, de);
-        let (c_l, c_r) = exhaustive(fis.grid(), &lower, &upper);
-        if !c_l.is_finite() {
-            // Nothing fired: the defined output is the universe's middle.
-            prop_assert_eq!((out.c_l, out.c_r), (0.0, 0.0));
-            return Ok(());
-        }
+        // Where nothing fired, both give the universe's middle.
+        let Reduced { c_l, c_r, .. } = reduce::exhaustive(fis.grid(), &lower, &upper);
         prop_assert!((out.c_l - c_l).abs() < 1e-14 && (out.c_r - c_r).abs() < 1e-14, "{out:?} vs {c_l} {c_r}");
     }
 

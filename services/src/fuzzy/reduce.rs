@@ -271,6 +271,29 @@ fn switch_search(
     Some(k)
 }
 
+/// The centroid by definition: every switch point tried, the extreme endpoints kept. O(n^2);
+/// the reference the other reducers are measured against.
+pub fn exhaustive(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
+    if total_is_zero(lower, upper) {
+        return no_firing(x);
+    }
+    let (mut c_l, mut c_r) = (f64::INFINITY, f64::NEG_INFINITY);
+    for k in 0..=x.len() {
+        let (l, r) = endpoints_at(x, lower, upper, k, k);
+        if l.is_finite() {
+            c_l = c_l.min(l);
+        }
+        if r.is_finite() {
+            c_r = c_r.max(r);
+        }
+    }
+    Reduced {
+        crisp: 0.5 * (c_l + c_r),
+        c_l,
+        c_r,
+    }
+}
+
 /// Karnik-Mendel, started from the switch points of the midpoint (Nie-Tan) centroid;
 /// EIASC where rounding leaves that start on a zero denominator.
 pub fn karnik_mendel(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
@@ -412,23 +435,6 @@ pub fn wu_mendel(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
 mod tests {
     use super::*;
 
-    /// Every switch point tried: the definition of the exact centroid.
-    fn exhaustive(x: &[f64], lower: &[f64], upper: &[f64]) -> (f64, f64) {
-        let n = x.len();
-        let mut c_l = f64::INFINITY;
-        let mut c_r = f64::NEG_INFINITY;
-        for k in 0..=n {
-            let (l, r) = endpoints_at(x, lower, upper, k, k);
-            if l.is_finite() {
-                c_l = c_l.min(l);
-            }
-            if r.is_finite() {
-                c_r = c_r.max(r);
-            }
-        }
-        (c_l, c_r)
-    }
-
     fn sample() -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         let x: Vec<f64> = (0..21).map(|i| -1.0 + 0.1 * i as f64).collect();
         let upper: Vec<f64> = x
@@ -446,7 +452,7 @@ mod tests {
     #[test]
     fn iterative_reducers_match_exhaustive_search() {
         let (x, lower, upper) = sample();
-        let (c_l, c_r) = exhaustive(&x, &lower, &upper);
+        let Reduced { c_l, c_r, .. } = exhaustive(&x, &lower, &upper);
         for reduce in [karnik_mendel, enhanced_karnik_mendel, eiasc] {
             let out = reduce(&x, &lower, &upper);
             assert!((out.c_l - c_l).abs() < 1e-14, "{} vs {c_l}", out.c_l);

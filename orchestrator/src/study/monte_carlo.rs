@@ -1,8 +1,10 @@
 //! `it2track study monte-carlo`: the MSE distribution of gain sets over many random start
 //! poses and disturbance phases, instead of the paper's one perturbed start.
 
+use super::StudyOutput;
 use crate::plot::{self, Panel};
-use anyhow::{bail, Context, Result};
+use crate::report::{StudyOutcome, Table};
+use anyhow::{bail, Result};
 use it2track_services::scenario::{gain_file, Scenario};
 use it2track_services::sim::simulate;
 use rand::{RngExt, SeedableRng};
@@ -10,39 +12,33 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde_json::json;
 use std::fmt::Write as _;
-use std::path::PathBuf;
 
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 pub struct MonteCarloArgs {
     /// Scenario file or embedded name; its start pose is the centre of the random starts.
     #[arg(long, default_value = "paper/star-robust")]
-    config: String,
+    pub config: String,
     /// Gain sets to compare on the same random draws (files or embedded names); default:
     /// the scenario's own.
     #[arg(long)]
-    gains: Vec<String>,
+    pub gains: Vec<String>,
     #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=100_000))]
-    runs: u64,
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    pub runs: u64,
     /// Start positions lie uniformly in a disc of this radius around the scenario's (m).
     #[arg(long, default_value_t = 0.2)]
-    position_spread: f64,
+    pub position_spread: f64,
     /// Start headings lie uniformly within +- this of the scenario's (rad).
     #[arg(long, default_value_t = 0.3)]
-    heading_spread: f64,
-    /// Output directory (default runs/monte-carlo-<scenario>).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    #[arg(long)]
-    json: bool,
+    pub heading_spread: f64,
+    #[command(flatten)]
+    pub output: StudyOutput,
 }
 
 /// Run `i`'s scenario: a random start in the disc and heading band, and a random phase of
 /// the wheel sine disturbance, if there is one.
 fn draw(base: &Scenario, args: &MonteCarloArgs, i: u64) -> Scenario {
     let mut key = [0u8; 32];
-    key[..8].copy_from_slice(&args.seed.to_le_bytes());
+    key[..8].copy_from_slice(&args.output.seed.to_le_bytes());
     key[8..16].copy_from_slice(&i.to_le_bytes());
     let mut rng = ChaCha8Rng::from_seed(key);
     let radius = args.position_spread * rng.random::<f64>().sqrt();
@@ -62,7 +58,7 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
-pub fn monte_carlo(args: MonteCarloArgs) -> Result<()> {
+pub fn run(args: &MonteCarloArgs) -> Result<StudyOutcome> {
     if !(args.position_spread >= 0.0 && args.heading_spread >= 0.0) {
         bail!("--position-spread and --heading-spread must be non-negative");
     }
@@ -79,19 +75,16 @@ pub fn monte_carlo(args: MonteCarloArgs) -> Result<()> {
     if sets.is_empty() {
         sets.push(("scenario gains".to_string(), base.clone()));
     }
-    let dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("runs").join(format!("monte-carlo-{}", base.name)));
-    std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+    let dir = args.output.dir(&format!("monte-carlo-{}", base.name))?;
     let mut csv = String::from("gains,run,x0,y0,theta0,mse_path,diverged\n");
     let mut summaries = Vec::new();
     let mut curves = Vec::new();
+    let mut table = Table::new(&["gains", "p5", "median", "p95", "max", "diverged"]);
     for ((label, scenario), color) in sets.iter().zip(plot::PALETTE.iter().cycle()) {
         let results = (0..args.runs)
             .into_par_iter()
             .map(|i| {
-                let s = draw(scenario, &args, i);
+                let s = draw(scenario, args, i);
                 simulate(&s, |_| {}).map(|r| (s.initial_pose, r))
             })
             .collect::<Result<Vec<_>, _>>()
@@ -114,13 +107,23 @@ pub fn monte_carlo(args: MonteCarloArgs) -> Result<()> {
                 .map(|(k, m)| (*m, (k + 1) as f64 / n))
                 .collect(),
         ));
+        let diverged = results.iter().filter(|(_, r)| r.diverged).count();
+        let q = |p| quantile(&mse, p);
+        table.push(vec![
+            label.clone(),
+            format!("{:.3e}", q(0.05)),
+            format!("{:.3e}", q(0.5)),
+            format!("{:.3e}", q(0.95)),
+            format!("{:.3e}", q(1.0)),
+            diverged.to_string(),
+        ]);
         summaries.push(json!({
             "gains": label,
             "runs": args.runs,
-            "diverged": results.iter().filter(|(_, r)| r.diverged).count(),
+            "diverged": diverged,
             "mse_path": {
-                "p5": quantile(&mse, 0.05), "p25": quantile(&mse, 0.25), "p50": quantile(&mse, 0.5),
-                "p75": quantile(&mse, 0.75), "p95": quantile(&mse, 0.95), "max": quantile(&mse, 1.0),
+                "p5": q(0.05), "p25": q(0.25), "p50": q(0.5),
+                "p75": q(0.75), "p95": q(0.95), "max": q(1.0),
                 "mean": mse.iter().sum::<f64>() / n,
             },
         }));
@@ -137,46 +140,19 @@ pub fn monte_carlo(args: MonteCarloArgs) -> Result<()> {
             ..plot::panel("MSE_path", "fraction of runs <= MSE_path", curves)
         }],
     };
-    plot::save(&figure, &dir.join("plots"))?;
-    let report = json!({"scenario": base.name, "seed": args.seed, "sets": summaries,
-                        "out": dir.display().to_string()});
-    if args.json {
-        println!("{report}");
-        return Ok(());
-    }
-    println!(
-        "{}: {} random starts within {} m and {} rad of {:?}, random sine phase",
-        base.name,
-        args.runs,
-        args.position_spread,
-        args.heading_spread,
-        [
-            base.initial_pose.x,
-            base.initial_pose.y,
-            base.initial_pose.theta
-        ]
-    );
-    println!(
-        "{:<40} {:>10} {:>10} {:>10} {:>10} {:>9}",
-        "gains", "p5", "median", "p95", "max", "diverged"
-    );
-    for s in &summaries {
-        let m = &s["mse_path"];
-        let f = |k: &str| format!("{:.3e}", m[k].as_f64().unwrap_or(f64::NAN));
-        println!(
-            "{:<40} {:>10} {:>10} {:>10} {:>10} {:>9}",
-            s["gains"].as_str().unwrap_or(""),
-            f("p5"),
-            f("p50"),
-            f("p95"),
-            f("max"),
-            s["diverged"]
-        );
-    }
-    println!(
-        "runs: {}, figure: {}",
-        dir.join("monte-carlo.csv").display(),
-        dir.join("plots/monte-carlo.svg").display()
-    );
-    Ok(())
+    let [_, png] = plot::save(&figure, &dir.join("plots"))?;
+    let p = base.initial_pose;
+    Ok(StudyOutcome {
+        title: "Monte Carlo robustness".into(),
+        setup: format!(
+            "{}: {} random starts within {} m and {} rad of [{}, {}, {}], random sine phase; \
+             the same draws for every gain set. MSE_path quantiles.",
+            base.name, args.runs, args.position_spread, args.heading_spread, p.x, p.y, p.theta
+        ),
+        table,
+        json: json!({"study": "monte-carlo", "scenario": base.name, "seed": args.output.seed,
+                     "sets": summaries, "out": dir.display().to_string()}),
+        dir,
+        figures: vec![png],
+    })
 }
