@@ -1,13 +1,16 @@
 //! `it2track bench`: timings of the maths and of the pipeline beside a raw iceoryx2 ring,
 //! printed as JSON.
 
-use crate::pipeline::{Isolation, Launch, Pipeline};
+use crate::pipeline::{FaultRecord, Isolation, Launch, Pipeline};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use iceoryx2::prelude::*;
 use it2track_services::fuzzy::{FisConfig, TypeReducer};
+use it2track_services::ipc::ORCHESTRATOR_PID_VAR;
 use it2track_services::ipc::{wait_loop, Input, Output, Runtime};
+use it2track_services::processes::SERVICES;
 use it2track_services::scenario::{ControllerSpec, Scenario};
+use it2track_services::scenario::{FaultAction, ProcessFault, ServiceSpec};
 use it2track_services::sim::simulate;
 use it2track_types::messages::{open_topic, tick_kind, EpisodeReset, Tick};
 use serde_json::{json, Value};
@@ -25,6 +28,9 @@ pub struct BenchArgs {
     /// Print JSON (the only format; accepted for symmetry with other commands).
     #[arg(long)]
     json: bool,
+    /// Run only the soak benchmark: this many kill-and-recover cycles in one run.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    soak: Option<u64>,
 }
 
 /// Median and spread of `repeats` timings of `f`, in seconds per call of `f` divided by `per`.
@@ -200,7 +206,7 @@ fn pipeline_episodes(repeats: usize) -> Result<Value> {
             ..EpisodeReset::default()
         };
         episode += 1;
-        if let Err(e) = pipeline.episode(reset, scenario.steps, None) {
+        if let Err(e) = pipeline.complete_episode(reset, scenario.steps, None) {
             failure = Err(e);
         }
     });
@@ -210,7 +216,143 @@ fn pipeline_episodes(repeats: usize) -> Result<Value> {
     Ok(timing)
 }
 
+/// The cross-check script, which also times PyIT2FLS on the same block.
+const PYIT2FLS_SCRIPT: &str = include_str!("../../tests/pyit2fls/crosscheck.py");
+
+/// PyIT2FLS's KM on the same block, in seconds per evaluation (the peer library); an
+/// explanation instead where python3 or pyit2fls is missing.
+fn pyit2fls_block(repeats: usize) -> Value {
+    let run = || -> Result<f64> {
+        let mut child = Command::new("python3")
+            .args(["-", "--seed", "1", "--count", "45", "--time"])
+            .arg(repeats.to_string())
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .context("cannot start python3")?;
+        std::io::Write::write_all(
+            child.stdin.as_mut().context("python3 stdin")?,
+            PYIT2FLS_SCRIPT.as_bytes(),
+        )?;
+        drop(child.stdin.take());
+        let out = child.wait_with_output()?;
+        if !out.status.success() {
+            bail!("{}", String::from_utf8_lossy(&out.stderr).trim());
+        }
+        let v: Value = serde_json::from_slice(&out.stdout)?;
+        v["km_seconds_per_block"]
+            .as_f64()
+            .ok_or_else(|| anyhow!("no timing in {v}"))
+    };
+    match run() {
+        Ok(s) => json!({"median_s": s}),
+        Err(e) => json!({"unavailable": format!("{e:#}")}),
+    }
+}
+
+/// Processes started by this orchestrator that still run, and this process's shared-memory
+/// files.
+fn leftovers() -> (usize, usize) {
+    let pid = std::process::id();
+    let marker = format!("{ORCHESTRATOR_PID_VAR}={pid}");
+    let processes = std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| {
+            std::fs::read(e.path().join("environ"))
+                .is_ok_and(|env| env.split(|b| *b == 0).any(|v| v == marker.as_bytes()))
+        })
+        .count();
+    let prefix = crate::pipeline::prefix_for(pid);
+    let files = std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .count();
+    (processes, files)
+}
+
+fn spread(mut values: Vec<f64>) -> Value {
+    values.sort_by(f64::total_cmp);
+    let pick = |q: f64| values[((values.len() - 1) as f64 * q).round() as usize];
+    json!({"p50": pick(0.5), "p99": pick(0.99), "max": pick(1.0)})
+}
+
+/// `cycles` kill-and-recover cycles in one live pipeline: each a 60-step star episode in
+/// which the next service in turn is killed at tick 30.
+fn soak(cycles: u64) -> Result<Value> {
+    const STEPS: u64 = 60;
+    let dir = std::env::temp_dir().join(format!("it2track-bench-soak-{}", std::process::id()));
+    let spec = ServiceSpec {
+        max_restarts: 1000,
+        restart_delay_ms: 0,
+        ..ServiceSpec::default()
+    };
+    let launch = Launch {
+        services: SERVICES
+            .iter()
+            .map(|s| (s.to_string(), spec.clone()))
+            .collect(),
+        ..Launch::plan(vec!["--config".into(), "paper/star".into()])
+    };
+    let start = Instant::now();
+    let mut pipeline = Pipeline::start(&launch, &dir)?;
+    for i in 0..cycles {
+        let fault = ProcessFault {
+            service: SERVICES[(i % 5) as usize].to_string(),
+            action: FaultAction::Kill,
+            tick: STEPS / 2,
+        };
+        pipeline
+            .episode(EpisodeReset::default(), STEPS, None, &[fault])?
+            .ok_or_else(|| anyhow!("cycle {i}: the episode ended early"))?;
+    }
+    let faults = std::mem::take(&mut pipeline.faults);
+    let restarts: Vec<Value> = pipeline
+        .services()
+        .iter()
+        .map(|s| json!({"name": s.name, "restarts": s.restarts}))
+        .collect();
+    drop(pipeline);
+    let elapsed = start.elapsed().as_secs_f64();
+    // Every interrupted attempt's log must hold each tick it completed.
+    let rows = |path: &str| {
+        std::fs::read_to_string(path).map_or(0, |t| t.lines().count().saturating_sub(1) as u64)
+    };
+    let missing: u64 = faults
+        .iter()
+        .map(|f| f.ticks_lost - f.attempt_log.as_deref().map_or(0, rows).min(f.ticks_lost))
+        .sum();
+    let _ = std::fs::remove_dir_all(&dir);
+    let (processes, files) = leftovers();
+    let ms = |f: &dyn Fn(&FaultRecord) -> Option<f64>| {
+        spread(faults.iter().filter_map(f).map(|s| s * 1e3).collect())
+    };
+    Ok(json!({
+        "cycles": cycles,
+        "recovered": faults.iter().filter(|f| f.recover_s.is_some()).count(),
+        "detect_ms": ms(&|f| f.detect_s),
+        "recover_ms": ms(&|f| f.recover_s),
+        "ticks_rerun": faults.iter().map(|f| f.ticks_lost).sum::<u64>(),
+        "ticks_missing_from_logs": missing,
+        "restarts": restarts,
+        "elapsed_s": elapsed,
+        "leftover_processes": processes,
+        "leftover_shm_files": files,
+    }))
+}
+
 pub fn run(args: BenchArgs) -> Result<()> {
+    if let Some(cycles) = args.soak {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({"soak": soak(cycles)?}))?
+        );
+        return Ok(());
+    }
     let repeats = args.repeats.max(3);
     let mut blocks = serde_json::Map::new();
     let mut episodes = serde_json::Map::new();
@@ -218,6 +360,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
         blocks.insert(reducer.name().into(), block_evaluation(reducer, repeats));
         episodes.insert(reducer.name().into(), episode(reducer, repeats)?);
     }
+    let peer = pyit2fls_block(repeats.min(11));
+    let ours = blocks["centroid-km"]["median_s"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let peer_ratio = peer["median_s"].as_f64().map(|s| s / ours);
     let ring = raw_ring(1000, repeats)?;
     let pipeline = pipeline_episodes(repeats)?;
     let rate = |v: &Value, ticks: f64| ticks / v["median_s"].as_f64().unwrap_or(f64::NAN);
@@ -226,6 +373,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let report = json!({
         "block_evaluation_101_points": blocks,
         "episode_infinity_1000_steps": episodes,
+        "pyit2fls_0_9_block_km": {"timing": peer, "times_centroid_km": peer_ratio},
         "pipeline": {
             "episode_infinity_1000_steps": pipeline,
             "lockstep_ticks_per_s": pipeline_rate,

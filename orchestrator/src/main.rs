@@ -1,6 +1,7 @@
 //! `it2track`: simulate, inspect and benchmark the IT2 fuzzy-PID tracking loop.
 
 mod bench;
+mod fault;
 mod mcap_log;
 mod pipeline;
 mod plot;
@@ -108,6 +109,8 @@ enum Command {
     /// One self-contained HTML page: the paper's experiments run now beside its tables, the
     /// baselines, every figure, the studies, and the configs, machine and version.
     Report(report_page::ReportArgs),
+    /// Kill, stop or resume one service of a running pipeline (fault injection).
+    Fault(fault::FaultArgs),
     /// Studies beyond the paper's single runs.
     #[command(subcommand)]
     Study(StudyCommand),
@@ -390,6 +393,7 @@ fn main() {
             study::reducers::run(&args).map(|o| o.print(args.output.json))
         }
         Command::Report(args) => report_page::run(&args),
+        Command::Fault(args) => fault::run(&args),
         Command::Bench(args) => bench::run(args),
         Command::BenchHop { index, iox_config } => bench::ring_hop(index, &iox_config),
     };

@@ -5,12 +5,14 @@ use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
 use it2track_services::ipc::{Input, Output, Payload, Runtime, ORCHESTRATOR_PID_VAR};
 use it2track_services::processes::SERVICES;
-use it2track_services::scenario::ServiceSpec;
+use it2track_services::scenario::{FaultAction, ProcessFault, RestartPolicy, ServiceSpec};
 use it2track_services::sim::EpisodeResult;
 use it2track_types::messages::{
-    open_topic, tick_kind, topics, ControlMsg, EpisodeReset, EpisodeResultMsg, PoseMsg,
+    open_topic, tick_kind, topics, ControlMsg, EpisodeReset, EpisodeResultMsg, Heartbeat, PoseMsg,
     ReferenceMsg, Tick, TickDone, WheelMsg,
 };
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -22,6 +24,9 @@ const START_TIMEOUT: Duration = Duration::from_secs(20);
 /// How long the orchestrator waits for external (hardware) services to connect.
 const EXTERNAL_START_TIMEOUT: Duration = Duration::from_secs(300);
 const TICK_TIMEOUT: Duration = Duration::from_secs(10);
+/// Longest wait for a tick's completion before the services are checked again: the delay
+/// until a crash is seen.
+const SUPERVISION_SLICE: Duration = Duration::from_millis(5);
 
 /// The run's status for `it2track ps`, beside its iceoryx2 resources.
 pub const STATUS_FILE: &str = "status.json";
@@ -47,15 +52,46 @@ pub struct RunStatus {
     pub services: Vec<ServiceStatus>,
 }
 
-#[derive(serde::Serialize, serde::Deserialize)]
+#[derive(serde::Serialize, serde::Deserialize, Clone)]
 pub struct ServiceStatus {
     pub name: String,
     pub pid: u32,
     pub restarts: u32,
+    /// Seconds since the Unix epoch of the last heartbeat seen, if any.
+    pub heartbeat_time_s: Option<f64>,
+}
+
+/// What went wrong with a service and what the orchestrator did about it.
+#[derive(serde::Serialize, Clone, Debug)]
+pub struct FaultRecord {
+    pub service: String,
+    /// `exited (...)`, or `hung (no heartbeat for ... ms)`.
+    pub cause: String,
+    /// The fault the orchestrator injected, if it was one.
+    pub injected: Option<FaultAction>,
+    /// The tick in flight when the failure was found.
+    pub tick: u64,
+    /// Seconds from the injection to the detection (injected faults only).
+    pub detect_s: Option<f64>,
+    /// Seconds from the detection until the replacement was connected.
+    pub recover_s: Option<f64>,
+    /// Ticks of the interrupted attempt that are run again.
+    pub ticks_lost: u64,
+    /// Where the interrupted attempt's ticks were kept.
+    pub attempt_log: Option<String>,
+    /// `restarted`, or `failed for good` with the reason.
+    pub action: String,
+}
+
+/// Seconds since the Unix epoch.
+fn epoch_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// Prefix of every iceoryx2 resource of a run of this orchestrator process.
-fn prefix_for(pid: u32) -> String {
+pub fn prefix_for(pid: u32) -> String {
     format!("it2t{pid}_")
 }
 
@@ -170,8 +206,38 @@ impl Launch {
     }
 }
 
+/// One supervised service: its process and its history.
+struct Slot {
+    name: &'static str,
+    spec: ServiceSpec,
+    child: Option<Child>,
+    restarts: u32,
+    /// When each restart within the window happened.
+    recent_restarts: Vec<Instant>,
+    /// The last heartbeat of the current process, when it came.
+    heartbeat: Option<(Instant, f64)>,
+}
+
+/// Why a service needs the supervisor.
+struct Failure {
+    slot: usize,
+    cause: String,
+    clean_exit: bool,
+}
+
+/// The service processes of a run, and how to start each again.
 struct Services {
-    children: Vec<(&'static str, Child)>,
+    slots: Vec<Slot>,
+    launch_args: LaunchArgs,
+}
+
+/// What every spawn of a service needs.
+struct LaunchArgs {
+    exe: PathBuf,
+    plan_args: Vec<String>,
+    config: Option<String>,
+    run_dir: PathBuf,
+    iox: PathBuf,
 }
 
 /// The file `program` names: a path, or a name looked up on `PATH`.
@@ -199,66 +265,186 @@ impl Services {
             }
         }
         let mut services = Services {
-            children: Vec::new(),
+            slots: SERVICES
+                .into_iter()
+                .map(|name| Slot {
+                    name,
+                    spec: launch.services.get(name).cloned().unwrap_or_default(),
+                    child: None,
+                    restarts: 0,
+                    recent_restarts: Vec::new(),
+                    heartbeat: None,
+                })
+                .collect(),
+            launch_args: LaunchArgs {
+                exe,
+                plan_args: launch.plan_args.clone(),
+                config: launch.config.clone(),
+                run_dir: run_dir.to_path_buf(),
+                iox: iox.to_path_buf(),
+            },
         };
-        for name in SERVICES {
-            let spec = launch.services.get(name).cloned().unwrap_or_default();
-            if spec.external {
+        for i in 0..services.slots.len() {
+            if services.slots[i].spec.external {
                 continue;
             }
-            let mut command = match &spec.command {
-                Some(program) => {
-                    let mut c = Command::new(&program[0]);
-                    c.args(&program[1..]);
-                    c
-                }
-                None => {
-                    let mut c = Command::new(&exe);
-                    c.args(["service", name]).args(&launch.plan_args);
-                    c.arg("--run-dir").arg(run_dir).arg("--iox-config").arg(iox);
-                    c
-                }
-            };
-            command
-                .args(&spec.args)
-                .envs(&spec.env)
-                .env("IT2TRACK_SERVICE", name)
-                .env(ORCHESTRATOR_PID_VAR, std::process::id().to_string())
-                .env("IT2TRACK_IOX_CONFIG", iox)
-                .env("IT2TRACK_RUN_DIR", run_dir)
-                .env("IT2TRACK_CONFIG", launch.config.clone().unwrap_or_default())
-                .stdin(Stdio::null());
-            let child = command.spawn().with_context(|| {
-                format!(
-                    "cannot start service {name} ({})",
-                    spec.command.as_ref().map_or("it2track service", |c| &c[0])
-                )
-            });
-            match child {
-                Ok(child) => services.children.push((name, child)),
-                Err(e) => {
-                    services.reap(Duration::ZERO);
-                    return Err(e);
-                }
+            if let Err(e) = services.start(i) {
+                services.reap(Duration::ZERO);
+                return Err(e);
             }
         }
         Ok(services)
     }
 
-    /// An error naming the first service that has exited.
-    fn check_alive(&mut self) -> Result<()> {
-        for (name, child) in &mut self.children {
-            if let Some(status) = child.try_wait()? {
-                bail!("service {name} exited unexpectedly ({status})");
+    /// Starts slot `i`'s process.
+    fn start(&mut self, i: usize) -> Result<()> {
+        let a = &self.launch_args;
+        let slot = &mut self.slots[i];
+        let (name, spec) = (slot.name, &slot.spec);
+        let mut command = match &spec.command {
+            Some(program) => {
+                let mut c = Command::new(&program[0]);
+                c.args(&program[1..]);
+                c
+            }
+            None => {
+                let mut c = Command::new(&a.exe);
+                c.args(["service", name]).args(&a.plan_args);
+                c.arg("--run-dir")
+                    .arg(&a.run_dir)
+                    .arg("--iox-config")
+                    .arg(&a.iox);
+                c
+            }
+        };
+        command
+            .args(&spec.args)
+            .envs(&spec.env)
+            .env("IT2TRACK_SERVICE", name)
+            .env(ORCHESTRATOR_PID_VAR, std::process::id().to_string())
+            .env("IT2TRACK_IOX_CONFIG", &a.iox)
+            .env("IT2TRACK_RUN_DIR", &a.run_dir)
+            .env("IT2TRACK_CONFIG", a.config.clone().unwrap_or_default())
+            .stdin(Stdio::null());
+        let child = command.spawn().with_context(|| {
+            format!(
+                "cannot start service {name} ({})",
+                spec.command.as_ref().map_or("it2track service", |c| &c[0])
+            )
+        })?;
+        slot.child = Some(child);
+        slot.heartbeat = None;
+        Ok(())
+    }
+
+    fn pid(&self, i: usize) -> Option<u32> {
+        self.slots[i].child.as_ref().map(Child::id)
+    }
+
+    fn index(&self, name: &str) -> Option<usize> {
+        self.slots.iter().position(|s| s.name == name)
+    }
+
+    /// Notes the heartbeats of the current processes.
+    fn note_heartbeats(&mut self, beats: &[Heartbeat]) {
+        for b in beats {
+            let current = self.pid(b.service as usize);
+            if let (Some(slot), Some(pid)) = (self.slots.get_mut(b.service as usize), current) {
+                if pid == b.pid {
+                    slot.heartbeat = Some((Instant::now(), epoch_s()));
+                }
             }
         }
-        Ok(())
+    }
+
+    /// The first service that has exited, or whose heartbeats stopped for its deadline.
+    fn failure(&mut self) -> Result<Option<Failure>> {
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            let Some(child) = slot.child.as_mut() else {
+                continue;
+            };
+            if let Some(status) = child.try_wait()? {
+                return Ok(Some(Failure {
+                    slot: i,
+                    cause: format!("exited ({status})"),
+                    clean_exit: status.success(),
+                }));
+            }
+            let deadline = Duration::from_millis(slot.spec.deadline_ms);
+            if let Some((at, _)) = slot.heartbeat.filter(|_| !deadline.is_zero()) {
+                if at.elapsed() > deadline {
+                    return Ok(Some(Failure {
+                        slot: i,
+                        cause: format!("hung (no heartbeat for {} ms)", at.elapsed().as_millis()),
+                        clean_exit: false,
+                    }));
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// An error naming the first service that has exited or hung (during start-up).
+    fn check_alive(&mut self) -> Result<()> {
+        match self.failure()? {
+            Some(f) => bail!("service {} {}", self.slots[f.slot].name, f.cause),
+            None => Ok(()),
+        }
+    }
+
+    /// Sends `signal` to slot `i`'s process.
+    fn signal(&self, i: usize, signal: Signal) -> Result<()> {
+        let pid = self
+            .pid(i)
+            .ok_or_else(|| anyhow!("service {} has no process", self.slots[i].name))?;
+        kill(Pid::from_raw(pid as i32), signal)
+            .with_context(|| format!("cannot signal service {} (pid {pid})", self.slots[i].name))
+    }
+
+    /// Kills and reaps slot `i`'s process, if it still runs.
+    fn stop_for_good(&mut self, i: usize) {
+        if let Some(mut child) = self.slots[i].child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+
+    /// Whether slot `i` may restart after `failure` under its policy and restart budget.
+    fn may_restart(&mut self, failure: &Failure) -> Result<(), String> {
+        let slot = &mut self.slots[failure.slot];
+        let window = Duration::from_secs_f64(slot.spec.restart_window_s);
+        slot.recent_restarts.retain(|t| t.elapsed() < window);
+        match slot.spec.restart_policy() {
+            RestartPolicy::Never => Err("its restart policy is never".into()),
+            RestartPolicy::OnFailure if failure.clean_exit => {
+                Err("it exited cleanly and its restart policy is on-failure".into())
+            }
+            _ if slot.recent_restarts.len() as u32 >= slot.spec.max_restarts => Err(format!(
+                "it used its {} restarts within {} s",
+                slot.spec.max_restarts, slot.spec.restart_window_s
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    fn statuses(&self) -> Vec<ServiceStatus> {
+        self.slots
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| !s.spec.external)
+            .map(|(i, s)| ServiceStatus {
+                name: s.name.to_string(),
+                pid: self.pid(i).unwrap_or(0),
+                restarts: s.restarts,
+                heartbeat_time_s: s.heartbeat.map(|h| h.1),
+            })
+            .collect()
     }
 
     /// Waits for every service to exit, killing those still running after `grace`.
     fn reap(&mut self, grace: Duration) {
         let deadline = Instant::now() + grace;
-        for (_, child) in &mut self.children {
+        for child in self.slots.iter_mut().filter_map(|s| s.child.as_mut()) {
             while child.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
                 std::thread::sleep(Duration::from_millis(5));
             }
@@ -318,22 +504,47 @@ pub fn run(options: RunOptions) -> Result<()> {
     // Hardware keeps its own time: with an external service the clock is always paced.
     let paced = options.realtime || options.tick_ms.is_some() || !launch.external().is_empty();
     let pacing = paced.then_some(period);
-    let reset = EpisodeReset {
-        episode: 0,
-        ..EpisodeReset::default()
-    };
-    let (result, timing) = pipeline.episode(reset, scenario.steps, pacing)?;
+    let outcome = pipeline.episode(
+        EpisodeReset::default(),
+        scenario.steps,
+        pacing,
+        &scenario.faults,
+    )?;
     let run_dir = pipeline.run_dir.clone();
+    let services = pipeline.services();
+    let faults = pipeline.faults.clone();
     drop(pipeline);
+    let supervision = json!({"services": services, "faults": faults});
+    let Some((result, timing)) = outcome else {
+        let failed = faults.last().map_or("a service", |f| f.service.as_str());
+        if options.json {
+            println!(
+                "{}",
+                json!({"scenario": scenario.name, "completed": false,
+                                  "run_dir": run_dir.display().to_string(),
+                                  "supervision": supervision})
+            );
+        } else {
+            println!(
+                "scenario {}: incomplete, {failed} failed for good and is not required",
+                scenario.name
+            );
+            print!("{}", fault_lines(&faults));
+        }
+        return Ok(());
+    };
     crate::mcap_log::write(&run_dir)?;
     let note = crate::plot_note(&run_dir, &scenario.name, options.no_plots)?;
     if options.json {
         let mut value = crate::report::json(&scenario, &result);
+        value["completed"] = json!(true);
         value["run_dir"] = json!(run_dir.display().to_string());
         value["clock"] = timing;
+        value["supervision"] = supervision;
         println!("{value}");
     } else {
         print!("{}", crate::report::table(&scenario, &result));
+        print!("{}", fault_lines(&faults));
         println!(
             "run directory: {} (ticks.csv, ticks.bin, ticks.mcap, result.json)",
             run_dir.display()
@@ -341,6 +552,25 @@ pub fn run(options: RunOptions) -> Result<()> {
         print!("{note}");
     }
     Ok(())
+}
+
+/// One line per fault the supervisor handled.
+fn fault_lines(faults: &[FaultRecord]) -> String {
+    faults
+        .iter()
+        .map(|f| {
+            format!(
+                "fault: {} {} at tick {}: {}{}\n",
+                f.service,
+                f.cause,
+                f.tick,
+                f.action,
+                f.attempt_log.as_ref().map_or(String::new(), |l| format!(
+                    " (interrupted attempt kept in {l})"
+                ))
+            )
+        })
+        .collect()
 }
 
 /// The ports the orchestrator drives the services with.
@@ -353,6 +583,7 @@ struct Clock {
     resets: Output<EpisodeReset>,
     done: Input<TickDone>,
     results: Input<EpisodeResultMsg>,
+    heartbeats: Input<Heartbeat>,
     services: Services,
 }
 
@@ -361,6 +592,32 @@ pub struct Pipeline {
     clock: Option<Clock>,
     isolation: Isolation,
     pub run_dir: PathBuf,
+    /// The id the next episode attempt gets; episodes are numbered by the pipeline.
+    next_episode: u64,
+    /// Every fault the supervisor handled, in order.
+    pub faults: Vec<FaultRecord>,
+}
+
+/// Why an episode attempt stopped early.
+enum Interruption {
+    /// A service failed: the supervisor takes over.
+    Failure(Failure, u64),
+    Error(anyhow::Error),
+}
+
+impl From<anyhow::Error> for Interruption {
+    fn from(e: anyhow::Error) -> Self {
+        Interruption::Error(e)
+    }
+}
+
+/// A fault scheduled for the current episode: it fires once, in whichever attempt reaches
+/// its tick first.
+struct Scheduled<'a> {
+    fault: &'a ProcessFault,
+    fired: bool,
+    /// When it fired, until the failure it caused is handled.
+    injected: Option<Instant>,
 }
 
 impl Pipeline {
@@ -374,6 +631,8 @@ impl Pipeline {
             clock: None,
             isolation,
             run_dir,
+            next_episode: 0,
+            faults: Vec::new(),
         };
         let iox = &pipeline.isolation.config_file;
         let rt = Runtime::start(iox, "orchestrator").map_err(|e| anyhow!(e))?;
@@ -384,9 +643,10 @@ impl Pipeline {
                 Input::<TickDone>::open(&rt, topics::TICK_DONE).map_err(|e| anyhow!(e))?,
                 Input::<EpisodeResultMsg>::open(&rt, topics::EPISODE_RESULT)
                     .map_err(|e| anyhow!(e))?,
+                Input::<Heartbeat>::open(&rt, topics::HEARTBEAT).map_err(|e| anyhow!(e))?,
             ))
         };
-        let (ticks, resets, done, results) = open()?;
+        let (ticks, resets, done, results, heartbeats) = open()?;
         let services = Services::spawn(launch, &pipeline.run_dir, iox)?;
         let external = launch.external();
         if !external.is_empty() {
@@ -403,15 +663,7 @@ impl Pipeline {
             episode: 0,
             tick: None,
             tick_time_s: 0.0,
-            services: services
-                .children
-                .iter()
-                .map(|(name, child)| ServiceStatus {
-                    name: name.to_string(),
-                    pid: child.id(),
-                    restarts: 0,
-                })
-                .collect(),
+            services: services.statuses(),
         };
         let clock = pipeline.clock.insert(Clock {
             status,
@@ -422,6 +674,7 @@ impl Pipeline {
             resets,
             done,
             results,
+            heartbeats,
             services,
         });
         let timeout = if external.is_empty() {
@@ -434,14 +687,83 @@ impl Pipeline {
         Ok(pipeline)
     }
 
+    /// Every service's pid and restart count.
+    pub fn services(&self) -> Vec<ServiceStatus> {
+        self.clock
+            .as_ref()
+            .map_or(Vec::new(), |c| c.services.statuses())
+    }
+
     /// Runs one episode: the reset, `steps` step ticks and the final tick, in lockstep or
-    /// paced at `pacing` seconds. Returns the logger's result and the clock's timing.
+    /// paced at `pacing` seconds, injecting `faults`. A service that fails is restarted under
+    /// its policy and the episode runs again from its start, the interrupted attempt's log
+    /// kept beside. Returns the logger's result and the clock's timing, or `None` when a
+    /// service that is not required failed for good.
     pub fn episode(
         &mut self,
         reset: EpisodeReset,
         steps: u64,
         pacing: Option<f64>,
+        faults: &[ProcessFault],
+    ) -> Result<Option<(EpisodeResult, serde_json::Value)>> {
+        let mut scheduled: Vec<Scheduled> = faults
+            .iter()
+            .map(|fault| Scheduled {
+                fault,
+                fired: false,
+                injected: None,
+            })
+            .collect();
+        loop {
+            let episode = self.next_episode;
+            self.next_episode += 1;
+            let attempt = EpisodeReset { episode, ..reset };
+            match self.attempt(attempt, steps, pacing, &mut scheduled) {
+                Ok(done) => return Ok(Some(done)),
+                Err(Interruption::Error(e)) => return Err(e),
+                Err(Interruption::Failure(failure, tick)) => {
+                    let injected = scheduled
+                        .iter_mut()
+                        .find(|s| s.fault.service == self.slot_name(failure.slot))
+                        .and_then(|s| s.injected.take().map(|t| (s.fault.action, t)));
+                    if !self.recover(failure, tick, episode, injected)? {
+                        return Ok(None);
+                    }
+                }
+            }
+        }
+    }
+
+    /// [`Pipeline::episode`] without faults, for callers that need the result: an episode
+    /// that ended early is an error.
+    pub fn complete_episode(
+        &mut self,
+        reset: EpisodeReset,
+        steps: u64,
+        pacing: Option<f64>,
     ) -> Result<(EpisodeResult, serde_json::Value)> {
+        self.episode(reset, steps, pacing, &[])?.ok_or_else(|| {
+            let reason = self.faults.last().map_or(String::new(), |f| {
+                format!(": {} {}, {}", f.service, f.cause, f.action)
+            });
+            anyhow!("the episode ended early{reason}")
+        })
+    }
+
+    fn slot_name(&self, slot: usize) -> &'static str {
+        self.clock
+            .as_ref()
+            .map_or("", |c| c.services.slots[slot].name)
+    }
+
+    /// One attempt at an episode.
+    fn attempt(
+        &mut self,
+        reset: EpisodeReset,
+        steps: u64,
+        pacing: Option<f64>,
+        scheduled: &mut [Scheduled],
+    ) -> Result<(EpisodeResult, serde_json::Value), Interruption> {
         let c = self.clock.as_mut().expect("a started pipeline");
         let episode = reset.episode;
         c.resets.send(reset).map_err(|e| anyhow!(e))?;
@@ -467,13 +789,20 @@ impl Pipeline {
                 }
                 lateness.push(Instant::now().saturating_duration_since(due).as_secs_f64());
             }
+            for s in scheduled.iter_mut() {
+                if s.fault.tick == k && !s.fired {
+                    c.inject(s.fault)?;
+                    s.fired = true;
+                    s.injected = Some(Instant::now());
+                }
+            }
             let kind = if k == steps {
                 tick_kind::FINAL
             } else {
                 tick_kind::STEP
             };
             c.ticks.send(tick(k, kind)).map_err(|e| anyhow!(e))?;
-            let done = wait_done(&c.rt, &c.done, &mut c.services, episode, k)?;
+            let done = c.wait_done(episode, k)?;
             c.status.episode = episode;
             c.status.tick = Some(k);
             if c.status_written.elapsed() >= STATUS_INTERVAL {
@@ -498,18 +827,145 @@ impl Pipeline {
         };
         Ok((EpisodeResult::from(&result), timing))
     }
+
+    /// Handles `failure` found at `tick` of episode attempt `episode`: keeps the attempt's
+    /// log, restarts the service after its delay, or gives up. False when a service that is
+    /// not required failed for good.
+    fn recover(
+        &mut self,
+        failure: Failure,
+        tick: u64,
+        episode: u64,
+        injected: Option<(FaultAction, Instant)>,
+    ) -> Result<bool> {
+        let detected = Instant::now();
+        let attempt_log = self.keep_attempt_log(episode)?;
+        let c = self.clock.as_mut().expect("a started pipeline");
+        let i = failure.slot;
+        let name = c.services.slots[i].name;
+        // A hung process is killed; an exited one is reaped.
+        c.services.stop_for_good(i);
+        let mut record = FaultRecord {
+            service: name.to_string(),
+            cause: failure.cause.clone(),
+            injected: injected.map(|(a, _)| a),
+            tick,
+            detect_s: injected.map(|(_, t)| detected.duration_since(t).as_secs_f64()),
+            recover_s: None,
+            ticks_lost: tick,
+            attempt_log,
+            action: String::new(),
+        };
+        if let Err(reason) = c.services.may_restart(&failure) {
+            record.action = format!("failed for good: {reason}");
+            let required = c.services.slots[i].spec.required;
+            self.faults.push(record);
+            if required {
+                bail!(
+                    "service {name} {} at tick {tick}, and {reason}",
+                    failure.cause
+                );
+            }
+            return Ok(false);
+        }
+        let slot = &c.services.slots[i];
+        let delay = slot.spec.restart_delay(slot.recent_restarts.len() as u32);
+        c.rt.node
+            .blocking_cleanup_dead_nodes(Duration::from_millis(100));
+        std::thread::sleep(delay);
+        c.services.start(i)?;
+        let slot = &mut c.services.slots[i];
+        slot.restarts += 1;
+        slot.recent_restarts.push(Instant::now());
+        wait_for_subscribers(&c.rt, &mut c.services, START_TIMEOUT)?;
+        record.recover_s = Some(detected.elapsed().as_secs_f64());
+        record.action = format!(
+            "restarted after {} ms; the episode runs again from tick 0",
+            delay.as_millis()
+        );
+        self.faults.push(record);
+        c.status.services = c.services.statuses();
+        c.write_status()?;
+        Ok(true)
+    }
+
+    /// Renames the interrupted attempt's tick logs to `ticks.attempt-<episode>.*`; returns
+    /// the CSV's new name.
+    fn keep_attempt_log(&self, episode: u64) -> Result<Option<String>> {
+        let mut kept = None;
+        for file in [
+            it2track_services::log::CSV_FILE,
+            it2track_services::log::BINARY_FILE,
+        ] {
+            let from = self.run_dir.join(file);
+            if !from.exists() {
+                continue;
+            }
+            let to =
+                self.run_dir
+                    .join(file.replacen("ticks.", &format!("ticks.attempt-{episode}."), 1));
+            std::fs::rename(&from, &to)
+                .with_context(|| format!("cannot keep {}", from.display()))?;
+            if file == it2track_services::log::CSV_FILE {
+                kept = Some(to.display().to_string());
+            }
+        }
+        Ok(kept)
+    }
 }
 
 impl Clock {
     fn write_status(&mut self) -> Result<()> {
-        self.status.tick_time_s = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0.0, |d| d.as_secs_f64());
+        self.status.tick_time_s = epoch_s();
+        self.status.services = self.services.statuses();
         let tmp = self.status_file.with_extension("tmp");
         std::fs::write(&tmp, serde_json::to_string(&self.status)?)?;
         std::fs::rename(&tmp, &self.status_file)?;
         self.status_written = Instant::now();
         Ok(())
+    }
+
+    fn inject(&mut self, fault: &ProcessFault) -> Result<()> {
+        let i = self
+            .services
+            .index(&fault.service)
+            .ok_or_else(|| anyhow!("no service {}", fault.service))?;
+        let signal = match fault.action {
+            FaultAction::Kill => Signal::SIGKILL,
+            FaultAction::Stop => Signal::SIGSTOP,
+        };
+        self.services.signal(i, signal)
+    }
+
+    /// Waits for the logger to complete `tick`, watching the services meanwhile.
+    fn wait_done(&mut self, episode: u64, tick: u64) -> Result<TickDone, Interruption> {
+        let start = Instant::now();
+        loop {
+            for d in self.done.drain().map_err(|e| anyhow!(e))? {
+                if d.episode == episode && d.tick == tick {
+                    return Ok(d);
+                }
+            }
+            let beats = self.heartbeats.drain().map_err(|e| anyhow!(e))?;
+            self.services.note_heartbeats(&beats);
+            if let Some(f) = self.services.failure()? {
+                return Err(Interruption::Failure(f, tick));
+            }
+            if start.elapsed() > TICK_TIMEOUT {
+                return Err(
+                    anyhow!("tick {tick} was not completed within {TICK_TIMEOUT:?}").into(),
+                );
+            }
+            if self.status_written.elapsed() >= STATUS_INTERVAL {
+                self.write_status()?;
+            }
+            // A signal interrupts the wait itself; the stop flag tells it apart from a failure.
+            let waited = self.done.wait(SUPERVISION_SLICE);
+            if self.rt.should_stop() {
+                return Err(anyhow!("interrupted at tick {tick}").into());
+            }
+            waited.map_err(|e| anyhow!(e))?;
+        }
     }
 }
 
@@ -563,32 +1019,5 @@ fn wait_for<T: Payload>(
             bail!("{name}: only {have} of {count} subscribers connected in time");
         }
         std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
-fn wait_done(
-    rt: &Runtime,
-    done: &Input<TickDone>,
-    services: &mut Services,
-    episode: u64,
-    tick: u64,
-) -> Result<TickDone> {
-    let start = Instant::now();
-    loop {
-        for d in done.drain().map_err(|e| anyhow!(e))? {
-            if d.episode == episode && d.tick == tick {
-                return Ok(d);
-            }
-        }
-        services.check_alive()?;
-        if start.elapsed() > TICK_TIMEOUT {
-            bail!("tick {tick} was not completed within {TICK_TIMEOUT:?}");
-        }
-        // A signal interrupts the wait itself; the stop flag tells it apart from a failure.
-        let waited = done.wait(Duration::from_millis(20));
-        if rt.should_stop() {
-            bail!("interrupted at tick {tick}");
-        }
-        waited.map_err(|e| anyhow!(e))?;
     }
 }

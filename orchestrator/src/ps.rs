@@ -53,7 +53,8 @@ fn node_states(iox_config: &Path) -> BTreeMap<String, &'static str> {
     states
 }
 
-fn runs() -> Vec<RunStatus> {
+/// The status of every run whose orchestrator is alive.
+pub fn runs() -> Vec<RunStatus> {
     let Ok(entries) = std::fs::read_dir(runs_root()) else {
         return Vec::new();
     };
@@ -96,7 +97,8 @@ pub fn run(json_output: bool) -> Result<()> {
                 "episode": run.episode,
                 "tick": run.tick,
                 "restarts": s.restarts,
-                "last_heartbeat_s": run.tick.map(|_| now - run.tick_time_s),
+                "last_heartbeat_s": s.heartbeat_time_s.map(|t| now - t),
+                "last_tick_s": run.tick.map(|_| now - run.tick_time_s),
             }));
         }
     }
@@ -110,7 +112,7 @@ pub fn run(json_output: bool) -> Result<()> {
     }
     println!(
         "{:<8} {:<12} {:>8} {:<9} {:>8} {:>6} {:>9} {:>14}",
-        "run", "service", "pid", "state", "episode", "tick", "restarts", "last tick (s)"
+        "run", "service", "pid", "state", "episode", "tick", "restarts", "heartbeat"
     );
     for r in &rows {
         let text = |key: &str| match &r[key] {

@@ -131,7 +131,11 @@ impl Evaluator for ThroughPipeline {
                     parameters,
                 };
                 self.next_episode += 1;
-                episodes.push(self.pipeline.episode(reset, scenario.steps, None)?.0);
+                episodes.push(
+                    self.pipeline
+                        .complete_episode(reset, scenario.steps, None)?
+                        .0,
+                );
             }
             evaluations.push(Evaluation {
                 cost: self.objective.cost(&episodes),

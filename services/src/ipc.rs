@@ -8,7 +8,10 @@ use iceoryx2::port::{
     subscriber::Subscriber,
 };
 use iceoryx2::prelude::*;
-use it2track_types::messages::{open_topic, tick_kind, topics, EpisodeReset, Tick};
+use it2track_types::messages::{
+    open_topic, tick_kind, topics, EpisodeReset, Heartbeat, Tick, HEARTBEAT_INTERVAL_MS,
+    SERVICE_NAMES,
+};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
@@ -247,6 +250,43 @@ pub fn wait_loop(
     }
 }
 
+/// Sends this service's heartbeats, at most one per [`HEARTBEAT_INTERVAL_MS`] / 2.
+struct HeartbeatSender {
+    output: Output<Heartbeat>,
+    beat: Heartbeat,
+    sent: Option<Instant>,
+}
+
+impl HeartbeatSender {
+    fn open(rt: &Runtime, service: &str) -> Result<Self, String> {
+        let index = SERVICE_NAMES
+            .iter()
+            .position(|n| *n == service)
+            .ok_or_else(|| format!("unknown service {service:?}"))?;
+        Ok(HeartbeatSender {
+            output: Output::open(rt, topics::HEARTBEAT)?,
+            beat: Heartbeat {
+                service: index as u32,
+                pid: std::process::id(),
+                episode: u64::MAX,
+                count: 0,
+            },
+            sent: None,
+        })
+    }
+
+    fn beat(&mut self, episode: Option<u64>) -> Result<(), String> {
+        let due = Duration::from_millis(HEARTBEAT_INTERVAL_MS / 2);
+        if self.sent.is_some_and(|t| t.elapsed() < due) {
+            return Ok(());
+        }
+        self.beat.episode = episode.unwrap_or(u64::MAX);
+        self.beat.count += 1;
+        self.sent = Some(Instant::now());
+        self.output.send(self.beat)
+    }
+}
+
 /// Where a stream of samples stands: the current episode and the tick expected next.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Sequence {
@@ -336,7 +376,10 @@ pub fn serve(
     }
     let mut clock = Sequence::default();
     let mut announced: Vec<EpisodeReset> = Vec::new();
+    let mut heartbeat = HeartbeatSender::open(rt, service)?;
+    heartbeat.beat(None)?;
     wait_loop(rt, &all, || {
+        heartbeat.beat(clock.episode())?;
         let received = ticks.drain()?;
         let mut events = Vec::with_capacity(received.len());
         let mut shutdown = false;

@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The service processes, by the name the orchestrator and `docs/interfaces.md` use.
-pub const SERVICES: [&str; 5] = ["reference", "plant", "disturbance", "controller", "logger"];
+pub use it2track_types::messages::SERVICE_NAMES as SERVICES;
 
 /// What a run's episodes are drawn from.
 #[derive(Debug, Clone)]

@@ -7,7 +7,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 /// Version of the interface in `docs/interfaces.md`.
-pub const INTERFACE_VERSION: u32 = 2;
+pub const INTERFACE_VERSION: u32 = 3;
 
 /// What a tick asks of the services.
 pub mod tick_kind {
@@ -127,6 +127,28 @@ pub struct TickDone {
     pub diverged: u32,
 }
 
+/// The service processes, in the order of [`Heartbeat::service`].
+pub const SERVICE_NAMES: [&str; 5] = ["reference", "plant", "disturbance", "controller", "logger"];
+
+/// A service's sign of life: sent after every wake-up and at least every
+/// [`HEARTBEAT_INTERVAL_MS`] while it waits. The orchestrator counts a service whose
+/// heartbeats stop for its deadline as hung.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("it2track::Heartbeat")]
+pub struct Heartbeat {
+    /// Index into [`SERVICE_NAMES`].
+    pub service: u32,
+    pub pid: u32,
+    /// The episode the service is in (`u64::MAX` before the first reset).
+    pub episode: u64,
+    /// Heartbeats this process has sent, from 1.
+    pub count: u64,
+}
+
+/// Longest pause between two heartbeats of a waiting service.
+pub const HEARTBEAT_INTERVAL_MS: u64 = 100;
+
 // The sizes `docs/interfaces.md` gives.
 const _: () = {
     use std::mem::size_of;
@@ -138,6 +160,7 @@ const _: () = {
     assert!(size_of::<WheelMsg>() == 32);
     assert!(size_of::<TickDone>() == 24);
     assert!(size_of::<EpisodeResultMsg>() == 152);
+    assert!(size_of::<Heartbeat>() == 24);
 };
 
 /// The services of one run, by topic: each is a publish-subscribe service and an event
@@ -152,6 +175,17 @@ pub mod topics {
     pub const TICK_DONE: &str = "it2track/logger/tick_done";
     pub const EPISODE: &str = "it2track/episode";
     pub const EPISODE_RESULT: &str = "it2track/logger/episode_result";
+    pub const HEARTBEAT: &str = "it2track/heartbeat";
+}
+
+/// Publishers a topic admits: one per topic, plus room for a restarted process before its
+/// dead predecessor is cleaned; every service publishes heartbeats.
+pub fn max_publishers(topic: &str) -> usize {
+    if topic == topics::HEARTBEAT {
+        16
+    } else {
+        4
+    }
 }
 
 /// Samples a subscriber can hold before the oldest is overwritten; lockstep needs one
@@ -175,7 +209,7 @@ pub fn open_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(
         .publish_subscribe::<T>()
         .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
         .history_size(0)
-        .max_publishers(4)
+        .max_publishers(max_publishers(name))
         .max_subscribers(8)
         .max_nodes(16)
         .enable_safe_overflow(true)

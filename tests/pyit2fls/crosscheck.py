@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
 """Evaluate the 7-rule diagonal IT2 Mamdani block with PyIT2FLS 0.9.0.
 
-Usage: python3 crosscheck.py --seed S --count N
+Usage: python3 crosscheck.py --seed S --count N [--time REPEATS]
 
 Prints one JSON object per line,
     {"e", "de", "km_crisp", "km_cl", "km_cr", "nt_crisp"},
 first for the five fixed reference inputs, then for N inputs drawn
-uniformly from [-1, 1]^2 with numpy.random.default_rng(S).
+uniformly from [-1, 1]^2 with numpy.random.default_rng(S). With --time,
+prints instead one object {"km_seconds_per_block"}: the median over REPEATS
+timings of one KM evaluation of each of those inputs (for it2track bench).
 
 Block: inputs E, DE and output U on [-1, 1], output discretised to
 numpy.linspace(-1, 1, 101); seven Gaussian sets with uncertain centre
@@ -71,6 +73,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, required=True)
     parser.add_argument("--count", type=int, required=True)
+    parser.add_argument("--time", type=int, default=0)
     args = parser.parse_args()
     if args.count < 0:
         parser.error("--count must be >= 0")
@@ -78,6 +81,18 @@ def main():
     rng = np.random.default_rng(args.seed)
     inputs = REFERENCE_INPUTS + [tuple(p) for p in rng.uniform(-1.0, 1.0, (args.count, 2))]
     fls = build_system()
+    if args.time > 0:
+        import statistics
+        import time
+        samples = []
+        for _ in range(args.time):
+            start = time.perf_counter()
+            for e, de in inputs:
+                fls.evaluate({"E": e, "DE": de}, min_t_norm, max_s_norm, DOMAIN,
+                             method="Centroid", algorithm="KM")
+            samples.append((time.perf_counter() - start) / len(inputs))
+        print(json.dumps({"km_seconds_per_block": statistics.median(samples)}))
+        return
     for e, de in inputs:
         print(json.dumps(evaluate(fls, e, de)))
 

@@ -159,6 +159,12 @@ fn bench_reports_the_maths_and_the_pipeline_beside_the_raw_ring() {
             .unwrap()
             > 0.0
     );
+    // CI installs PyIT2FLS, so the peer library is timed on the same block.
+    let peer = &json["pyit2fls_0_9_block_km"];
+    assert!(
+        peer["times_centroid_km"].as_f64().is_some_and(|r| r > 1.0),
+        "{peer}"
+    );
 }
 
 /// Runs `sim` or `run` on `config` into `out` without figures; panics with stderr on failure.

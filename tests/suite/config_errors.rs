@@ -193,6 +193,54 @@ fn bad_service_entries_are_rejected() {
 }
 
 #[test]
+fn bad_supervision_and_fault_entries_are_rejected() {
+    fn with(table: &'static str) -> impl Fn(&str) -> String {
+        move |s| format!("{s}\n{table}\n")
+    }
+    let cases: [(&str, &[&str]); 9] = [
+        (
+            "[services.plant]\ndeadline_ms = 50",
+            &["services.plant.deadline_ms", "at least 200"],
+        ),
+        (
+            "[services.plant]\nrestart = \"sometimes\"",
+            &["sometimes", "on-failure"],
+        ),
+        (
+            "[services.plant]\nexternal = true\nrestart = \"always\"",
+            &["services.plant.restart", "cannot be restarted"],
+        ),
+        (
+            "[services.plant]\nrestart_window_s = 0.0",
+            &["services.plant.restart_window_s", "positive"],
+        ),
+        (
+            "[services.plant]\nrestart_delay_ms = 600000",
+            &["services.plant.restart_delay_ms", "at most 5000"],
+        ),
+        (
+            "[services.plant]\nmax_restarts = -1",
+            &["line", "invalid value: integer `-1`, expected u32"],
+        ),
+        (
+            "[[faults]]\nservice = \"planet\"\naction = \"kill\"\ntick = 3",
+            &["faults[0].service", "planet", "controller"],
+        ),
+        (
+            "[[faults]]\nservice = \"plant\"\naction = \"kill\"\ntick = 601",
+            &["faults[0].tick", "at most steps (600)"],
+        ),
+        (
+            "[[faults]]\nservice = \"plant\"\naction = \"explode\"\ntick = 3",
+            &["explode", "kill"],
+        ),
+    ];
+    for (table, parts) in cases {
+        assert_names(&error_of(with(table)), parts);
+    }
+}
+
+#[test]
 fn a_missing_driver_program_fails_before_anything_starts() {
     let dir = crate::cli::scratch_dir("missing-driver");
     let config = dir.join("star.toml");

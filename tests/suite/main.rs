@@ -4,6 +4,7 @@
 mod cli;
 mod config_errors;
 mod driver;
+mod faults;
 mod fixtures;
 mod mcap_log;
 mod pipeline;

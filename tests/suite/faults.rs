@@ -1,0 +1,276 @@
+//! Supervision and process faults, end to end: every service killed at a random tick in
+//! both clock modes, a stopped service found by its deadline, restart budgets, and
+//! `it2track fault` against a running pipeline.
+
+use crate::cli::{it2track, scratch_dir, stdout_json};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const SERVICES: [&str; 5] = ["reference", "plant", "disturbance", "controller", "logger"];
+
+/// The star scenario with `extra` TOML appended, written into `dir`.
+fn scenario(dir: &Path, name: &str, extra: &str) -> String {
+    let base = include_str!("../../configs/paper/star.toml");
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, format!("{base}\n{extra}\n")).unwrap();
+    path.display().to_string()
+}
+
+fn kill_at(service: &str, tick: u64) -> String {
+    format!("[[faults]]\nservice = \"{service}\"\naction = \"kill\"\ntick = {tick}\n")
+}
+
+/// Ticks of a tick log CSV, in order.
+fn logged_ticks(csv: &Path) -> Vec<u64> {
+    let text = std::fs::read_to_string(csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect()
+}
+
+/// The run's orchestrator pid, from the iceoryx2 prefix `it2t<pid>_` in its config.
+fn orchestrator_pid(run_dir: &Path) -> u32 {
+    let config = std::fs::read_to_string(run_dir.join("iceoryx2.toml")).unwrap();
+    let start = config.find("it2t").unwrap() + 4;
+    let digits: String = config[start..]
+        .chars()
+        .take_while(char::is_ascii_digit)
+        .collect();
+    digits.parse().unwrap()
+}
+
+/// No process started by that orchestrator and no shared-memory file of its run is left.
+fn assert_nothing_left(orchestrator: u32) {
+    let marker = format!("IT2TRACK_ORCHESTRATOR_PID={orchestrator}");
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        if let Ok(environ) = std::fs::read(entry.path().join("environ")) {
+            let holds = environ.split(|b| *b == 0).any(|v| v == marker.as_bytes());
+            assert!(!holds, "process {:?} of the run is left", entry.file_name());
+        }
+    }
+    let prefix = format!("it2t{orchestrator}_");
+    for entry in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        let name = entry.file_name().to_string_lossy().to_string();
+        assert!(!name.starts_with(&prefix), "/dev/shm/{name} is left");
+    }
+}
+
+/// `it2track run --json` on `config` into `out`, with `extra` arguments.
+fn run_json(config: &str, out: &Path, extra: &[&str]) -> Value {
+    let mut args = vec!["run", "--config", config, "--json", "--no-plots"];
+    args.extend(["--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    stdout_json(&it2track(&args))
+}
+
+fn service<'a>(run: &'a Value, name: &str) -> &'a Value {
+    run["supervision"]["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == name)
+        .unwrap_or_else(|| panic!("{name} missing from {run}"))
+}
+
+#[test]
+fn every_service_killed_at_a_random_tick_is_restarted_in_both_clock_modes() {
+    let dir = scratch_dir("faults-kill");
+    let nominal = stdout_json(&it2track(&[
+        "sim",
+        "--config",
+        "paper/star",
+        "--json",
+        "--no-plots",
+        "--out",
+        dir.join("sim").to_str().unwrap(),
+    ]));
+    let mut rng = ChaCha8Rng::seed_from_u64(2026);
+    for (mode, clock) in [("lockstep", &[][..]), ("paced", &["--tick-ms", "2"][..])] {
+        for name in SERVICES {
+            let tick: u64 = rng.random_range(1..590);
+            let config = scenario(&dir, &format!("{mode}-{name}"), &kill_at(name, tick));
+            let out = dir.join(format!("{mode}-{name}"));
+            let run = run_json(&config, &out, clock);
+            let what = format!("{mode}, {name} killed at tick {tick}");
+            assert_eq!(run["completed"], true, "{what}");
+            assert_eq!(run["mse"], nominal["mse"], "{what}: the episode ran again");
+            for other in SERVICES {
+                let expected = u64::from(other == name);
+                assert_eq!(
+                    service(&run, other)["restarts"],
+                    expected,
+                    "{what}: {other}"
+                );
+            }
+            let faults = run["supervision"]["faults"].as_array().unwrap();
+            assert_eq!(faults.len(), 1, "{what}: {faults:?}");
+            let fault = &faults[0];
+            assert_eq!(fault["service"], name);
+            assert_eq!(fault["tick"], tick, "{what}");
+            assert_eq!(fault["ticks_lost"], tick, "{what}");
+            assert!(
+                fault["cause"].as_str().unwrap().contains("SIGKILL"),
+                "{what}"
+            );
+            assert!(fault["detect_s"].as_f64().unwrap() >= 0.0, "{what}");
+            // The interrupted attempt kept every tick it completed, the final log all of them.
+            let attempt = logged_ticks(Path::new(fault["attempt_log"].as_str().unwrap()));
+            assert_eq!(attempt, (0..tick).collect::<Vec<_>>(), "{what}");
+            assert_eq!(
+                logged_ticks(&out.join("ticks.csv")),
+                (0..600).collect::<Vec<_>>()
+            );
+            assert_nothing_left(orchestrator_pid(&out));
+        }
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_stopped_service_is_found_by_its_deadline_and_replaced() {
+    let dir = scratch_dir("faults-stop");
+    let config = scenario(
+        &dir,
+        "stop",
+        "[services.controller]\ndeadline_ms = 300\n\n[[faults]]\nservice = \"controller\"\naction = \"stop\"\ntick = 100\n",
+    );
+    let out = dir.join("run");
+    let run = run_json(&config, &out, &[]);
+    assert_eq!(run["completed"], true);
+    let fault = &run["supervision"]["faults"][0];
+    assert!(
+        fault["cause"].as_str().unwrap().starts_with("hung"),
+        "{fault}"
+    );
+    assert_eq!(fault["injected"], "stop");
+    // The deadline runs from the last heartbeat, at most one interval (0.1 s) before the stop.
+    let detect = fault["detect_s"].as_f64().unwrap();
+    assert!((0.2..2.0).contains(&detect), "found after {detect} s");
+    assert_eq!(service(&run, "controller")["restarts"], 1);
+    assert_nothing_left(orchestrator_pid(&out));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_service_out_of_restarts_stops_the_run_or_ends_it_when_not_required() {
+    let dir = scratch_dir("faults-budget");
+    let cases = [
+        (
+            "never",
+            format!(
+                "[services.controller]\nrestart = \"never\"\n\n{}",
+                kill_at("controller", 50)
+            ),
+            "its restart policy is never",
+        ),
+        (
+            "budget",
+            format!(
+                "[services.plant]\nmax_restarts = 1\n\n{}\n{}",
+                kill_at("plant", 50),
+                kill_at("plant", 120)
+            ),
+            "it used its 1 restarts within 60 s",
+        ),
+    ];
+    for (name, extra, reason) in cases {
+        let config = scenario(&dir, name, &extra);
+        let out = dir.join(name);
+        let run = it2track(&[
+            "run",
+            "--config",
+            &config,
+            "--no-plots",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(!run.status.success(), "{name}");
+        assert!(stderr.contains(reason), "{name}: {stderr}");
+        assert!(stderr.contains("exited (signal: 9 (SIGKILL))"), "{stderr}");
+        assert_nothing_left(orchestrator_pid(&out));
+    }
+    let config = scenario(
+        &dir,
+        "optional",
+        &format!(
+            "[services.logger]\nrestart = \"never\"\nrequired = false\n\n{}",
+            kill_at("logger", 30)
+        ),
+    );
+    let out = dir.join("optional");
+    let run = run_json(&config, &out, &[]);
+    assert_eq!(run["completed"], false);
+    let action = run["supervision"]["faults"][0]["action"].as_str().unwrap();
+    assert!(action.starts_with("failed for good"), "{action}");
+    assert_nothing_left(orchestrator_pid(&out));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_fault_command_kills_a_service_of_a_running_pipeline() {
+    let dir = scratch_dir("faults-cli");
+    let out = dir.join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .args(["run", "--config", "paper/star", "--tick-ms", "10", "--json"])
+        .args(["--no-plots", "--out", out.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run_pid = child.id().to_string();
+    // Wait until the run is past tick 20.
+    let start = Instant::now();
+    loop {
+        let ps = stdout_json(&it2track(&["ps", "--json"]));
+        let ours = ps
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["run"].as_u64() == Some(child.id().into()) && r["name"] == "controller")
+            .cloned();
+        if ours.is_some_and(|r| r["tick"].as_u64().unwrap_or(0) > 20) {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "the run never got going"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let bad = it2track(&["fault", "kill", "planet", "--run", &run_pid]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("no service \"planet\""));
+    let kill = it2track(&["fault", "kill", "controller", "--run", &run_pid]);
+    assert!(
+        kill.status.success(),
+        "{}",
+        String::from_utf8_lossy(&kill.stderr)
+    );
+    let run: Value = serde_json::from_slice(&child.wait_with_output().unwrap().stdout).unwrap();
+    assert_eq!(run["completed"], true);
+    assert_eq!(service(&run, "controller")["restarts"], 1);
+    let fault = &run["supervision"]["faults"][0];
+    assert_eq!(fault["injected"], Value::Null, "signalled from outside");
+    let lost = it2track(&["fault", "kill", "controller", "--run", &run_pid]);
+    assert!(String::from_utf8_lossy(&lost.stderr).contains("no running pipeline"));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_soak_benchmark_recovers_every_cycle_and_leaves_nothing() {
+    let json = stdout_json(&it2track(&["bench", "--soak", "10"]));
+    let soak = &json["soak"];
+    assert_eq!(soak["recovered"], 10, "{soak}");
+    assert_eq!(soak["ticks_missing_from_logs"], 0);
+    assert_eq!(soak["ticks_rerun"], 10 * 30);
+    assert_eq!(soak["leftover_processes"], 0);
+    assert_eq!(soak["leftover_shm_files"], 0);
+    for s in soak["restarts"].as_array().unwrap() {
+        assert_eq!(s["restarts"], 2, "{s}");
+    }
+}
