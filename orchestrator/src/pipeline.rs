@@ -33,9 +33,29 @@ pub const STATUS_FILE: &str = "status.json";
 /// How often a running pipeline rewrites its status.
 const STATUS_INTERVAL: Duration = Duration::from_millis(200);
 
-/// The root under which every run keeps its iceoryx2 resources, one directory per orchestrator pid.
+/// The root under which this user's runs keep their iceoryx2 resources, one directory per
+/// orchestrator pid.
 pub fn runs_root() -> PathBuf {
-    std::env::temp_dir().join("it2track-iox")
+    std::env::temp_dir().join(format!("it2track-iox-{}", nix::unistd::getuid()))
+}
+
+/// Creates `dir` and its missing parents for this user alone (mode 0700).
+fn create_private_dir(dir: &Path) -> Result<()> {
+    use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(dir)
+        .with_context(|| format!("cannot create {}", dir.display()))?;
+    let mode = std::fs::metadata(dir)?.permissions().mode();
+    if mode & 0o077 != 0 {
+        bail!(
+            "{} is open to other users (mode {:o}): remove it or restrict it to its owner",
+            dir.display(),
+            mode & 0o777
+        );
+    }
+    Ok(())
 }
 
 /// What `it2track ps` reads.
@@ -144,8 +164,9 @@ impl Isolation {
     pub fn create(run_dir: &Path) -> Result<Isolation> {
         let pid = std::process::id();
         let prefix = prefix_for(pid);
+        create_private_dir(&runs_root())?;
         let root = runs_root().join(pid.to_string());
-        std::fs::create_dir_all(&root)?;
+        create_private_dir(&root)?;
         let config_file = run_dir.join("iceoryx2.toml");
         std::fs::write(
             &config_file,
@@ -164,6 +185,19 @@ impl Isolation {
     /// Where `it2track ps` finds the run's status.
     pub fn status_file(&self) -> PathBuf {
         self.root.join(STATUS_FILE)
+    }
+
+    /// Makes every shared-memory file of the run owner-only. iceoryx2 creates its management
+    /// segment (a node counter) open to all users; everything else is owner-only already.
+    pub fn restrict(&self) -> Result<()> {
+        use std::os::unix::fs::PermissionsExt;
+        for e in std::fs::read_dir("/dev/shm")?.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&self.prefix) {
+                std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600))
+                    .with_context(|| format!("cannot restrict {}", e.path().display()))?;
+            }
+        }
+        Ok(())
     }
 
     /// Deletes every shared-memory file and the root directory of the run.
@@ -636,6 +670,7 @@ impl Pipeline {
         };
         let iox = &pipeline.isolation.config_file;
         let rt = Runtime::start(iox, "orchestrator").map_err(|e| anyhow!(e))?;
+        pipeline.isolation.restrict()?;
         let open = || -> Result<_> {
             Ok((
                 Output::<Tick>::open(&rt, topics::TICK).map_err(|e| anyhow!(e))?,

@@ -13,4 +13,5 @@ mod properties;
 mod pyit2fls;
 mod replay;
 mod report;
+mod security;
 mod tuner;
