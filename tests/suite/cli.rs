@@ -27,6 +27,24 @@ pub fn stdout_json(output: &Output) -> Value {
     serde_json::from_slice(&output.stdout).expect("one JSON object")
 }
 
+/// `it2track sim --json` on `config` (with `gains`), its log under `dir`.
+pub fn sim_json(dir: &std::path::Path, config: &str, gains: Option<&str>) -> Value {
+    let out = dir.join(format!("sim-{}", config.replace('/', "-")));
+    let mut args = vec![
+        "sim",
+        "--config",
+        config,
+        "--json",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    if let Some(g) = gains {
+        args.extend(["--gains", g]);
+    }
+    stdout_json(&it2track(&args))
+}
+
 #[test]
 fn sim_json_has_the_documented_keys_and_writes_the_csv() {
     let dir = scratch_dir("sim");

@@ -2,7 +2,7 @@
 //! both clock modes, a stopped service found by its deadline, restart budgets, and
 //! `it2track fault` against a running pipeline.
 
-use crate::cli::{it2track, scratch_dir, stdout_json};
+use crate::cli::{it2track, scratch_dir, sim_json, stdout_json};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
@@ -80,15 +80,7 @@ fn service<'a>(run: &'a Value, name: &str) -> &'a Value {
 #[test]
 fn every_service_killed_at_a_random_tick_is_restarted_in_both_clock_modes() {
     let dir = scratch_dir("faults-kill");
-    let nominal = stdout_json(&it2track(&[
-        "sim",
-        "--config",
-        "paper/star",
-        "--json",
-        "--no-plots",
-        "--out",
-        dir.join("sim").to_str().unwrap(),
-    ]));
+    let nominal = sim_json(&dir, "paper/star", None);
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
     for (mode, clock) in [("lockstep", &[][..]), ("paced", &["--tick-ms", "2"][..])] {
         for name in SERVICES {

@@ -1,7 +1,7 @@
 //! The HTML report and the studies: every figure valid, the page's numbers equal to the
 //! runs' JSON, and the page rendered by headless Chromium.
 
-use crate::cli::{it2track, scratch_dir, stdout_json};
+use crate::cli::{it2track, scratch_dir, sim_json, stdout_json};
 use crate::plots::assert_figure;
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -35,23 +35,6 @@ fn data_values(html: &str) -> BTreeMap<String, f64> {
         );
     }
     values
-}
-
-fn sim_json(dir: &Path, config: &str, gains: Option<&str>) -> Value {
-    let out = dir.join(format!("sim-{}", config.replace('/', "-")));
-    let mut args = vec![
-        "sim",
-        "--config",
-        config,
-        "--json",
-        "--no-plots",
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    if let Some(g) = gains {
-        args.extend(["--gains", g]);
-    }
-    stdout_json(&it2track(&args))
 }
 
 /// The rendered page's `data-figures-rendered` mark, set once every image has decoded.

@@ -1,7 +1,7 @@
 //! A run's shared memory belongs to its user: another user can neither read it nor join the
 //! run to publish commands into it.
 
-use crate::cli::{it2track, scratch_dir, stdout_json};
+use crate::cli::{scratch_dir, sim_json};
 use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -45,15 +45,7 @@ fn as_second_user(program: &str, args: &[&str]) -> std::process::Output {
 fn another_user_cannot_join_a_run() {
     let dir = scratch_dir("security");
     let out = dir.join("run");
-    let nominal = stdout_json(&it2track(&[
-        "sim",
-        "--config",
-        "paper/star",
-        "--json",
-        "--no-plots",
-        "--out",
-        dir.join("sim").to_str().unwrap(),
-    ]));
+    let nominal = sim_json(&dir, "paper/star", None);
     let run = Command::new(env!("CARGO_BIN_EXE_it2track"))
         .args(["run", "--config", "paper/star", "--tick-ms", "5", "--json"])
         .args(["--no-plots", "--out", out.to_str().unwrap()])
