@@ -24,7 +24,10 @@ and passes these environment variables:
 
 With `external = true` instead, start it by hand with the same variables set.
 
-From the scenario it uses `[scenario] initial_pose` and `period`, and `[plant] half_wheelbase`.
+From the scenario it uses `[scenario] initial_pose` and `period`, `[plant] half_wheelbase` and
+`watchdog_ticks`, and `[limits] max_wheel_speed`: a command that is missing, not finite or beyond
+the limit is not applied; the last good one is held for `watchdog_ticks` periods, then the wheels
+stop (docs/interfaces.md, "Lost ticks and the plant's watchdog").
 It exits 0 on the shutdown tick, on SIGINT/SIGTERM or when its parent process is gone, and
 exits 1 with a message on stderr on any error.
 
@@ -107,7 +110,8 @@ class DriverError(Exception):
 
 
 def load_scenario():
-    """Returns (initial_pose, period, half_wheelbase) from the scenario file."""
+    """Returns (initial_pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed) from the
+    scenario file."""
     path = os.environ.get("IT2TRACK_CONFIG", "")
     try:
         with open(path, "rb") as f:
@@ -132,6 +136,10 @@ def load_scenario():
     half_wheelbase = float(plant.pop("half_wheelbase", 0.1))
     if not (period > 0.0 and half_wheelbase > 0.0):
         raise DriverError(f"{path}: period and half_wheelbase must be positive")
+    watchdog_ticks = int(plant.pop("watchdog_ticks", 3))
+    max_wheel_speed = float(cfg.get("limits", {}).get("max_wheel_speed", 100.0))
+    if watchdog_ticks < 0 or not max_wheel_speed > 0.0:
+        raise DriverError(f"{path}: watchdog_ticks must be >= 0 and max_wheel_speed positive")
 
     # Refuse plant options this driver does not implement rather than silently ignoring them.
     if plant.pop("integration", "euler-new-heading") != "euler-new-heading":
@@ -140,7 +148,7 @@ def load_scenario():
         raise DriverError(f"{path}: [plant] wheel_scale other than [1, 1] is not supported")
     if plant:
         raise DriverError(f"{path}: [plant] {', '.join(sorted(plant))} not supported by this driver")
-    return pose, period, half_wheelbase
+    return pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed
 
 
 def integrate(pose, right, left, half_wheelbase, period):
@@ -196,7 +204,11 @@ def run():
     service = os.environ.get("IT2TRACK_SERVICE", "plant")
     if service != "plant":
         raise DriverError(f"IT2TRACK_SERVICE={service!r}: this driver only replaces the plant")
-    initial_pose, period, half_wheelbase = load_scenario()
+    initial_pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed = load_scenario()
+
+    def wheels_ok(right, left):
+        return all(math.isfinite(v) and abs(v) <= max_wheel_speed for v in (right, left))
+
     iox_config = os.environ.get("IT2TRACK_IOX_CONFIG")
     if not iox_config:
         raise DriverError("IT2TRACK_IOX_CONFIG is not set (the run's iceoryx2 config file)")
@@ -231,6 +243,7 @@ def run():
 
     episode = None  # current episode, None before the first reset
     pose = initial_pose
+    last, missed = (0.0, 0.0), 0  # the last good command, and periods since one arrived
     next_wheel = 0  # tick of the next WheelMsg expected in this episode
     inbox = []  # received WheelMsg samples not integrated yet
     resets = {}  # received EpisodeReset samples by episode
@@ -260,6 +273,7 @@ def run():
                         f"{reset.scenario}; this driver only knows IT2TRACK_CONFIG (scenario 0)"
                     )
                 episode, pose, next_wheel = tick.episode, initial_pose, 0
+                last, missed = (0.0, 0.0), 0
                 inbox = [w for w in inbox if w.episode >= episode]
             elif tick.kind in (TICK_STEP, TICK_FINAL):
                 if tick.episode != episode:
@@ -270,18 +284,23 @@ def run():
                         f"it2track/tick: expected {expected}, got episode {tick.episode} "
                         f"tick {tick.tick} before its reset"
                     )
-                # Apply the wheel speeds received since the last tick, each over one period.
-                for wheel in inbox:
-                    if wheel.episode < episode:
-                        continue
-                    if wheel.episode != episode or wheel.tick != next_wheel:
-                        raise DriverError(
-                            f"it2track/disturbance/wheels: expected episode {episode} tick "
-                            f"{next_wheel}, got episode {wheel.episode} tick {wheel.tick}"
-                        )
-                    pose = integrate(pose, wheel.right, wheel.left, half_wheelbase, period)
-                    next_wheel += 1
-                inbox = []
+                # The command of tick k-1, when tick k arrives; a missing or refused one is
+                # replaced by the last good one for `watchdog_ticks` periods, then by zero.
+                if tick.tick > 0:
+                    fresh = None
+                    for wheel in inbox:
+                        if wheel.episode != episode or wheel.tick < next_wheel:
+                            continue  # an earlier episode's, a repeat or a late one
+                        next_wheel = wheel.tick + 1
+                        if wheel.tick + 1 == tick.tick and wheels_ok(wheel.right, wheel.left):
+                            fresh = (wheel.right, wheel.left)
+                    if fresh is not None:
+                        last, missed = fresh, 0
+                    else:
+                        missed += 1
+                    right, left = last if missed <= watchdog_ticks else (0.0, 0.0)
+                    pose = integrate(pose, right, left, half_wheelbase, period)
+                    inbox = [w for w in inbox if w.episode > episode or w.tick >= tick.tick]
                 pose_pub.send_copy(PoseMsg(episode, tick.tick, *pose))
                 pose_notifier.notify()
             else:

@@ -24,6 +24,12 @@ const START_TIMEOUT: Duration = Duration::from_secs(20);
 /// How long the orchestrator waits for external (hardware) services to connect.
 const EXTERNAL_START_TIMEOUT: Duration = Duration::from_secs(300);
 const TICK_TIMEOUT: Duration = Duration::from_secs(10);
+/// How long the orchestrator waits for a tick to complete before it takes the tick as lost
+/// (a sample was dropped or refused) and sends the next, in either clock mode, unless the
+/// scenario says otherwise. Paced mode counts the wait as an overrun.
+pub const TICK_DEADLINE: Duration = Duration::from_secs(1);
+/// Consecutive lost ticks after which the run stops: nothing gets through.
+const MAX_CONSECUTIVE_LOST: u64 = 100;
 /// Longest wait for a tick's completion before the services are checked again: the delay
 /// until a crash is seen.
 const SUPERVISION_SLICE: Duration = Duration::from_millis(5);
@@ -79,6 +85,12 @@ pub struct ServiceStatus {
     pub restarts: u32,
     /// Seconds since the Unix epoch of the last heartbeat seen, if any.
     pub heartbeat_time_s: Option<f64>,
+    /// Samples the service refused in its latest episode (from its heartbeats).
+    #[serde(default)]
+    pub rejected: u64,
+    /// Ticks of its latest episode for which a sample never reached it.
+    #[serde(default)]
+    pub missing: u64,
 }
 
 /// What went wrong with a service and what the orchestrator did about it.
@@ -250,6 +262,8 @@ struct Slot {
     recent_restarts: Vec<Instant>,
     /// The last heartbeat of the current process, when it came.
     heartbeat: Option<(Instant, f64)>,
+    /// The counts of the latest heartbeat: episode, rejected, missing.
+    counts: (u64, u64, u64),
 }
 
 /// Why a service needs the supervisor.
@@ -308,6 +322,7 @@ impl Services {
                     restarts: 0,
                     recent_restarts: Vec::new(),
                     heartbeat: None,
+                    counts: (0, 0, 0),
                 })
                 .collect(),
             launch_args: LaunchArgs {
@@ -386,6 +401,9 @@ impl Services {
             if let (Some(slot), Some(pid)) = (self.slots.get_mut(b.service as usize), current) {
                 if pid == b.pid {
                     slot.heartbeat = Some((Instant::now(), epoch_s()));
+                    if b.episode != u64::MAX {
+                        slot.counts = (b.episode, b.rejected, b.missing);
+                    }
                 }
             }
         }
@@ -471,6 +489,8 @@ impl Services {
                 pid: self.pid(i).unwrap_or(0),
                 restarts: s.restarts,
                 heartbeat_time_s: s.heartbeat.map(|h| h.1),
+                rejected: s.counts.1,
+                missing: s.counts.2,
             })
             .collect()
     }
@@ -531,6 +551,7 @@ pub fn run(options: RunOptions) -> Result<()> {
         services: scenario.services.clone(),
     };
     let mut pipeline = Pipeline::start(&launch, &run_dir)?;
+    pipeline.tick_deadline = Duration::from_millis(scenario.tick_deadline_ms);
     let period = options
         .tick_ms
         .map(|ms| ms as f64 / 1000.0)
@@ -630,6 +651,8 @@ pub struct Pipeline {
     next_episode: u64,
     /// Every fault the supervisor handled, in order.
     pub faults: Vec<FaultRecord>,
+    /// How long a tick may take before it is lost.
+    pub tick_deadline: Duration,
 }
 
 /// Why an episode attempt stopped early.
@@ -667,6 +690,7 @@ impl Pipeline {
             run_dir,
             next_episode: 0,
             faults: Vec::new(),
+            tick_deadline: TICK_DEADLINE,
         };
         let iox = &pipeline.isolation.config_file;
         let rt = Runtime::start(iox, "orchestrator").map_err(|e| anyhow!(e))?;
@@ -799,6 +823,7 @@ impl Pipeline {
         pacing: Option<f64>,
         scheduled: &mut [Scheduled],
     ) -> Result<(EpisodeResult, serde_json::Value), Interruption> {
+        let tick_deadline = self.tick_deadline;
         let c = self.clock.as_mut().expect("a started pipeline");
         let episode = reset.episode;
         c.resets.send(reset).map_err(|e| anyhow!(e))?;
@@ -813,6 +838,7 @@ impl Pipeline {
             .map_err(|e| anyhow!(e))?;
         let start = Instant::now();
         let (mut lateness, mut overruns) = (Vec::new(), 0u64);
+        let (mut over, mut late_ticks) = (false, 0u64);
         for k in 0..=steps {
             if let Some(period) = pacing {
                 let due = start + Duration::from_secs_f64(period * k as f64);
@@ -837,16 +863,39 @@ impl Pipeline {
                 tick_kind::STEP
             };
             c.ticks.send(tick(k, kind)).map_err(|e| anyhow!(e))?;
-            let done = c.wait_done(episode, k)?;
+            let done = c.wait_done(episode, k, Instant::now() + tick_deadline)?;
             c.status.episode = episode;
             c.status.tick = Some(k);
             if c.status_written.elapsed() >= STATUS_INTERVAL {
                 c.write_status()?;
             }
-            if done.episode_over == 1 {
-                break;
+            match done {
+                Some(d) if d.episode_over == 1 => {
+                    over = true;
+                    break;
+                }
+                Some(_) => late_ticks = 0,
+                None => {
+                    late_ticks += 1;
+                    if late_ticks >= MAX_CONSECUTIVE_LOST {
+                        return Err(anyhow!(
+                            "no tick completed from tick {} to {k}: every sample is being lost",
+                            k + 1 - late_ticks
+                        )
+                        .into());
+                    }
+                }
             }
         }
+        // The final tick may complete after its deadline: wait for the end of the episode.
+        if !over
+            && c.wait_done(episode, steps, Instant::now() + TICK_TIMEOUT)?
+                .is_none()
+        {
+            return Err(anyhow!("episode {episode} did not end within {TICK_TIMEOUT:?}").into());
+        }
+        let beats = c.heartbeats.drain().map_err(|e| anyhow!(e))?;
+        c.services.note_heartbeats(&beats);
         let result = c
             .results
             .drain()
@@ -972,14 +1021,23 @@ impl Clock {
         self.services.signal(i, signal)
     }
 
-    /// Waits for the logger to complete `tick`, watching the services meanwhile.
-    fn wait_done(&mut self, episode: u64, tick: u64) -> Result<TickDone, Interruption> {
+    /// Waits until the logger completes `tick` (or ends the episode), watching the services
+    /// meanwhile; `None` if `deadline` passes first.
+    fn wait_done(
+        &mut self,
+        episode: u64,
+        tick: u64,
+        deadline: Instant,
+    ) -> Result<Option<TickDone>, Interruption> {
         let start = Instant::now();
         loop {
             for d in self.done.drain().map_err(|e| anyhow!(e))? {
-                if d.episode == episode && d.tick == tick {
-                    return Ok(d);
+                if d.episode == episode && (d.tick == tick || d.episode_over == 1) {
+                    return Ok(Some(d));
                 }
+            }
+            if Instant::now() >= deadline {
+                return Ok(None);
             }
             let beats = self.heartbeats.drain().map_err(|e| anyhow!(e))?;
             self.services.note_heartbeats(&beats);

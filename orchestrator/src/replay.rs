@@ -63,6 +63,15 @@ fn plan_of(source: &it2track_services::log::EpisodeSource) -> Result<Plan> {
 pub fn run(dir: &Path, json_output: bool) -> Result<()> {
     let path = dir.join(BINARY_FILE);
     let (header, rows) = read_binary(&path).map_err(|e| anyhow!(e))?;
+    if let Some((i, row)) = rows.iter().enumerate().find(|(i, r)| r.tick != *i as u64) {
+        bail!(
+            "{}: tick {i} is not in the log (the next logged tick is {}); an episode with lost \
+             ticks (see {}) cannot be replayed step by step",
+            path.display(),
+            row.tick,
+            dir.join(it2track_services::processes::GAPS_FILE).display()
+        );
+    }
     let source = &header.source;
     let plan = plan_of(source)
         .with_context(|| format!("{}: cannot rebuild the logged episode", path.display()))?;
@@ -79,7 +88,7 @@ pub fn run(dir: &Path, json_output: bool) -> Result<()> {
         .map_err(|e| anyhow!(e))?;
     let reference = scenario.reference();
     let mut controller = scenario.controller().map_err(|e| anyhow!(e))?;
-    let mut disturbance = Disturbance::new(scenario.disturbance, scenario.period);
+    let mut disturbance = Disturbance::new(scenario.disturbance.clone(), scenario.period);
     let [mut reference_check, mut plant_check, mut disturbance_check, mut controller_check, mut logger_check] =
         <[Check; 5]>::default();
     let mut previous: Option<&LogRow> = None;

@@ -54,6 +54,12 @@ pub fn table(scenario: &Scenario, result: &EpisodeResult) -> String {
             ratio
         );
     }
+    if result.lost_ticks > 0 {
+        out += &format!(
+            "lost ticks: {} (a sample missing or refused; not in the MSEs)\n",
+            result.lost_ticks
+        );
+    }
     let g = &m.mse_global;
     out += &format!(
         "global-frame MSE x {:.4e}, y {:.4e}, theta {:.4e}; max position error {:.4e} m\n",
@@ -73,6 +79,7 @@ pub fn json(scenario: &Scenario, result: &EpisodeResult) -> Value {
         "mse_global": result.metrics.mse_global,
         "max_error": result.metrics.max_error,
         "diverged": result.diverged,
+        "lost_ticks": result.lost_ticks,
         "final_pose": {"x": p.x, "y": p.y, "theta": p.theta},
         "paper": scenario.paper.as_ref().map(|p| json!({"source": p.source, "mse": p.mse})),
     })

@@ -48,9 +48,65 @@ mod serde_arrays {
     }
 }
 
+/// Which output of the injector a data fault acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultSignal {
+    /// The wheel command the plant applies.
+    Wheels,
+    /// The pose the controller measures.
+    Pose,
+}
+
+/// What a data fault does to the samples of its ticks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DataFaultKind {
+    /// Not sent.
+    Drop,
+    /// Sent `delay_ticks` later, with its own tick: too late to use.
+    Delay,
+    /// The previous sample sent again unchanged (a stuck sender).
+    Stuck,
+    /// Every value NaN.
+    Nan,
+    /// Every value +infinity.
+    Infinite,
+    /// Every value 1e6, beyond any limit.
+    OutOfRange,
+}
+
+/// A data fault over ticks `from_tick .. from_tick + ticks` (`[[disturbance.data_faults]]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataFault {
+    pub signal: FaultSignal,
+    pub kind: DataFaultKind,
+    pub from_tick: u64,
+    #[serde(default = "one_tick")]
+    pub ticks: u64,
+    /// For `delay`: how many ticks late.
+    #[serde(default = "two_ticks")]
+    pub delay_ticks: u64,
+}
+
+fn one_tick() -> u64 {
+    1
+}
+
+fn two_ticks() -> u64 {
+    2
+}
+
+impl DataFault {
+    fn covers(&self, signal: FaultSignal, tick: u64) -> bool {
+        self.signal == signal && (self.from_tick..self.from_tick + self.ticks).contains(&tick)
+    }
+}
+
 /// What the disturbance injector adds. Wheel terms act on `[right, left]` after the
 /// mixing; pose terms act on the pose the controller measures, `[x, y, theta]`.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DisturbanceConfig {
     pub seed: u64,
@@ -62,6 +118,7 @@ pub struct DisturbanceConfig {
     pub pose_noise_std: [f64; 3],
     pub pose_bias: [f64; 3],
     pub pose_step: Option<Step<3>>,
+    pub data_faults: Vec<DataFault>,
 }
 
 impl DisturbanceConfig {
@@ -103,18 +160,119 @@ impl DisturbanceConfig {
         if self.pose_step.is_some_and(|s| !all_finite(&s.value)) {
             return Err(("pose_step", "values must be finite".into()));
         }
+        // A fault's span: its ticks, and for a delay the ticks until the last sample is out.
+        let span = |f: &DataFault| {
+            let extra = if f.kind == DataFaultKind::Delay {
+                f.delay_ticks
+            } else {
+                0
+            };
+            f.from_tick..f.from_tick + f.ticks + extra
+        };
+        for (i, a) in self.data_faults.iter().enumerate() {
+            for b in &self.data_faults[i + 1..] {
+                let (x, y) = (span(a), span(b));
+                if a.signal == b.signal && x.start < y.end && y.start < x.end {
+                    return Err((
+                        "data_faults",
+                        format!(
+                            "faults on {:?} over ticks {x:?} and {y:?} overlap (a delay spans until its samples are out)",
+                            a.signal
+                        ),
+                    ));
+                }
+            }
+        }
+        for f in &self.data_faults {
+            if !(1..=1_000_000).contains(&f.ticks) {
+                return Err((
+                    "data_faults",
+                    format!("ticks must be between 1 and 1000000 (got {})", f.ticks),
+                ));
+            }
+            if f.kind == DataFaultKind::Delay && !(1..=1000).contains(&f.delay_ticks) {
+                return Err((
+                    "data_faults",
+                    format!(
+                        "delay_ticks must be between 1 and 1000 (got {})",
+                        f.delay_ticks
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 }
 
 /// The injector's state: one random stream for the wheels and one for the pose, so the
-/// draws do not depend on how the two paths interleave.
+/// draws do not depend on how the two paths interleave; and what the data faults hold back.
 #[derive(Debug, Clone)]
 pub struct Disturbance {
     config: DisturbanceConfig,
     period: f64,
     wheel_rng: ChaCha8Rng,
     pose_rng: ChaCha8Rng,
+    wheels: FaultState<WheelCommand>,
+    poses: FaultState<Pose>,
+}
+
+/// One output's data-fault state: the last sample sent and the delayed ones.
+#[derive(Debug, Clone, Default)]
+struct FaultState<T> {
+    last: Option<(u64, T)>,
+    delayed: Vec<(u64, u64, T)>,
+}
+
+/// A sample's values all set to one number.
+trait Fill: Copy {
+    fn filled(v: f64) -> Self;
+}
+
+impl Fill for WheelCommand {
+    fn filled(v: f64) -> Self {
+        WheelCommand { right: v, left: v }
+    }
+}
+
+impl Fill for Pose {
+    fn filled(v: f64) -> Self {
+        Pose {
+            x: v,
+            y: v,
+            theta: v,
+        }
+    }
+}
+
+impl<T: Fill> FaultState<T> {
+    /// The samples to send at `tick` for `value` under `fault`: this tick's, if any, then
+    /// delayed ones now due (so they always arrive after a later tick's).
+    fn emit(&mut self, tick: u64, value: T, fault: Option<&DataFault>) -> Vec<(u64, T)> {
+        let now = match fault.map(|f| f.kind) {
+            None => Some((tick, value)),
+            Some(DataFaultKind::Drop) => None,
+            Some(DataFaultKind::Delay) => {
+                let delay = fault.map_or(0, |f| f.delay_ticks);
+                self.delayed.push((tick + delay, tick, value));
+                None
+            }
+            Some(DataFaultKind::Stuck) => self.last,
+            Some(DataFaultKind::Nan) => Some((tick, T::filled(f64::NAN))),
+            Some(DataFaultKind::Infinite) => Some((tick, T::filled(f64::INFINITY))),
+            Some(DataFaultKind::OutOfRange) => Some((tick, T::filled(1e6))),
+        };
+        let mut out = Vec::new();
+        if let Some(sample) = now {
+            self.last = Some(sample);
+            out.push(sample);
+        }
+        let (due, waiting) = std::mem::take(&mut self.delayed)
+            .into_iter()
+            .partition(|(at, _, _)| *at <= tick);
+        self.delayed = waiting;
+        out.extend(due.into_iter().map(|(_, k, v): (u64, u64, T)| (k, v)));
+        out
+    }
 }
 
 fn stream(seed: u64, id: u64) -> ChaCha8Rng {
@@ -126,11 +284,39 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 impl Disturbance {
     pub fn new(config: DisturbanceConfig, period: f64) -> Self {
         Disturbance {
-            config,
-            period,
             wheel_rng: stream(config.seed, 1),
             pose_rng: stream(config.seed, 2),
+            config,
+            period,
+            wheels: FaultState::default(),
+            poses: FaultState::default(),
         }
+    }
+
+    fn fault(&self, signal: FaultSignal, tick: u64) -> Option<DataFault> {
+        self.config
+            .data_faults
+            .iter()
+            .find(|f| f.covers(signal, tick))
+            .copied()
+    }
+
+    /// The wheel samples, `(tick, command)`, to send for the controller's command of `tick`.
+    pub fn command_samples(
+        &mut self,
+        tick: u64,
+        command: WheelCommand,
+    ) -> Vec<(u64, WheelCommand)> {
+        let disturbed = self.disturb_command(tick, command);
+        let fault = self.fault(FaultSignal::Wheels, tick);
+        self.wheels.emit(tick, disturbed, fault.as_ref())
+    }
+
+    /// The measured-pose samples, `(tick, pose)`, to send for the true pose of `tick`.
+    pub fn pose_samples(&mut self, tick: u64, pose: Pose) -> Vec<(u64, Pose)> {
+        let measured = self.measure(tick, pose);
+        let fault = self.fault(FaultSignal::Pose, tick);
+        self.poses.emit(tick, measured, fault.as_ref())
     }
 
     fn noise(rng: &mut ChaCha8Rng, std: f64) -> f64 {
@@ -192,7 +378,7 @@ mod tests {
             }),
             ..Default::default()
         };
-        let mut d = Disturbance::new(config, 0.1);
+        let mut d = Disturbance::new(config.clone(), 0.1);
         let out = d.disturb_command(
             7,
             WheelCommand {
@@ -218,7 +404,7 @@ mod tests {
             pose_noise_std: [0.01; 3],
             ..Default::default()
         };
-        let mut a = Disturbance::new(config, 0.1);
+        let mut a = Disturbance::new(config.clone(), 0.1);
         let mut b = Disturbance::new(config, 0.1);
         let pose = Pose::default();
         // Different interleaving of the two paths, same draws.
@@ -242,5 +428,48 @@ mod tests {
         let mut d = Disturbance::new(config, 0.1);
         assert_eq!(d.measure(4, Pose::default()).y, 0.0);
         assert_eq!(d.measure(5, Pose::default()).y, 0.5);
+    }
+
+    #[test]
+    fn data_faults_drop_delay_repeat_and_corrupt_their_ticks() {
+        let fault = |kind| DisturbanceConfig {
+            data_faults: vec![DataFault {
+                signal: FaultSignal::Wheels,
+                kind,
+                from_tick: 2,
+                ticks: 1,
+                delay_ticks: 2,
+            }],
+            ..Default::default()
+        };
+        let run = |kind| {
+            let mut d = Disturbance::new(fault(kind), 0.1);
+            (0..5)
+                .map(|k| {
+                    let c = WheelCommand {
+                        right: k as f64,
+                        left: 0.0,
+                    };
+                    let out: Vec<(u64, f64)> = d
+                        .command_samples(k, c)
+                        .into_iter()
+                        .map(|(t, w)| (t, w.right))
+                        .collect();
+                    out
+                })
+                .collect::<Vec<_>>()
+        };
+        let plain = |k: u64| vec![(k, k as f64)];
+        let drop = run(DataFaultKind::Drop);
+        assert_eq!(drop, vec![plain(0), plain(1), vec![], plain(3), plain(4)]);
+        let delay = run(DataFaultKind::Delay);
+        assert_eq!(delay[2], vec![]);
+        assert_eq!(delay[4], vec![(4, 4.0), (2, 2.0)]);
+        let stuck = run(DataFaultKind::Stuck);
+        assert_eq!(stuck[2], vec![(1, 1.0)]);
+        assert!(run(DataFaultKind::Nan)[2][0].1.is_nan());
+        assert_eq!(run(DataFaultKind::Infinite)[2], vec![(2, f64::INFINITY)]);
+        assert_eq!(run(DataFaultKind::OutOfRange)[2], vec![(2, 1e6)]);
+        assert_eq!(run(DataFaultKind::Nan)[3], plain(3));
     }
 }

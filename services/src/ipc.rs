@@ -1,6 +1,7 @@
 //! The iceoryx2 plumbing every service shares: start-up with the run's config, typed
 //! inputs and outputs, and the wait loop. Written once; the services supply step logic.
 
+use crate::validate::Rejections;
 use iceoryx2::port::{
     listener::{Listener, ListenerWaitError},
     notifier::Notifier,
@@ -250,7 +251,8 @@ pub fn wait_loop(
     }
 }
 
-/// Sends this service's heartbeats, at most one per [`HEARTBEAT_INTERVAL_MS`] / 2.
+/// Sends this service's heartbeats: one at least every [`HEARTBEAT_INTERVAL_MS`] / 2 of
+/// activity, and one whenever its counts change.
 struct HeartbeatSender {
     output: Output<Heartbeat>,
     beat: Heartbeat,
@@ -270,17 +272,25 @@ impl HeartbeatSender {
                 pid: std::process::id(),
                 episode: u64::MAX,
                 count: 0,
+                rejected: 0,
+                missing: 0,
             },
             sent: None,
         })
     }
 
-    fn beat(&mut self, episode: Option<u64>) -> Result<(), String> {
+    /// Sends a heartbeat when one is due or the counts changed.
+    fn beat(&mut self, episode: Option<u64>, counts: Rejections) -> Result<(), String> {
         let due = Duration::from_millis(HEARTBEAT_INTERVAL_MS / 2);
-        if self.sent.is_some_and(|t| t.elapsed() < due) {
+        let episode = episode.unwrap_or(u64::MAX);
+        let changed = (self.beat.episode, self.beat.rejected, self.beat.missing)
+            != (episode, counts.rejected, counts.missing);
+        if !changed && self.sent.is_some_and(|t| t.elapsed() < due) {
             return Ok(());
         }
-        self.beat.episode = episode.unwrap_or(u64::MAX);
+        self.beat.episode = episode;
+        self.beat.rejected = counts.rejected;
+        self.beat.missing = counts.missing;
         self.beat.count += 1;
         self.sent = Some(Instant::now());
         self.output.send(self.beat)
@@ -297,10 +307,12 @@ pub struct Sequence {
 /// What to do with a sample, by its episode and tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Admit {
-    /// The next sample of the current episode.
-    Current,
+    /// A sample of the current episode, later than the last one; `missing` ticks were skipped.
+    Current { missing: u64 },
     /// From an earlier episode: drop it.
     Stale,
+    /// A repeat, or older than one already taken: refuse it.
+    OutOfOrder,
 }
 
 impl Sequence {
@@ -323,8 +335,8 @@ impl Sequence {
         self.episode
     }
 
-    /// Accepts the next tick of the current episode and drops older episodes' samples;
-    /// anything else (a gap, a repeat, a future episode) is an error naming the sample.
+    /// Places a sample of `episode` and `tick` in the stream. A sample of a later episode
+    /// than the current one is an error naming it: its reset has not come.
     pub fn admit(
         &mut self,
         service: &str,
@@ -334,10 +346,12 @@ impl Sequence {
     ) -> Result<Admit, String> {
         match self.episode {
             Some(current) if episode < current => Ok(Admit::Stale),
-            Some(current) if episode == current && tick == self.next => {
-                self.next += 1;
-                Ok(Admit::Current)
+            Some(current) if episode == current && tick >= self.next => {
+                let missing = tick - self.next;
+                self.next = tick + 1;
+                Ok(Admit::Current { missing })
             }
+            Some(current) if episode == current => Ok(Admit::OutOfOrder),
             current => Err(format!(
                 "{service}: {topic}: expected episode {} tick {}, got episode {episode} tick {tick}",
                 current.map_or("(none yet: no reset)".to_string(), |e| e.to_string()),
@@ -365,7 +379,7 @@ pub fn serve(
     service: &str,
     ticks: &Input<Tick>,
     inputs: &[&dyn Waitable],
-    mut on_wake: impl FnMut(&[ClockEvent]) -> Result<(), String>,
+    mut on_wake: impl FnMut(&[ClockEvent], &mut Rejections) -> Result<(), String>,
 ) -> Result<(), String> {
     let resets = Input::<EpisodeReset>::open(rt, topics::EPISODE)?;
     // `inputs` are what wake the service; with none, the clock does. A data-driven service
@@ -377,9 +391,10 @@ pub fn serve(
     let mut clock = Sequence::default();
     let mut announced: Vec<EpisodeReset> = Vec::new();
     let mut heartbeat = HeartbeatSender::open(rt, service)?;
-    heartbeat.beat(None)?;
+    let mut counts = Rejections::default();
+    heartbeat.beat(None, counts)?;
     wait_loop(rt, &all, || {
-        heartbeat.beat(clock.episode())?;
+        heartbeat.beat(clock.episode(), counts)?;
         let received = ticks.drain()?;
         let mut events = Vec::with_capacity(received.len());
         let mut shutdown = false;
@@ -400,10 +415,12 @@ pub fn serve(
                     let reset = announced.swap_remove(position);
                     announced.retain(|r| r.episode > t.episode);
                     clock.reset(service, t.episode)?;
+                    counts = Rejections::default();
                     events.push(ClockEvent::Reset(reset));
                 }
                 tick_kind::STEP | tick_kind::FINAL => {
-                    if clock.admit(service, topics::TICK, t.episode, t.tick)? == Admit::Current {
+                    let admit = clock.admit(service, topics::TICK, t.episode, t.tick)?;
+                    if matches!(admit, Admit::Current { .. }) {
                         events.push(ClockEvent::Tick(t));
                     }
                 }
@@ -415,7 +432,8 @@ pub fn serve(
                 }
             }
         }
-        on_wake(&events)?;
+        on_wake(&events, &mut counts)?;
+        heartbeat.beat(clock.episode(), counts)?;
         Ok(!shutdown)
     })
 }

@@ -18,3 +18,4 @@ pub mod scenario;
 pub mod sim;
 pub mod trajectory;
 pub mod tuning;
+pub mod validate;

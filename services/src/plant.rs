@@ -27,6 +27,9 @@ pub struct PlantConfig {
     pub max_wheel_speed: Option<f64>,
     /// Actual/nominal scale of each wheel's speed (wheel-radius mismatch), right and left.
     pub wheel_scale: [f64; 2],
+    /// Periods the plant keeps driving the last command when no fresh one arrives; then it
+    /// stops the wheels until one does.
+    pub watchdog_ticks: u32,
 }
 
 impl Default for PlantConfig {
@@ -36,6 +39,36 @@ impl Default for PlantConfig {
             integration: Integration::EulerNewHeading,
             max_wheel_speed: None,
             wheel_scale: [1.0, 1.0],
+            watchdog_ticks: 3,
+        }
+    }
+}
+
+/// The command the plant drives with, when commands go missing: the last fresh one for up
+/// to `watchdog_ticks` periods, then none (wheels stopped).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Watchdog {
+    last: WheelCommand,
+    missed: u32,
+}
+
+impl Watchdog {
+    /// The command for the coming period, given the fresh one, if it arrived.
+    pub fn command(&mut self, fresh: Option<WheelCommand>, watchdog_ticks: u32) -> WheelCommand {
+        match fresh {
+            Some(c) => {
+                self.last = c;
+                self.missed = 0;
+                c
+            }
+            None => {
+                self.missed = self.missed.saturating_add(1);
+                if self.missed <= watchdog_ticks {
+                    self.last
+                } else {
+                    WheelCommand::STOP
+                }
+            }
         }
     }
 }
@@ -191,5 +224,19 @@ mod tests {
                 left: -1.0
             }
         );
+    }
+
+    #[test]
+    fn the_watchdog_holds_then_stops() {
+        let mut w = Watchdog::default();
+        let go = WheelCommand {
+            right: 1.0,
+            left: 1.0,
+        };
+        assert_eq!(w.command(Some(go), 2), go);
+        assert_eq!(w.command(None, 2), go);
+        assert_eq!(w.command(None, 2), go);
+        assert_eq!(w.command(None, 2), WheelCommand::STOP);
+        assert_eq!(w.command(Some(go), 2), go);
     }
 }

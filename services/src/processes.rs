@@ -5,9 +5,11 @@ use crate::disturbance::Disturbance;
 use crate::ipc::{serve, Admit, ClockEvent, Input, Output, Runtime, Sequence};
 use crate::log::{EpisodeSource, LogHeader, TickLog};
 use crate::metrics::MetricsAccumulator;
+use crate::plant::Watchdog;
 use crate::scenario::Scenario;
 use crate::sim::{EpisodeResult, TickRecord};
 use crate::tuning::Objective;
+use crate::validate::Rejections;
 use it2track_types::messages::{
     tick_kind, topics, ControlMsg, EpisodeReset, EpisodeResultMsg, PoseMsg, ReferenceMsg, Tick,
     TickDone, WheelMsg,
@@ -86,7 +88,7 @@ fn reference(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let ticks = Input::<Tick>::open(rt, topics::TICK)?;
     let out = Output::<ReferenceMsg>::open(rt, topics::REFERENCE)?;
     let mut reference = None;
-    serve(rt, "reference", &ticks, &[], |events| {
+    serve(rt, "reference", &ticks, &[], |events, _| {
         for event in events {
             match event {
                 ClockEvent::Reset(r) => reference = Some(plan.scenario(r)?.reference()),
@@ -118,23 +120,6 @@ macro_rules! stamped {
 }
 stamped!(ReferenceMsg, PoseMsg, ControlMsg, WheelMsg);
 
-/// The samples of the current episode, in order; earlier episodes' are dropped.
-fn admitted<T: Stamped>(
-    service: &str,
-    topic: &str,
-    sequence: &mut Sequence,
-    samples: Vec<T>,
-) -> Result<Vec<T>, String> {
-    let mut current = Vec::with_capacity(samples.len());
-    for s in samples {
-        let (episode, tick) = s.stamp();
-        if sequence.admit(service, topic, episode, tick)? == Admit::Current {
-            current.push(s);
-        }
-    }
-    Ok(current)
-}
-
 /// Samples received but not yet handled, kept until their episode starts.
 struct Inbox<T> {
     waiting: Vec<T>,
@@ -158,8 +143,14 @@ impl<T: Stamped> Inbox<T> {
         self.waiting.extend(samples);
     }
 
-    /// The waiting samples of the current episode, in order.
-    fn take(&mut self, service: &str, topic: &str) -> Result<Vec<T>, String> {
+    /// The waiting samples of the current episode, in order; earlier episodes' are dropped,
+    /// repeats and late ones refused and skipped ticks counted in `counts`.
+    fn take(
+        &mut self,
+        service: &str,
+        topic: &str,
+        counts: &mut Rejections,
+    ) -> Result<Vec<T>, String> {
         let Some(episode) = self.sequence.episode() else {
             return Ok(Vec::new());
         };
@@ -167,7 +158,19 @@ impl<T: Stamped> Inbox<T> {
             .into_iter()
             .partition(|s| s.stamp().0 <= episode);
         self.waiting = later;
-        admitted(service, topic, &mut self.sequence, now)
+        let mut current = Vec::with_capacity(now.len());
+        for s in now {
+            let (episode, tick) = s.stamp();
+            match self.sequence.admit(service, topic, episode, tick)? {
+                Admit::Current { missing } => {
+                    counts.missing += missing;
+                    current.push(s);
+                }
+                Admit::Stale => {}
+                Admit::OutOfOrder => counts.rejected += 1,
+            }
+        }
+        Ok(current)
     }
 }
 
@@ -176,23 +179,33 @@ fn plant(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let wheels = Input::<WheelMsg>::open(rt, topics::WHEELS)?;
     let out = Output::<PoseMsg>::open(rt, topics::POSE)?;
     let mut inbox = Inbox::new();
-    let mut state: Option<(Scenario, it2track_types::Pose)> = None;
+    let mut state: Option<(Scenario, it2track_types::Pose, Watchdog)> = None;
     // The clock wakes the plant; the wheels of tick k wait for tick k+1.
-    serve(rt, "plant", &ticks, &[], |events| {
+    serve(rt, "plant", &ticks, &[], |events, counts| {
         inbox.receive(wheels.drain()?);
         for event in events {
             match event {
                 ClockEvent::Reset(r) => {
                     let scenario = plan.scenario(r)?;
                     let pose = scenario.initial_pose;
-                    state = Some((scenario, pose));
+                    state = Some((scenario, pose, Watchdog::default()));
                     inbox.reset("plant", r.episode)?;
                 }
                 ClockEvent::Tick(t) => {
-                    let (scenario, pose) = state.as_mut().ok_or("plant: tick before reset")?;
+                    let (scenario, pose, watchdog) =
+                        state.as_mut().ok_or("plant: tick before reset")?;
                     // The command of tick k arrives before tick k+1: integrate it first.
-                    for w in inbox.take("plant", topics::WHEELS)? {
-                        *pose = scenario.plant.step(*pose, w.command, scenario.period);
+                    if t.tick > 0 {
+                        let mut fresh = None;
+                        for w in inbox.take("plant", topics::WHEELS, counts)? {
+                            if w.tick + 1 == t.tick && scenario.limits.wheels_ok(&w.command) {
+                                fresh = Some(w.command);
+                            } else {
+                                counts.rejected += 1;
+                            }
+                        }
+                        let command = watchdog.command(fresh, scenario.plant.watchdog_ticks);
+                        *pose = scenario.plant.step(*pose, command, scenario.period);
                     }
                     out.send(PoseMsg {
                         episode: t.episode,
@@ -212,36 +225,83 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let measured = Output::<PoseMsg>::open(rt, topics::MEASURED_POSE)?;
     let wheels = Output::<WheelMsg>::open(rt, topics::WHEELS)?;
     let ticks = Input::<Tick>::open(rt, topics::TICK)?;
-    let mut injector = None;
+    let mut state: Option<(Disturbance, crate::validate::Limits)> = None;
     let (mut pose_inbox, mut command_inbox) = (Inbox::new(), Inbox::new());
-    serve(rt, "disturbance", &ticks, &[&poses, &commands], |events| {
-        for event in events {
-            if let ClockEvent::Reset(r) = event {
-                let scenario = plan.scenario(r)?;
-                injector = Some(Disturbance::new(scenario.disturbance, scenario.period));
-                pose_inbox.reset("disturbance", r.episode)?;
-                command_inbox.reset("disturbance", r.episode)?;
+    serve(
+        rt,
+        "disturbance",
+        &ticks,
+        &[&poses, &commands],
+        |events, counts| {
+            for event in events {
+                if let ClockEvent::Reset(r) = event {
+                    let scenario = plan.scenario(r)?;
+                    state = Some((
+                        Disturbance::new(scenario.disturbance, scenario.period),
+                        scenario.limits,
+                    ));
+                    pose_inbox.reset("disturbance", r.episode)?;
+                    command_inbox.reset("disturbance", r.episode)?;
+                }
             }
+            pose_inbox.receive(poses.drain()?);
+            command_inbox.receive(commands.drain()?);
+            let Some((injector, limits)) = state.as_mut() else {
+                return Ok(());
+            };
+            for p in pose_inbox.take("disturbance", topics::POSE, counts)? {
+                if !limits.pose_ok(&p.pose) {
+                    counts.rejected += 1;
+                    continue;
+                }
+                for (tick, pose) in injector.pose_samples(p.tick, p.pose) {
+                    measured.send(PoseMsg { tick, pose, ..p })?;
+                }
+            }
+            for c in command_inbox.take("disturbance", topics::CONTROL, counts)? {
+                if !limits.wheels_ok(&c.command) {
+                    counts.rejected += 1;
+                    continue;
+                }
+                for (tick, command) in injector.command_samples(c.tick, c.command) {
+                    wheels.send(WheelMsg {
+                        episode: c.episode,
+                        tick,
+                        command,
+                    })?;
+                }
+            }
+            Ok(())
+        },
+    )
+}
+
+/// The controller's inputs of one episode: references and measured poses by tick.
+#[derive(Default)]
+struct ControllerInputs {
+    references: BTreeMap<u64, ReferenceMsg>,
+    poses: BTreeMap<u64, PoseMsg>,
+    /// The latest tick of any measured pose admitted, valid or not.
+    poses_through: Option<u64>,
+}
+
+impl ControllerInputs {
+    /// The next tick with both inputs, in order; a reference whose measured pose was
+    /// skipped or refused is dropped (that tick is lost).
+    fn next(&mut self) -> Option<(ReferenceMsg, PoseMsg)> {
+        while let Some((&tick, _)) = self.references.first_key_value() {
+            if let Some(pose) = self.poses.remove(&tick) {
+                let reference = self.references.remove(&tick)?;
+                return Some((reference, pose));
+            }
+            if self.poses_through.is_some_and(|t| t >= tick) {
+                self.references.remove(&tick);
+                continue;
+            }
+            break;
         }
-        pose_inbox.receive(poses.drain()?);
-        command_inbox.receive(commands.drain()?);
-        let Some(injector) = injector.as_mut() else {
-            return Ok(());
-        };
-        for p in pose_inbox.take("disturbance", topics::POSE)? {
-            let pose = injector.measure(p.tick, p.pose);
-            measured.send(PoseMsg { pose, ..p })?;
-        }
-        for c in command_inbox.take("disturbance", topics::CONTROL)? {
-            let command = injector.disturb_command(c.tick, c.command);
-            wheels.send(WheelMsg {
-                episode: c.episode,
-                tick: c.tick,
-                command,
-            })?;
-        }
-        Ok(())
-    })
+        None
+    }
 }
 
 fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
@@ -249,46 +309,46 @@ fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let measured = Input::<PoseMsg>::open(rt, topics::MEASURED_POSE)?;
     let ticks = Input::<Tick>::open(rt, topics::TICK)?;
     let out = Output::<ControlMsg>::open(rt, topics::CONTROL)?;
-    let mut controller: Option<Controller> = None;
+    let mut state: Option<(Controller, crate::validate::Limits)> = None;
     let (mut reference_inbox, mut pose_inbox) = (Inbox::new(), Inbox::new());
-    let mut pending_reference: BTreeMap<u64, ReferenceMsg> = BTreeMap::new();
-    let mut pending_pose: BTreeMap<u64, PoseMsg> = BTreeMap::new();
+    let mut inputs = ControllerInputs::default();
     serve(
         rt,
         "controller",
         &ticks,
         &[&references, &measured],
-        |events| {
+        |events, counts| {
             for event in events {
                 if let ClockEvent::Reset(r) = event {
-                    controller = Some(plan.scenario(r)?.controller()?);
+                    let scenario = plan.scenario(r)?;
+                    state = Some((scenario.controller()?, scenario.limits));
                     reference_inbox.reset("controller", r.episode)?;
                     pose_inbox.reset("controller", r.episode)?;
-                    pending_reference.clear();
-                    pending_pose.clear();
+                    inputs = ControllerInputs::default();
                 }
             }
             reference_inbox.receive(references.drain()?);
             pose_inbox.receive(measured.drain()?);
-            let Some(controller) = controller.as_mut() else {
+            let Some((controller, limits)) = state.as_mut() else {
                 return Ok(());
             };
-            for r in reference_inbox.take("controller", topics::REFERENCE)? {
-                pending_reference.insert(r.tick, r);
+            for r in reference_inbox.take("controller", topics::REFERENCE, counts)? {
+                inputs.references.insert(r.tick, r);
             }
-            for p in pose_inbox.take("controller", topics::MEASURED_POSE)? {
-                pending_pose.insert(p.tick, p);
+            for p in pose_inbox.take("controller", topics::MEASURED_POSE, counts)? {
+                inputs.poses_through = Some(p.tick);
+                if limits.pose_ok(&p.pose) {
+                    inputs.poses.insert(p.tick, p);
+                } else {
+                    counts.rejected += 1;
+                }
             }
             // Step every tick for which both inputs are here, in order.
-            while let Some((&tick, _)) = pending_reference.first_key_value() {
-                let Some(pose) = pending_pose.remove(&tick) else {
-                    break;
-                };
-                let reference = pending_reference.remove(&tick).expect("key just seen");
+            while let Some((reference, pose)) = inputs.next() {
                 let o = controller.step(&reference.reference, &pose.pose);
                 out.send(ControlMsg {
                     episode: reference.episode,
-                    tick,
+                    tick: reference.tick,
                     command: o.command,
                     error: o.error,
                     signals: o.signals,
@@ -337,6 +397,7 @@ impl From<&EpisodeResultMsg> for EpisodeResult {
             },
             diverged: m.diverged != 0,
             final_pose: m.final_pose,
+            lost_ticks: u64::from(m.lost_ticks),
         }
     }
 }
@@ -349,7 +410,7 @@ impl EpisodeResult {
             episode,
             steps: m.steps,
             diverged: self.diverged as u32,
-            reserved: 0,
+            lost_ticks: self.lost_ticks.min(u64::from(u32::MAX)) as u32,
             mse: mse(&m.mse),
             mse_global: mse(&m.mse_global),
             max_error: [
@@ -373,6 +434,7 @@ struct LoggerEpisode {
     parts: BTreeMap<u64, TickParts>,
     next: u64,
     over: bool,
+    lost_ticks: u64,
 }
 
 /// Inboxes of the logger's five data inputs.
@@ -383,6 +445,9 @@ struct LoggerInboxes {
     controls: Inbox<ControlMsg>,
     wheels: Inbox<WheelMsg>,
 }
+
+/// The logger's list of ticks it could not record, beside the tick log.
+pub const GAPS_FILE: &str = "gaps.csv";
 
 fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> Result<(), String> {
     let ticks = Input::<Tick>::open(rt, topics::TICK)?;
@@ -403,7 +468,7 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
     let mut current: Option<LoggerEpisode> = None;
     // The wheels of tick k are its last sample: everything else of tick k was published
     // before them (the controller and the disturbance needed it), so they alone wake the logger.
-    serve(rt, "logger", &ticks, &[&wheels], |events| {
+    serve(rt, "logger", &ticks, &[&wheels], |events, counts| {
         for event in events {
             match event {
                 ClockEvent::Reset(r) => {
@@ -419,6 +484,7 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
                             ..source.clone()
                         },
                     );
+                    let _ = std::fs::remove_file(run_dir.join(GAPS_FILE));
                     current = Some(LoggerEpisode {
                         episode: r.episode,
                         log: TickLog::create(run_dir, &header)?,
@@ -427,6 +493,7 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
                         parts: BTreeMap::new(),
                         next: 0,
                         over: false,
+                        lost_ticks: 0,
                     });
                     inbox.references.reset("logger", r.episode)?;
                     inbox.poses.reset("logger", r.episode)?;
@@ -448,27 +515,98 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
         let Some(e) = current.as_mut() else {
             return Ok(());
         };
-        for r in inbox.references.take("logger", topics::REFERENCE)? {
+        let limits = e.scenario.limits;
+        for r in inbox.references.take("logger", topics::REFERENCE, counts)? {
             e.parts.entry(r.tick).or_default().reference = Some(r);
         }
-        for p in inbox.poses.take("logger", topics::POSE)? {
+        for p in inbox.poses.take("logger", topics::POSE, counts)? {
             e.parts.entry(p.tick).or_default().pose = Some(p);
         }
-        for m in inbox.measured.take("logger", topics::MEASURED_POSE)? {
-            e.parts.entry(m.tick).or_default().measured = Some(m);
+        let measured = inbox
+            .measured
+            .take("logger", topics::MEASURED_POSE, counts)?;
+        let controls = inbox.controls.take("logger", topics::CONTROL, counts)?;
+        let wheels = inbox.wheels.take("logger", topics::WHEELS, counts)?;
+        let mut refuse = |ok: bool| {
+            if !ok {
+                counts.rejected += 1;
+            }
+            ok
+        };
+        for m in measured {
+            if refuse(limits.pose_ok(&m.pose)) {
+                e.parts.entry(m.tick).or_default().measured = Some(m);
+            }
         }
-        for c in inbox.controls.take("logger", topics::CONTROL)? {
-            e.parts.entry(c.tick).or_default().control = Some(c);
+        for c in controls {
+            if refuse(limits.wheels_ok(&c.command)) {
+                e.parts.entry(c.tick).or_default().control = Some(c);
+            }
         }
-        for w in inbox.wheels.take("logger", topics::WHEELS)? {
-            e.parts.entry(w.tick).or_default().wheels = Some(w);
+        for w in wheels {
+            if refuse(limits.wheels_ok(&w.command)) {
+                e.parts.entry(w.tick).or_default().wheels = Some(w);
+            }
         }
         record_complete_ticks(e, run_dir, &done, &results)
     })
 }
 
+impl TickParts {
+    /// Whether the tick can be recorded, or ends the episode (a final tick needs only the
+    /// reference and the pose).
+    fn complete(&self) -> bool {
+        let ends = self.kind == Some(tick_kind::FINAL);
+        self.kind.is_some()
+            && self.reference.is_some()
+            && self.pose.is_some()
+            && (ends
+                || (self.measured.is_some() && self.control.is_some() && self.wheels.is_some()))
+    }
+
+    /// The samples still missing, by name.
+    fn missing(&self) -> String {
+        [
+            ("clock", self.kind.is_none()),
+            ("reference", self.reference.is_none()),
+            ("pose", self.pose.is_none()),
+            ("measured_pose", self.measured.is_none()),
+            ("control", self.control.is_none()),
+            ("wheels", self.wheels.is_none()),
+        ]
+        .iter()
+        .filter(|(_, missing)| *missing)
+        .map(|(name, _)| *name)
+        .collect::<Vec<_>>()
+        .join(" ")
+    }
+}
+
+/// Appends a lost tick to the gap list: what was missing, and the true pose if it came.
+fn record_gap(run_dir: &Path, tick: u64, parts: &TickParts) -> Result<(), String> {
+    use std::io::Write;
+    let path = run_dir.join(GAPS_FILE);
+    let fresh = !path.exists();
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let header = if fresh {
+        "tick,missing,x,y,theta\n"
+    } else {
+        ""
+    };
+    let pose = parts.pose.map_or(",,".to_string(), |p| {
+        format!("{:?},{:?},{:?}", p.pose.x, p.pose.y, p.pose.theta)
+    });
+    writeln!(file, "{header}{tick},{},{pose}", parts.missing())
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
 /// Records every tick whose parts are all in, in order, and ends the episode on its final
-/// tick or on divergence.
+/// tick or on divergence. A tick still incomplete when a later one is complete is lost: its
+/// samples come in order, so the missing ones will not come.
 fn record_complete_ticks(
     e: &mut LoggerEpisode,
     run_dir: &Path,
@@ -479,34 +617,47 @@ fn record_complete_ticks(
         let Some(p) = e.parts.get(&e.next) else {
             break;
         };
-        let (Some(kind), Some(reference), Some(pose)) = (p.kind, p.reference, p.pose) else {
-            break;
-        };
-        let diverged = e
-            .scenario
-            .is_divergent(&reference.reference.pose, &pose.pose);
-        if kind == tick_kind::FINAL || diverged {
-            let result = EpisodeResult {
-                metrics: e.metrics.finish(),
-                diverged,
-                final_pose: pose.pose,
-            };
-            let text = serde_json::to_string_pretty(&result).map_err(|e| e.to_string())?;
-            std::fs::write(run_dir.join(RESULT_FILE), text)
-                .map_err(|err| format!("{}: {err}", run_dir.display()))?;
-            results.send(result.message(e.episode))?;
-            done.send(TickDone {
-                episode: e.episode,
-                tick: e.next,
-                episode_over: 1,
-                diverged: diverged as u32,
-            })?;
-            e.over = true;
-            e.parts.clear();
-            break;
+        if let (Some(kind), Some(reference), Some(pose)) = (p.kind, p.reference, p.pose) {
+            let diverged = e
+                .scenario
+                .is_divergent(&reference.reference.pose, &pose.pose);
+            if kind == tick_kind::FINAL || diverged {
+                let result = EpisodeResult {
+                    metrics: e.metrics.finish(),
+                    diverged,
+                    final_pose: pose.pose,
+                    lost_ticks: e.lost_ticks,
+                };
+                let text = serde_json::to_string_pretty(&result).map_err(|e| e.to_string())?;
+                std::fs::write(run_dir.join(RESULT_FILE), text)
+                    .map_err(|err| format!("{}: {err}", run_dir.display()))?;
+                results.send(result.message(e.episode))?;
+                done.send(TickDone {
+                    episode: e.episode,
+                    tick: e.next,
+                    episode_over: 1,
+                    diverged: diverged as u32,
+                })?;
+                e.over = true;
+                e.parts.clear();
+                break;
+            }
         }
-        let (Some(m), Some(c), Some(w)) = (p.measured, p.control, p.wheels) else {
-            break;
+        let (Some(reference), Some(pose), Some(m), Some(c), Some(w)) =
+            (p.reference, p.pose, p.measured, p.control, p.wheels)
+        else {
+            let later_complete = e
+                .parts
+                .range(e.next + 1..)
+                .any(|(_, later)| later.complete());
+            if !later_complete {
+                break;
+            }
+            record_gap(run_dir, e.next, p)?;
+            e.lost_ticks += 1;
+            e.parts.remove(&e.next);
+            e.next += 1;
+            continue;
         };
         let error = crate::controller::tracking_error(&reference.reference.pose, &pose.pose);
         e.metrics

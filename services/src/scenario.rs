@@ -7,6 +7,7 @@ use crate::gains::{GainFile, Gains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
 use crate::metrics::Mse;
 use crate::plant::PlantConfig;
 use crate::trajectory::{Reference, Trajectory};
+use crate::validate::Limits;
 use it2track_types::Pose;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -94,6 +95,14 @@ pub struct ScenarioSection {
     /// The episode stops as diverged once the position error exceeds this (m).
     #[serde(default = "default_divergence_limit")]
     pub divergence_limit: f64,
+    /// How long the orchestrator waits for a tick to complete before it takes the tick as
+    /// lost (a sample dropped or refused) and sends the next (ms).
+    #[serde(default = "default_tick_deadline_ms")]
+    pub tick_deadline_ms: u64,
+}
+
+fn default_tick_deadline_ms() -> u64 {
+    1000
 }
 
 fn default_period() -> f64 {
@@ -306,6 +315,9 @@ pub struct ScenarioFile {
     pub controller: ControllerSection,
     #[serde(default)]
     pub disturbance: DisturbanceConfig,
+    /// What receivers accept.
+    #[serde(default)]
+    pub limits: Limits,
     pub paper: Option<PaperValues>,
     #[serde(default)]
     pub services: BTreeMap<String, ServiceSpec>,
@@ -337,10 +349,12 @@ pub struct Scenario {
     pub period: f64,
     pub initial_pose: Pose,
     pub divergence_limit: f64,
+    pub tick_deadline_ms: u64,
     pub trajectory: Trajectory,
     pub plant: PlantConfig,
     pub controller: ControllerSpec,
     pub disturbance: DisturbanceConfig,
+    pub limits: Limits,
     pub paper: Option<PaperValues>,
     /// The reducer recorded in the gain file's provenance, if any.
     pub gains_reducer: Option<String>,
@@ -531,6 +545,12 @@ impl Scenario {
                 format!("must be positive (got {})", s.divergence_limit),
             ));
         }
+        if !(10..=60_000).contains(&s.tick_deadline_ms) {
+            return Err(fail(
+                "scenario.tick_deadline_ms",
+                format!("must be between 10 and 60000 (got {})", s.tick_deadline_ms),
+            ));
+        }
         if let Trajectory::Waypoints {
             points,
             file: Some(csv),
@@ -558,6 +578,9 @@ impl Scenario {
         file.disturbance
             .validate()
             .map_err(|(k, p)| fail(&format!("disturbance.{k}"), p))?;
+        file.limits
+            .validate()
+            .map_err(|(k, p)| fail(&format!("limits.{k}"), p))?;
         let (controller, gains_reducer) = match &file.controller {
             ControllerSection::It2Pid {
                 gains,
@@ -643,10 +666,12 @@ impl Scenario {
             period: s.period,
             initial_pose: Pose { x, y, theta },
             divergence_limit: s.divergence_limit,
+            tick_deadline_ms: s.tick_deadline_ms,
             trajectory: file.trajectory,
             plant: file.plant,
             controller,
             disturbance: file.disturbance,
+            limits: file.limits,
             paper: file.paper,
             gains_reducer,
             services: file.services,

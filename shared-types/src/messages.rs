@@ -48,7 +48,8 @@ pub struct EpisodeResultMsg {
     /// Ticks recorded.
     pub steps: u64,
     pub diverged: u32,
-    pub reserved: u32,
+    /// Ticks of the episode the logger could not record (a sample missing or rejected).
+    pub lost_ticks: u32,
     /// Robot-frame MSE x, y, theta, path.
     pub mse: [f64; 4],
     /// Global-frame MSE x, y, theta, path.
@@ -144,6 +145,11 @@ pub struct Heartbeat {
     pub episode: u64,
     /// Heartbeats this process has sent, from 1.
     pub count: u64,
+    /// Samples of this episode the service refused: not finite, out of range, repeated or
+    /// out of order.
+    pub rejected: u64,
+    /// Ticks of this episode for which an expected sample never arrived.
+    pub missing: u64,
 }
 
 /// Longest pause between two heartbeats of a waiting service.
@@ -160,7 +166,7 @@ const _: () = {
     assert!(size_of::<WheelMsg>() == 32);
     assert!(size_of::<TickDone>() == 24);
     assert!(size_of::<EpisodeResultMsg>() == 152);
-    assert!(size_of::<Heartbeat>() == 24);
+    assert!(size_of::<Heartbeat>() == 40);
 };
 
 /// The services of one run, by topic: each is a publish-subscribe service and an event

@@ -45,6 +45,14 @@ pub fn sim_json(dir: &std::path::Path, config: &str, gains: Option<&str>) -> Val
     stdout_json(&it2track(&args))
 }
 
+/// `it2track run --json` on `config` into `out`, with `extra` arguments.
+pub fn run_json(config: &str, out: &std::path::Path, extra: &[&str]) -> Value {
+    let mut args = vec!["run", "--config", config, "--json", "--no-plots"];
+    args.extend(["--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    stdout_json(&it2track(&args))
+}
+
 #[test]
 fn sim_json_has_the_documented_keys_and_writes_the_csv() {
     let dir = scratch_dir("sim");

@@ -197,7 +197,23 @@ fn bad_supervision_and_fault_entries_are_rejected() {
     fn with(table: &'static str) -> impl Fn(&str) -> String {
         move |s| format!("{s}\n{table}\n")
     }
-    let cases: [(&str, &[&str]); 9] = [
+    let cases: [(&str, &[&str]); 13] = [
+        (
+            "[[disturbance.data_faults]]\nsignal = \"pose\"\nkind = \"drop\"\nfrom_tick = 5\nticks = 3\n\n[[disturbance.data_faults]]\nsignal = \"pose\"\nkind = \"nan\"\nfrom_tick = 7",
+            &["disturbance.data_faults", "overlap"],
+        ),
+        (
+            "[[disturbance.data_faults]]\nsignal = \"pose\"\nkind = \"drop\"\nfrom_tick = 5\nticks = 0",
+            &["disturbance.data_faults", "ticks must be between 1"],
+        ),
+        (
+            "[[disturbance.data_faults]]\nsignal = \"speed\"\nkind = \"drop\"\nfrom_tick = 5",
+            &["speed", "wheels"],
+        ),
+        (
+            "[limits]\nmax_wheel_speed = 0.0",
+            &["limits.max_wheel_speed", "positive"],
+        ),
         (
             "[services.plant]\ndeadline_ms = 50",
             &["services.plant.deadline_ms", "at least 200"],

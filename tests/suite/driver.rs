@@ -59,17 +59,7 @@ fn the_python_plant_gives_the_rust_plants_mse_in_a_paced_run() {
         ),
     );
     let out = dir.join("run");
-    let run = stdout_json(&it2track(&[
-        "run",
-        "--config",
-        &config,
-        "--tick-ms",
-        "5",
-        "--json",
-        "--no-plots",
-        "--out",
-        out.to_str().unwrap(),
-    ]));
+    let run = crate::cli::run_json(&config, &out, &["--tick-ms", "5"]);
     assert_eq!(run["clock"]["mode"], "realtime");
     assert_same_mse(&run["mse"], &sim_mse());
     let replay = stdout_json(&it2track(&["replay", out.to_str().unwrap(), "--json"]));

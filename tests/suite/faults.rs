@@ -2,7 +2,7 @@
 //! both clock modes, a stopped service found by its deadline, restart budgets, and
 //! `it2track fault` against a running pipeline.
 
-use crate::cli::{it2track, scratch_dir, sim_json, stdout_json};
+use crate::cli::{it2track, run_json, scratch_dir, sim_json, stdout_json};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
@@ -58,14 +58,6 @@ fn assert_nothing_left(orchestrator: u32) {
         let name = entry.file_name().to_string_lossy().to_string();
         assert!(!name.starts_with(&prefix), "/dev/shm/{name} is left");
     }
-}
-
-/// `it2track run --json` on `config` into `out`, with `extra` arguments.
-fn run_json(config: &str, out: &Path, extra: &[&str]) -> Value {
-    let mut args = vec!["run", "--config", config, "--json", "--no-plots"];
-    args.extend(["--out", out.to_str().unwrap()]);
-    args.extend(extra);
-    stdout_json(&it2track(&args))
 }
 
 fn service<'a>(run: &'a Value, name: &str) -> &'a Value {

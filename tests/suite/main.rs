@@ -3,6 +3,7 @@
 
 mod cli;
 mod config_errors;
+mod data_faults;
 mod driver;
 mod faults;
 mod fixtures;

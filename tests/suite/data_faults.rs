@@ -1,0 +1,161 @@
+//! Data faults, end to end: dropped, delayed, stuck, NaN, infinite and out-of-range samples
+//! are refused and counted at every receiver, the lost ticks are listed, the plant's
+//! watchdog stops the wheels, and the simulator reproduces the pipeline bit for bit.
+
+use crate::cli::{run_json, scratch_dir, sim_json};
+use serde_json::Value;
+use std::path::Path;
+
+const STAR: &str = include_str!("../../configs/paper/star.toml");
+
+/// One fault of every kind on both of the injector's outputs, none overlapping.
+const FAULTS: &str = r#"
+[[disturbance.data_faults]]
+signal = "pose"
+kind = "drop"
+from_tick = 50
+ticks = 3
+
+[[disturbance.data_faults]]
+signal = "wheels"
+kind = "nan"
+from_tick = 100
+ticks = 2
+
+[[disturbance.data_faults]]
+signal = "pose"
+kind = "delay"
+from_tick = 150
+delay_ticks = 2
+
+[[disturbance.data_faults]]
+signal = "wheels"
+kind = "stuck"
+from_tick = 200
+ticks = 2
+
+[[disturbance.data_faults]]
+signal = "pose"
+kind = "out-of-range"
+from_tick = 250
+
+[[disturbance.data_faults]]
+signal = "wheels"
+kind = "infinite"
+from_tick = 300
+
+[[disturbance.data_faults]]
+signal = "wheels"
+kind = "drop"
+from_tick = 400
+ticks = 10
+"#;
+
+fn write_config(dir: &Path) -> String {
+    let path = dir.join("faults.toml");
+    // A short deadline: each lost tick costs one.
+    let star = STAR.replace("steps = 600", "steps = 600\ntick_deadline_ms = 100");
+    std::fs::write(&path, format!("{star}\n{FAULTS}")).unwrap();
+    path.display().to_string()
+}
+
+fn counts(run: &Value, service: &str) -> (u64, u64) {
+    let s = run["supervision"]["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == service)
+        .unwrap();
+    (
+        s["rejected"].as_u64().unwrap(),
+        s["missing"].as_u64().unwrap(),
+    )
+}
+
+/// `gaps.csv`: tick, what was missing, and the true pose.
+fn gaps(dir: &Path) -> Vec<(u64, String, [f64; 3])> {
+    let text = std::fs::read_to_string(dir.join("gaps.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let pose = [f[2], f[3], f[4]].map(|v| v.parse().unwrap());
+            (f[0].parse().unwrap(), f[1].to_string(), pose)
+        })
+        .collect()
+}
+
+#[test]
+fn every_data_fault_is_refused_counted_and_reproduced_in_process() {
+    let dir = scratch_dir("data-faults");
+    let config = write_config(&dir);
+    let sim = sim_json(&dir, &config, None);
+    let out = dir.join("run");
+    let run = run_json(&config, &out, &[]);
+    assert_eq!(
+        run["mse"], sim["mse"],
+        "the pipeline and the simulator agree"
+    );
+    assert_eq!(run["final_pose"], sim["final_pose"]);
+    assert_eq!(sim["lost_ticks"], 20);
+    assert_eq!(run["lost_ticks"], 20);
+    assert_eq!(run["steps"], 600 - 20);
+    // Refused: NaN x2, stuck x2 (repeats), infinite at the plant; the late delayed pose and
+    // the out-of-range one at the controller; the logger refuses both kinds.
+    assert_eq!(counts(&run, "plant"), (5, 17));
+    assert_eq!(counts(&run, "controller"), (2, 4));
+    assert_eq!(counts(&run, "disturbance"), (0, 5));
+    assert_eq!(counts(&run, "logger"), (7, 26));
+    assert_eq!(counts(&run, "reference"), (0, 0));
+    let lost: Vec<u64> = gaps(&out).iter().map(|g| g.0).collect();
+    let mut expected = vec![50, 51, 52, 100, 101, 150, 200, 201, 250, 300];
+    expected.extend(400..410);
+    assert_eq!(lost, expected);
+    let listed = gaps(&out);
+    assert_eq!(listed[0].1, "measured_pose control wheels");
+    assert_eq!(listed[3].1, "wheels");
+    let replay = crate::cli::it2track(&["replay", out.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&replay.stderr);
+    assert!(!replay.status.success());
+    assert!(stderr.contains("tick 50 is not in the log"), "{stderr}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_plant_stops_the_wheels_when_commands_stop_in_real_time() {
+    let dir = scratch_dir("watchdog");
+    let config = write_config(&dir);
+    let out = dir.join("run");
+    let run = run_json(&config, &out, &["--tick-ms", "5"]);
+    assert_eq!(run["clock"]["mode"], "realtime");
+    // Wheel commands of ticks 400..409 never arrive; the watchdog (3 ticks) holds the last
+    // one over three periods, then stops: the pose of tick 403 stays until a command returns.
+    let poses: std::collections::BTreeMap<u64, [f64; 3]> =
+        gaps(&out).into_iter().map(|(t, _, p)| (t, p)).collect();
+    assert_ne!(
+        poses[&402], poses[&403],
+        "still driving on the held command"
+    );
+    for tick in 404..410 {
+        assert_eq!(
+            poses[&tick], poses[&403],
+            "tick {tick}: the wheels are stopped"
+        );
+    }
+    let text = std::fs::read_to_string(out.join("ticks.csv")).unwrap();
+    let pose_at = |tick: u64| -> [f64; 3] {
+        let row = text
+            .lines()
+            .find(|l| l.starts_with(&format!("{tick},")))
+            .unwrap();
+        let f: Vec<&str> = row.split(',').collect();
+        [f[7], f[8], f[9]].map(|v| v.parse().unwrap())
+    };
+    assert_eq!(
+        pose_at(410),
+        poses[&403],
+        "stopped until the command of tick 410"
+    );
+    assert_ne!(pose_at(411), pose_at(410), "moving again");
+    std::fs::remove_dir_all(dir).unwrap();
+}
