@@ -264,6 +264,8 @@ struct Slot {
     heartbeat: Option<(Instant, f64)>,
     /// The counts of the latest heartbeat: episode, rejected, missing.
     counts: (u64, u64, u64),
+    /// For an external service: whether its node has been seen alive.
+    seen_alive: bool,
 }
 
 /// Why a service needs the supervisor.
@@ -277,7 +279,12 @@ struct Failure {
 struct Services {
     slots: Vec<Slot>,
     launch_args: LaunchArgs,
+    /// When the external services' nodes were last looked up.
+    externals_checked: Option<Instant>,
 }
+
+/// How often the liveness of external services' nodes is looked up.
+const EXTERNAL_CHECK_INTERVAL: Duration = Duration::from_millis(100);
 
 /// What every spawn of a service needs.
 struct LaunchArgs {
@@ -323,8 +330,10 @@ impl Services {
                     recent_restarts: Vec::new(),
                     heartbeat: None,
                     counts: (0, 0, 0),
+                    seen_alive: false,
                 })
                 .collect(),
+            externals_checked: None,
             launch_args: LaunchArgs {
                 exe,
                 plan_args: launch.plan_args.clone(),
@@ -409,8 +418,42 @@ impl Services {
         }
     }
 
-    /// The first service that has exited, or whose heartbeats stopped for its deadline.
-    fn failure(&mut self) -> Result<Option<Failure>> {
+    /// An external service whose node, once seen alive, is dead or gone.
+    fn lost_external(&mut self, config: &Config) -> Option<Failure> {
+        if !self.slots.iter().any(|s| s.spec.external)
+            || self
+                .externals_checked
+                .is_some_and(|t| t.elapsed() < EXTERNAL_CHECK_INTERVAL)
+        {
+            return None;
+        }
+        self.externals_checked = Some(Instant::now());
+        let nodes = crate::ps::nodes_of(config);
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            if !slot.spec.external {
+                continue;
+            }
+            match nodes.get(slot.name).copied() {
+                Some("alive") => slot.seen_alive = true,
+                state if slot.seen_alive => {
+                    return Some(Failure {
+                        slot: i,
+                        cause: format!("(external) left: its node is {}", state.unwrap_or("gone")),
+                        clean_exit: false,
+                    })
+                }
+                _ => {}
+            }
+        }
+        None
+    }
+
+    /// The first service that has exited, or whose heartbeats stopped for its deadline, or
+    /// an external one whose node is gone.
+    fn failure(&mut self, config: &Config) -> Result<Option<Failure>> {
+        if let Some(f) = self.lost_external(config) {
+            return Ok(Some(f));
+        }
         for (i, slot) in self.slots.iter_mut().enumerate() {
             let Some(child) = slot.child.as_mut() else {
                 continue;
@@ -437,8 +480,8 @@ impl Services {
     }
 
     /// An error naming the first service that has exited or hung (during start-up).
-    fn check_alive(&mut self) -> Result<()> {
-        match self.failure()? {
+    fn check_alive(&mut self, config: &Config) -> Result<()> {
+        match self.failure(config)? {
             Some(f) => bail!("service {} {}", self.slots[f.slot].name, f.cause),
             None => Ok(()),
         }
@@ -467,6 +510,9 @@ impl Services {
         let window = Duration::from_secs_f64(slot.spec.restart_window_s);
         slot.recent_restarts.retain(|t| t.elapsed() < window);
         match slot.spec.restart_policy() {
+            _ if slot.spec.external => {
+                Err("it is external, so the orchestrator cannot restart it".into())
+            }
             RestartPolicy::Never => Err("its restart policy is never".into()),
             RestartPolicy::OnFailure if failure.clean_exit => {
                 Err("it exited cleanly and its restart policy is on-failure".into())
@@ -1041,7 +1087,7 @@ impl Clock {
             }
             let beats = self.heartbeats.drain().map_err(|e| anyhow!(e))?;
             self.services.note_heartbeats(&beats);
-            if let Some(f) = self.services.failure()? {
+            if let Some(f) = self.services.failure(&self.rt.config)? {
                 return Err(Interruption::Failure(f, tick));
             }
             if start.elapsed() > TICK_TIMEOUT {
@@ -1104,7 +1150,7 @@ fn wait_for<T: Payload>(
         if have >= count {
             return Ok(());
         }
-        services.check_alive()?;
+        services.check_alive(&rt.config)?;
         if rt.should_stop() {
             bail!("interrupted during start-up");
         }

@@ -29,17 +29,22 @@ fn process_state(pid: u32) -> &'static str {
 
 /// iceoryx2's view of the run's nodes: name -> alive or dead.
 fn node_states(iox_config: &Path) -> BTreeMap<String, &'static str> {
-    let mut states = BTreeMap::new();
     let Some(text) = iox_config.to_str() else {
-        return states;
+        return BTreeMap::new();
     };
     let Ok(file) = FilePath::new(text.as_bytes()) else {
-        return states;
+        return BTreeMap::new();
     };
-    let Ok(config) = Config::from_file(&file) else {
-        return states;
-    };
-    let _ = Node::<ipc::Service>::list(&config, |node| {
+    match Config::from_file(&file) {
+        Ok(config) => nodes_of(&config),
+        Err(_) => BTreeMap::new(),
+    }
+}
+
+/// The nodes of the run `config` belongs to: name -> alive, dead or inaccessible.
+pub fn nodes_of(config: &Config) -> BTreeMap<String, &'static str> {
+    let mut states = BTreeMap::new();
+    let _ = Node::<ipc::Service>::list(config, |node| {
         let (details, state) = match &node {
             NodeState::Alive(view) => (view.details().clone(), "alive"),
             NodeState::Dead(view) => (view.details().clone(), "dead"),
