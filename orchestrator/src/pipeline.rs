@@ -714,6 +714,20 @@ impl From<anyhow::Error> for Interruption {
     }
 }
 
+/// Services that can join a running episode after a restart: they keep no state that the
+/// episode cannot do without (the plant's pose and the logger's record they do).
+const REJOINABLE: [&str; 3] = ["reference", "disturbance", "controller"];
+
+/// A service restarting while a paced episode goes on; its ticks are lost meanwhile.
+struct Rejoin {
+    slot: usize,
+    record: FaultRecord,
+    detected: Instant,
+    start_at: Instant,
+    delay: Duration,
+    started: bool,
+}
+
 /// A fault scheduled for the current episode: it fires once, in whichever attempt reaches
 /// its tick first.
 struct Scheduled<'a> {
@@ -870,9 +884,11 @@ impl Pipeline {
         scheduled: &mut [Scheduled],
     ) -> Result<(EpisodeResult, serde_json::Value), Interruption> {
         let tick_deadline = self.tick_deadline;
-        let c = self.clock.as_mut().expect("a started pipeline");
+        let Pipeline { clock, faults, .. } = self;
+        let c = clock.as_mut().expect("a started pipeline");
         let episode = reset.episode;
         c.resets.send(reset).map_err(|e| anyhow!(e))?;
+        let mut rejoin: Option<Rejoin> = None;
         let tick = |tick, kind| Tick {
             episode,
             tick,
@@ -896,6 +912,9 @@ impl Pipeline {
                 }
                 lateness.push(Instant::now().saturating_duration_since(due).as_secs_f64());
             }
+            if let Some(r) = rejoin.take() {
+                rejoin = c.advance_rejoin(r, reset, k, faults)?;
+            }
             for s in scheduled.iter_mut() {
                 if s.fault.tick == k && !s.fired {
                     c.inject(s.fault)?;
@@ -909,7 +928,27 @@ impl Pipeline {
                 tick_kind::STEP
             };
             c.ticks.send(tick(k, kind)).map_err(|e| anyhow!(e))?;
-            let done = c.wait_done(episode, k, Instant::now() + tick_deadline)?;
+            // While a service rejoins, the clock keeps its schedule and those ticks are lost.
+            let deadline = match (pacing, &rejoin) {
+                (Some(period), Some(_)) => start + Duration::from_secs_f64(period * (k + 1) as f64),
+                _ => Instant::now() + tick_deadline,
+            };
+            let done = match c.wait_done(episode, k, deadline) {
+                Err(Interruption::Failure(f, at)) if pacing.is_some() && rejoin.is_none() => {
+                    let cause = scheduled
+                        .iter_mut()
+                        .find(|s| s.fault.service == c.services.slots[f.slot].name);
+                    let injected = cause
+                        .as_ref()
+                        .and_then(|s| s.injected.map(|t| (s.fault.action, t)));
+                    rejoin = Some(c.begin_rejoin(f, at, injected)?);
+                    if let Some(s) = cause {
+                        s.injected = None;
+                    }
+                    continue;
+                }
+                other => other?,
+            };
             c.status.episode = episode;
             c.status.tick = Some(k);
             if c.status_written.elapsed() >= STATUS_INTERVAL {
@@ -921,6 +960,7 @@ impl Pipeline {
                     break;
                 }
                 Some(_) => late_ticks = 0,
+                None if rejoin.is_some() => {}
                 None => {
                     late_ticks += 1;
                     if late_ticks >= MAX_CONSECUTIVE_LOST {
@@ -932,6 +972,18 @@ impl Pipeline {
                     }
                 }
             }
+        }
+        // A service that has not rejoined by the end: the episode runs again.
+        if let Some(r) = rejoin {
+            let failure = Failure {
+                slot: r.slot,
+                cause: format!(
+                    "{}, and had not rejoined by the episode's end",
+                    r.record.cause
+                ),
+                clean_exit: false,
+            };
+            return Err(Interruption::Failure(failure, steps));
         }
         // The final tick may complete after its deadline: wait for the end of the episode.
         if !over
@@ -1045,6 +1097,87 @@ impl Pipeline {
 }
 
 impl Clock {
+    /// Starts the rejoin of a failed service in a paced episode, or hands the failure on
+    /// (an episode restart, or a failure for good) when the service cannot rejoin.
+    fn begin_rejoin(
+        &mut self,
+        failure: Failure,
+        tick: u64,
+        injected: Option<(FaultAction, Instant)>,
+    ) -> Result<Rejoin, Interruption> {
+        let detected = Instant::now();
+        let i = failure.slot;
+        let name = self.services.slots[i].name;
+        if !REJOINABLE.contains(&name) || self.services.may_restart(&failure).is_err() {
+            return Err(Interruption::Failure(failure, tick));
+        }
+        self.services.stop_for_good(i);
+        self.rt
+            .node
+            .blocking_cleanup_dead_nodes(Duration::from_millis(100));
+        let slot = &self.services.slots[i];
+        let delay = slot.spec.restart_delay(slot.recent_restarts.len() as u32);
+        Ok(Rejoin {
+            slot: i,
+            record: FaultRecord {
+                service: name.to_string(),
+                cause: failure.cause,
+                injected: injected.map(|(a, _)| a),
+                tick,
+                detect_s: injected.map(|(_, t)| detected.duration_since(t).as_secs_f64()),
+                recover_s: None,
+                ticks_lost: 0,
+                attempt_log: None,
+                action: String::new(),
+            },
+            detected,
+            start_at: detected + delay,
+            delay,
+            started: false,
+        })
+    }
+
+    /// Moves a rejoin on before tick `k` is sent: starts the replacement once its delay is
+    /// over, and once it is connected sends it the episode's reset and a join tick. Returns
+    /// the rejoin if it is still under way.
+    fn advance_rejoin(
+        &mut self,
+        mut r: Rejoin,
+        reset: EpisodeReset,
+        k: u64,
+        faults: &mut Vec<FaultRecord>,
+    ) -> Result<Option<Rejoin>, Interruption> {
+        if !r.started && Instant::now() >= r.start_at {
+            self.services.start(r.slot)?;
+            let slot = &mut self.services.slots[r.slot];
+            slot.restarts += 1;
+            slot.recent_restarts.push(Instant::now());
+            r.started = true;
+        }
+        if !r.started || missing_subscribers(&self.rt)?.is_some() {
+            return Ok(Some(r));
+        }
+        self.resets.send(reset).map_err(|e| anyhow!(e))?;
+        self.ticks
+            .send(Tick {
+                episode: reset.episode,
+                tick: k,
+                kind: tick_kind::JOIN,
+                reserved: 0,
+            })
+            .map_err(|e| anyhow!(e))?;
+        r.record.recover_s = Some(r.detected.elapsed().as_secs_f64());
+        r.record.ticks_lost = k - r.record.tick;
+        r.record.action = format!(
+            "restarted after {} ms; rejoined the episode at tick {k}",
+            r.delay.as_millis()
+        );
+        faults.push(r.record);
+        self.status.services = self.services.statuses();
+        self.write_status()?;
+        Ok(None)
+    }
+
     fn write_status(&mut self) -> Result<()> {
         self.status.tick_time_s = epoch_s();
         self.status.services = self.services.statuses();
@@ -1124,39 +1257,43 @@ impl Drop for Pipeline {
     }
 }
 
-/// Waits until every topic has all its subscribers: after that no sample is lost.
-fn wait_for_subscribers(rt: &Runtime, services: &mut Services, timeout: Duration) -> Result<()> {
-    let deadline = Instant::now() + timeout;
-    wait_for::<Tick>(rt, services, deadline, topics::TICK, 5)?;
-    wait_for::<EpisodeReset>(rt, services, deadline, topics::EPISODE, 5)?;
-    wait_for::<ReferenceMsg>(rt, services, deadline, topics::REFERENCE, 2)?;
-    wait_for::<PoseMsg>(rt, services, deadline, topics::POSE, 2)?;
-    wait_for::<PoseMsg>(rt, services, deadline, topics::MEASURED_POSE, 2)?;
-    wait_for::<ControlMsg>(rt, services, deadline, topics::CONTROL, 2)?;
-    wait_for::<WheelMsg>(rt, services, deadline, topics::WHEELS, 2)?;
-    wait_for::<TickDone>(rt, services, deadline, topics::TICK_DONE, 1)
+/// The first topic still short of its subscribers: (topic, have, need); `None` once every
+/// topic has all of them, after which no sample is lost.
+fn missing_subscribers(rt: &Runtime) -> Result<Option<(&'static str, usize, usize)>> {
+    fn check<T: Payload>(
+        rt: &Runtime,
+        name: &'static str,
+        need: usize,
+    ) -> Result<Option<(&'static str, usize, usize)>> {
+        let topic = open_topic::<T>(&rt.node, name).map_err(|e| anyhow!(e))?;
+        let have = topic.data.dynamic_config().number_of_subscribers();
+        Ok((have < need).then_some((name, have, need)))
+    }
+    let checks = [
+        check::<Tick>(rt, topics::TICK, 5)?,
+        check::<EpisodeReset>(rt, topics::EPISODE, 5)?,
+        check::<ReferenceMsg>(rt, topics::REFERENCE, 2)?,
+        check::<PoseMsg>(rt, topics::POSE, 2)?,
+        check::<PoseMsg>(rt, topics::MEASURED_POSE, 2)?,
+        check::<ControlMsg>(rt, topics::CONTROL, 2)?,
+        check::<WheelMsg>(rt, topics::WHEELS, 2)?,
+        check::<TickDone>(rt, topics::TICK_DONE, 1)?,
+    ];
+    Ok(checks.into_iter().flatten().next())
 }
 
-fn wait_for<T: Payload>(
-    rt: &Runtime,
-    services: &mut Services,
-    deadline: Instant,
-    name: &str,
-    count: usize,
-) -> Result<()> {
-    let topic = open_topic::<T>(&rt.node, name).map_err(|e| anyhow!(e))?;
-    loop {
-        let have = topic.data.dynamic_config().number_of_subscribers();
-        if have >= count {
-            return Ok(());
-        }
+/// Waits until every topic has all its subscribers.
+fn wait_for_subscribers(rt: &Runtime, services: &mut Services, timeout: Duration) -> Result<()> {
+    let deadline = Instant::now() + timeout;
+    while let Some((name, have, need)) = missing_subscribers(rt)? {
         services.check_alive(&rt.config)?;
         if rt.should_stop() {
             bail!("interrupted during start-up");
         }
         if Instant::now() > deadline {
-            bail!("{name}: only {have} of {count} subscribers connected in time");
+            bail!("{name}: only {have} of {need} subscribers connected in time");
         }
         std::thread::sleep(Duration::from_millis(2));
     }
+    Ok(())
 }

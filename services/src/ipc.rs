@@ -318,6 +318,11 @@ pub enum Admit {
 impl Sequence {
     /// A new episode starts; it must be later than the current one.
     pub fn reset(&mut self, service: &str, episode: u64) -> Result<(), String> {
+        self.reset_from(service, episode, 0)
+    }
+
+    /// Enters `episode` at tick `next` (a service joining a running episode).
+    pub fn reset_from(&mut self, service: &str, episode: u64, next: u64) -> Result<(), String> {
         if self.episode.is_some_and(|e| episode <= e) {
             return Err(format!(
                 "{service}: reset to episode {episode}, which is not after episode {}",
@@ -326,7 +331,7 @@ impl Sequence {
         }
         *self = Sequence {
             episode: Some(episode),
-            next: 0,
+            next,
         };
         Ok(())
     }
@@ -364,8 +369,9 @@ impl Sequence {
 /// What the clock asks of a service, in order.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ClockEvent {
-    /// A new episode begins with these settings.
-    Reset(EpisodeReset),
+    /// An episode begins for this service with these settings, at the given tick (0, or
+    /// later for a service joining a running episode).
+    Reset(EpisodeReset, u64),
     /// A step or final tick of the current episode.
     Tick(Tick),
 }
@@ -404,7 +410,12 @@ pub fn serve(
                     shutdown = true;
                     break;
                 }
-                tick_kind::RESET => {
+                tick_kind::JOIN if clock.episode().is_some_and(|e| e >= t.episode) => {
+                    // Already in the episode: drop the reset sent again for the joiner.
+                    announced.extend(resets.drain()?);
+                    announced.retain(|r| r.episode > t.episode);
+                }
+                tick_kind::RESET | tick_kind::JOIN => {
                     announced.extend(resets.drain()?);
                     let position = announced
                         .iter()
@@ -414,10 +425,13 @@ pub fn serve(
                         })?;
                     let reset = announced.swap_remove(position);
                     announced.retain(|r| r.episode > t.episode);
-                    clock.reset(service, t.episode)?;
+                    let from = if t.kind == tick_kind::JOIN { t.tick } else { 0 };
+                    clock.reset_from(service, t.episode, from)?;
                     counts = Rejections::default();
-                    events.push(ClockEvent::Reset(reset));
+                    events.push(ClockEvent::Reset(reset, from));
                 }
+                // A restarted process sees the running episode's ticks before its join tick.
+                tick_kind::STEP | tick_kind::FINAL if clock.episode().is_none() => {}
                 tick_kind::STEP | tick_kind::FINAL => {
                     let admit = clock.admit(service, topics::TICK, t.episode, t.tick)?;
                     if matches!(admit, Admit::Current { .. }) {

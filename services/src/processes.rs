@@ -91,7 +91,7 @@ fn reference(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     serve(rt, "reference", &ticks, &[], |events, _| {
         for event in events {
             match event {
-                ClockEvent::Reset(r) => reference = Some(plan.scenario(r)?.reference()),
+                ClockEvent::Reset(r, _) => reference = Some(plan.scenario(r)?.reference()),
                 ClockEvent::Tick(t) => {
                     let reference = reference.as_ref().ok_or("reference: tick before reset")?;
                     out.send(ReferenceMsg {
@@ -134,9 +134,10 @@ impl<T: Stamped> Inbox<T> {
         }
     }
 
-    fn reset(&mut self, service: &str, episode: u64) -> Result<(), String> {
-        self.waiting.retain(|s| s.stamp().0 >= episode);
-        self.sequence.reset(service, episode)
+    /// Enters `episode` at tick `from`; older samples are dropped.
+    fn reset(&mut self, service: &str, episode: u64, from: u64) -> Result<(), String> {
+        self.waiting.retain(|s| s.stamp() >= (episode, from));
+        self.sequence.reset_from(service, episode, from)
     }
 
     fn receive(&mut self, samples: Vec<T>) {
@@ -185,11 +186,11 @@ fn plant(rt: &Runtime, plan: &Plan) -> Result<(), String> {
         inbox.receive(wheels.drain()?);
         for event in events {
             match event {
-                ClockEvent::Reset(r) => {
+                ClockEvent::Reset(r, from) => {
                     let scenario = plan.scenario(r)?;
                     let pose = scenario.initial_pose;
                     state = Some((scenario, pose, Watchdog::default()));
-                    inbox.reset("plant", r.episode)?;
+                    inbox.reset("plant", r.episode, *from)?;
                 }
                 ClockEvent::Tick(t) => {
                     let (scenario, pose, watchdog) =
@@ -234,14 +235,14 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
         &[&poses, &commands],
         |events, counts| {
             for event in events {
-                if let ClockEvent::Reset(r) = event {
+                if let ClockEvent::Reset(r, from) = event {
                     let scenario = plan.scenario(r)?;
                     state = Some((
                         Disturbance::new(scenario.disturbance, scenario.period),
                         scenario.limits,
                     ));
-                    pose_inbox.reset("disturbance", r.episode)?;
-                    command_inbox.reset("disturbance", r.episode)?;
+                    pose_inbox.reset("disturbance", r.episode, *from)?;
+                    command_inbox.reset("disturbance", r.episode, *from)?;
                 }
             }
             pose_inbox.receive(poses.drain()?);
@@ -319,11 +320,11 @@ fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
         &[&references, &measured],
         |events, counts| {
             for event in events {
-                if let ClockEvent::Reset(r) = event {
+                if let ClockEvent::Reset(r, from) = event {
                     let scenario = plan.scenario(r)?;
                     state = Some((scenario.controller()?, scenario.limits));
-                    reference_inbox.reset("controller", r.episode)?;
-                    pose_inbox.reset("controller", r.episode)?;
+                    reference_inbox.reset("controller", r.episode, *from)?;
+                    pose_inbox.reset("controller", r.episode, *from)?;
                     inputs = ControllerInputs::default();
                 }
             }
@@ -360,7 +361,7 @@ fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
 }
 
 /// Everything the logger needs for one tick.
-#[derive(Default)]
+#[derive(Default, Clone, Copy)]
 struct TickParts {
     kind: Option<u32>,
     reference: Option<ReferenceMsg>,
@@ -471,7 +472,7 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
     serve(rt, "logger", &ticks, &[&wheels], |events, counts| {
         for event in events {
             match event {
-                ClockEvent::Reset(r) => {
+                ClockEvent::Reset(r, from) => {
                     let scenario = plan.scenario(r)?;
                     let count = (r.parameter_count as usize).min(r.parameters.len());
                     let header = LogHeader::new(
@@ -495,11 +496,11 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
                         over: false,
                         lost_ticks: 0,
                     });
-                    inbox.references.reset("logger", r.episode)?;
-                    inbox.poses.reset("logger", r.episode)?;
-                    inbox.measured.reset("logger", r.episode)?;
-                    inbox.controls.reset("logger", r.episode)?;
-                    inbox.wheels.reset("logger", r.episode)?;
+                    inbox.references.reset("logger", r.episode, *from)?;
+                    inbox.poses.reset("logger", r.episode, *from)?;
+                    inbox.measured.reset("logger", r.episode, *from)?;
+                    inbox.controls.reset("logger", r.episode, *from)?;
+                    inbox.wheels.reset("logger", r.episode, *from)?;
                 }
                 ClockEvent::Tick(t) => {
                     let e = current.as_mut().ok_or("logger: tick before reset")?;
@@ -614,9 +615,9 @@ fn record_complete_ticks(
     results: &Output<EpisodeResultMsg>,
 ) -> Result<(), String> {
     while !e.over {
-        let Some(p) = e.parts.get(&e.next) else {
-            break;
-        };
+        // A tick of which nothing arrived (every sample lost, or overwritten in a full
+        // buffer) is lost like a partial one.
+        let p = e.parts.get(&e.next).copied().unwrap_or_default();
         if let (Some(kind), Some(reference), Some(pose)) = (p.kind, p.reference, p.pose) {
             let diverged = e
                 .scenario
@@ -653,7 +654,7 @@ fn record_complete_ticks(
             if !later_complete {
                 break;
             }
-            record_gap(run_dir, e.next, p)?;
+            record_gap(run_dir, e.next, &p)?;
             e.lost_ticks += 1;
             e.parts.remove(&e.next);
             e.next += 1;

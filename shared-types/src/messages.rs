@@ -20,6 +20,10 @@ pub mod tick_kind {
     /// Start episode `episode` (tick 0 follows); its [`super::EpisodeReset`] is already
     /// on [`super::topics::EPISODE`].
     pub const RESET: u32 = 3;
+    /// A restarted service joins the running episode `episode` at tick `tick` (which
+    /// follows); its [`super::EpisodeReset`] is on [`super::topics::EPISODE`] again. A service
+    /// already in that episode ignores it.
+    pub const JOIN: u32 = 4;
 }
 
 /// Most parameters an episode reset carries (the IT2 PID's 24 gains).

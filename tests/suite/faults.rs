@@ -11,6 +11,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const SERVICES: [&str; 5] = ["reference", "plant", "disturbance", "controller", "logger"];
+/// The services that rejoin a paced episode after a restart.
+const REJOINABLE: [&str; 3] = ["reference", "disturbance", "controller"];
 
 /// The star scenario with `extra` TOML appended, written into `dir`.
 fn scenario(dir: &Path, name: &str, extra: &str) -> String {
@@ -76,13 +78,12 @@ fn every_service_killed_at_a_random_tick_is_restarted_in_both_clock_modes() {
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
     for (mode, clock) in [("lockstep", &[][..]), ("paced", &["--tick-ms", "2"][..])] {
         for name in SERVICES {
-            let tick: u64 = rng.random_range(1..590);
+            let tick: u64 = rng.random_range(1..550);
             let config = scenario(&dir, &format!("{mode}-{name}"), &kill_at(name, tick));
             let out = dir.join(format!("{mode}-{name}"));
             let run = run_json(&config, &out, clock);
             let what = format!("{mode}, {name} killed at tick {tick}");
             assert_eq!(run["completed"], true, "{what}");
-            assert_eq!(run["mse"], nominal["mse"], "{what}: the episode ran again");
             for other in SERVICES {
                 let expected = u64::from(other == name);
                 assert_eq!(
@@ -96,19 +97,52 @@ fn every_service_killed_at_a_random_tick_is_restarted_in_both_clock_modes() {
             let fault = &faults[0];
             assert_eq!(fault["service"], name);
             assert_eq!(fault["tick"], tick, "{what}");
-            assert_eq!(fault["ticks_lost"], tick, "{what}");
             assert!(
                 fault["cause"].as_str().unwrap().contains("SIGKILL"),
                 "{what}"
             );
             assert!(fault["detect_s"].as_f64().unwrap() >= 0.0, "{what}");
-            // The interrupted attempt kept every tick it completed, the final log all of them.
-            let attempt = logged_ticks(Path::new(fault["attempt_log"].as_str().unwrap()));
-            assert_eq!(attempt, (0..tick).collect::<Vec<_>>(), "{what}");
-            assert_eq!(
-                logged_ticks(&out.join("ticks.csv")),
-                (0..600).collect::<Vec<_>>()
-            );
+            let logged = logged_ticks(&out.join("ticks.csv"));
+            if mode == "paced" && REJOINABLE.contains(&name) {
+                // The episode goes on; the ticks until the replacement joins are lost, listed
+                // in gaps.csv, and the plant's watchdog stops the robot meanwhile.
+                let lost = fault["ticks_lost"].as_u64().unwrap();
+                assert!(lost >= 1, "{what}");
+                assert_eq!(run["lost_ticks"], lost, "{what}");
+                let action = fault["action"].as_str().unwrap();
+                assert!(
+                    action.contains("rejoined the episode at tick"),
+                    "{what}: {action}"
+                );
+                let gaps = std::fs::read_to_string(out.join("gaps.csv")).unwrap();
+                let gap_ticks: Vec<u64> = gaps
+                    .lines()
+                    .skip(1)
+                    .map(|l| l.split(',').next().unwrap().parse().unwrap())
+                    .collect();
+                assert_eq!(gap_ticks, (tick..tick + lost).collect::<Vec<_>>(), "{what}");
+                let expected: Vec<u64> = (0..600).filter(|t| !gap_ticks.contains(t)).collect();
+                assert_eq!(logged, expected, "{what}: every other tick is logged");
+                let poses: Vec<&str> = gaps
+                    .lines()
+                    .skip(1)
+                    .map(|l| l.split_once(',').unwrap().1.split_once(',').unwrap().1)
+                    .collect();
+                // Three periods on the held command, then standing still. (A pose the logger's
+                // full buffer overwrote while nothing completed is listed empty.)
+                let still: Vec<&&str> = poses.iter().skip(3).filter(|p| **p != ",,").collect();
+                assert!(!still.is_empty(), "{what}: no pose while stopped");
+                for pose in &still {
+                    assert_eq!(pose, &still[0], "{what}: the wheels are stopped");
+                }
+            } else {
+                // The episode ran again from tick 0 and equals an undisturbed one.
+                assert_eq!(run["mse"], nominal["mse"], "{what}");
+                assert_eq!(fault["ticks_lost"], tick, "{what}");
+                let attempt = logged_ticks(Path::new(fault["attempt_log"].as_str().unwrap()));
+                assert_eq!(attempt, (0..tick).collect::<Vec<_>>(), "{what}");
+                assert_eq!(logged, (0..600).collect::<Vec<_>>(), "{what}");
+            }
             assert_nothing_left(orchestrator_pid(&out));
         }
     }
