@@ -144,8 +144,8 @@ impl<T: Stamped> Inbox<T> {
         self.waiting.extend(samples);
     }
 
-    /// The waiting samples of the current episode, in order; earlier episodes' are dropped,
-    /// repeats and late ones refused and skipped ticks counted in `counts`.
+    /// The waiting samples of the current episode, in order; earlier episodes' (stale),
+    /// repeats and late ones are refused and counted in `counts`, and so are skipped ticks.
     fn take(
         &mut self,
         service: &str,
@@ -167,8 +167,7 @@ impl<T: Stamped> Inbox<T> {
                     counts.missing += missing;
                     current.push(s);
                 }
-                Admit::Stale => {}
-                Admit::OutOfOrder => counts.rejected += 1,
+                Admit::Stale | Admit::OutOfOrder => counts.rejected += 1,
             }
         }
         Ok(current)

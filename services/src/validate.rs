@@ -59,7 +59,8 @@ impl Limits {
 /// A receiver's counts within one episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Rejections {
-    /// Samples refused: not finite, out of range, repeated or out of order.
+    /// Samples refused: not finite, out of range, stale (an earlier episode's), repeated or
+    /// out of order.
     pub rejected: u64,
     /// Ticks for which an expected sample never arrived.
     pub missing: u64,
