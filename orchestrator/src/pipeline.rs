@@ -115,6 +115,30 @@ pub struct FaultRecord {
     pub action: String,
 }
 
+impl FaultRecord {
+    /// The record of `cause` in `service`, found at `detected` while `tick` was in flight;
+    /// the outcome fields are filled in as the supervisor acts.
+    fn new(
+        service: &str,
+        cause: &str,
+        tick: u64,
+        injected: Option<(FaultAction, Instant)>,
+        detected: Instant,
+    ) -> Self {
+        FaultRecord {
+            service: service.to_string(),
+            cause: cause.to_string(),
+            injected: injected.map(|(a, _)| a),
+            tick,
+            detect_s: injected.map(|(_, t)| detected.duration_since(t).as_secs_f64()),
+            recover_s: None,
+            ticks_lost: 0,
+            attempt_log: None,
+            action: String::new(),
+        }
+    }
+}
+
 /// Seconds since the Unix epoch.
 fn epoch_s() -> f64 {
     std::time::SystemTime::now()
@@ -728,6 +752,13 @@ struct Rejoin {
     started: bool,
 }
 
+/// The injected fault behind a failure of `service`, if one fired and is not yet accounted
+/// for: its action and when it fired.
+fn take_injected(scheduled: &mut [Scheduled], service: &str) -> Option<(FaultAction, Instant)> {
+    let s = scheduled.iter_mut().find(|s| s.fault.service == service)?;
+    s.injected.take().map(|t| (s.fault.action, t))
+}
+
 /// A fault scheduled for the current episode: it fires once, in whichever attempt reaches
 /// its tick first.
 struct Scheduled<'a> {
@@ -841,10 +872,11 @@ impl Pipeline {
                 Ok(done) => return Ok(Some(done)),
                 Err(Interruption::Error(e)) => return Err(e),
                 Err(Interruption::Failure(failure, tick)) => {
-                    let injected = scheduled
-                        .iter_mut()
-                        .find(|s| s.fault.service == self.slot_name(failure.slot))
-                        .and_then(|s| s.injected.take().map(|t| (s.fault.action, t)));
+                    let name = self
+                        .clock
+                        .as_ref()
+                        .map_or("", |c| c.services.slots[failure.slot].name);
+                    let injected = take_injected(&mut scheduled, name);
                     if !self.recover(failure, tick, episode, injected)? {
                         return Ok(None);
                     }
@@ -867,12 +899,6 @@ impl Pipeline {
             });
             anyhow!("the episode ended early{reason}")
         })
-    }
-
-    fn slot_name(&self, slot: usize) -> &'static str {
-        self.clock
-            .as_ref()
-            .map_or("", |c| c.services.slots[slot].name)
     }
 
     /// One attempt at an episode.
@@ -934,17 +960,11 @@ impl Pipeline {
                 _ => Instant::now() + tick_deadline,
             };
             let done = match c.wait_done(episode, k, deadline) {
-                Err(Interruption::Failure(f, at)) if pacing.is_some() && rejoin.is_none() => {
-                    let cause = scheduled
-                        .iter_mut()
-                        .find(|s| s.fault.service == c.services.slots[f.slot].name);
-                    let injected = cause
-                        .as_ref()
-                        .and_then(|s| s.injected.map(|t| (s.fault.action, t)));
-                    rejoin = Some(c.begin_rejoin(f, at, injected)?);
-                    if let Some(s) = cause {
-                        s.injected = None;
-                    }
+                Err(Interruption::Failure(f, at))
+                    if pacing.is_some() && rejoin.is_none() && c.can_rejoin(&f) =>
+                {
+                    let injected = take_injected(scheduled, c.services.slots[f.slot].name);
+                    rejoin = Some(c.begin_rejoin(f, at, injected));
                     continue;
                 }
                 other => other?,
@@ -1028,15 +1048,9 @@ impl Pipeline {
         // A hung process is killed; an exited one is reaped.
         c.services.stop_for_good(i);
         let mut record = FaultRecord {
-            service: name.to_string(),
-            cause: failure.cause.clone(),
-            injected: injected.map(|(a, _)| a),
-            tick,
-            detect_s: injected.map(|(_, t)| detected.duration_since(t).as_secs_f64()),
-            recover_s: None,
             ticks_lost: tick,
             attempt_log,
-            action: String::new(),
+            ..FaultRecord::new(name, &failure.cause, tick, injected, detected)
         };
         if let Err(reason) = c.services.may_restart(&failure) {
             record.action = format!("failed for good: {reason}");
@@ -1097,44 +1111,36 @@ impl Pipeline {
 }
 
 impl Clock {
-    /// Starts the rejoin of a failed service in a paced episode, or hands the failure on
-    /// (an episode restart, or a failure for good) when the service cannot rejoin.
+    /// Whether a failed service can rejoin the running episode rather than restart it.
+    fn can_rejoin(&mut self, failure: &Failure) -> bool {
+        REJOINABLE.contains(&self.services.slots[failure.slot].name)
+            && self.services.may_restart(failure).is_ok()
+    }
+
+    /// Starts the rejoin of a failed service in a paced episode (see [`Clock::can_rejoin`]).
     fn begin_rejoin(
         &mut self,
         failure: Failure,
         tick: u64,
         injected: Option<(FaultAction, Instant)>,
-    ) -> Result<Rejoin, Interruption> {
+    ) -> Rejoin {
         let detected = Instant::now();
         let i = failure.slot;
         let name = self.services.slots[i].name;
-        if !REJOINABLE.contains(&name) || self.services.may_restart(&failure).is_err() {
-            return Err(Interruption::Failure(failure, tick));
-        }
         self.services.stop_for_good(i);
         self.rt
             .node
             .blocking_cleanup_dead_nodes(Duration::from_millis(100));
         let slot = &self.services.slots[i];
         let delay = slot.spec.restart_delay(slot.recent_restarts.len() as u32);
-        Ok(Rejoin {
+        Rejoin {
             slot: i,
-            record: FaultRecord {
-                service: name.to_string(),
-                cause: failure.cause,
-                injected: injected.map(|(a, _)| a),
-                tick,
-                detect_s: injected.map(|(_, t)| detected.duration_since(t).as_secs_f64()),
-                recover_s: None,
-                ticks_lost: 0,
-                attempt_log: None,
-                action: String::new(),
-            },
+            record: FaultRecord::new(name, &failure.cause, tick, injected, detected),
             detected,
             start_at: detected + delay,
             delay,
             started: false,
-        })
+        }
     }
 
     /// Moves a rejoin on before tick `k` is sent: starts the replacement once its delay is

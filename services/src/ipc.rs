@@ -400,7 +400,6 @@ pub fn serve(
     let mut counts = Rejections::default();
     heartbeat.beat(None, counts)?;
     wait_loop(rt, &all, || {
-        heartbeat.beat(clock.episode(), counts)?;
         let received = ticks.drain()?;
         let mut events = Vec::with_capacity(received.len());
         let mut shutdown = false;

@@ -135,8 +135,8 @@ pub struct TickDone {
 /// The service processes, in the order of [`Heartbeat::service`].
 pub const SERVICE_NAMES: [&str; 5] = ["reference", "plant", "disturbance", "controller", "logger"];
 
-/// A service's sign of life: sent after every wake-up and at least every
-/// [`HEARTBEAT_INTERVAL_MS`] while it waits. The orchestrator counts a service whose
+/// A service's sign of life: sent at least every [`HEARTBEAT_INTERVAL_MS`] while it
+/// runs, and whenever its counts change. The orchestrator counts a service whose
 /// heartbeats stop for its deadline as hung.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]

@@ -1,7 +1,7 @@
 //! Figures: every file exists, is a valid SVG or PNG of sensible size, and bad input is
 //! named.
 
-use crate::cli::{it2track, scratch_dir};
+use crate::cli::{it2track, scratch_dir, stdout_json};
 use std::path::Path;
 
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
@@ -102,7 +102,7 @@ fn plot_names_what_it_cannot_read() {
 #[test]
 fn the_monte_carlo_study_compares_gain_sets_on_the_same_draws() {
     let dir = scratch_dir("monte-carlo");
-    let out = it2track(&[
+    let report = stdout_json(&it2track(&[
         "study",
         "monte-carlo",
         "--config",
@@ -116,13 +116,7 @@ fn the_monte_carlo_study_compares_gain_sets_on_the_same_draws() {
         "--json",
         "--out",
         dir.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    ]));
     let sets = report["sets"].as_array().unwrap();
     assert_eq!(sets.len(), 2);
     for s in sets {

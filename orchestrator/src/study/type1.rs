@@ -167,8 +167,12 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
     header.push("IT2 tuned better");
     let mut table = Table::new(&header);
     let mut rows = Vec::new();
-    for (condition, per_contender) in CONDITIONS.iter().zip(&mse) {
-        let medians: Vec<f64> = per_contender.iter().map(|v| median(v)).collect();
+    // medians[condition][contender]
+    let medians: Vec<Vec<f64>> = mse
+        .iter()
+        .map(|per| per.iter().map(|v| median(v)).collect())
+        .collect();
+    for ((condition, per_contender), medians) in CONDITIONS.iter().zip(&mse).zip(&medians) {
         let diverged: Vec<usize> = per_contender
             .iter()
             .map(|v| v.iter().filter(|r| r.1).count())
@@ -199,13 +203,13 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
             .map(|((k, contender), color)| {
                 let mut points: Vec<(f64, f64)> = CONDITIONS
                     .iter()
-                    .zip(&mse)
-                    .filter_map(|(&c, per)| {
+                    .zip(&medians)
+                    .filter_map(|(&c, m)| {
                         let level = match c {
                             Condition::Paper => Some(0.0),
                             other => pick(other),
                         }?;
-                        Some((level, median(&per[k])))
+                        Some((level, m[k]))
                     })
                     .collect();
                 points.sort_by(|a, b| a.0.total_cmp(&b.0));
