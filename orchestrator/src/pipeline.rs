@@ -30,8 +30,8 @@ const TICK_TIMEOUT: Duration = Duration::from_secs(10);
 pub const TICK_DEADLINE: Duration = Duration::from_secs(1);
 /// Consecutive lost ticks after which the run stops: nothing gets through.
 const MAX_CONSECUTIVE_LOST: u64 = 100;
-/// Longest wait for a tick's completion before the services are checked again: the delay
-/// until a crash is seen.
+/// How often the services are checked while ticks run, and the longest wait for a tick's
+/// completion before they are: the delay until a crash is seen.
 const SUPERVISION_SLICE: Duration = Duration::from_millis(5);
 
 /// The run's status for `it2track ps`, beside its iceoryx2 resources.
@@ -703,6 +703,8 @@ struct Clock {
     status: RunStatus,
     status_file: PathBuf,
     status_written: Instant,
+    /// When the services were last checked.
+    supervised: Instant,
     rt: Runtime,
     ticks: Output<Tick>,
     resets: Output<EpisodeReset>,
@@ -791,9 +793,9 @@ impl Pipeline {
                 Output::<Tick>::open(&rt, topics::TICK).map_err(|e| anyhow!(e))?,
                 Output::<EpisodeReset>::open(&rt, topics::EPISODE).map_err(|e| anyhow!(e))?,
                 Input::<TickDone>::open(&rt, topics::TICK_DONE).map_err(|e| anyhow!(e))?,
-                Input::<EpisodeResultMsg>::open(&rt, topics::EPISODE_RESULT)
+                Input::<EpisodeResultMsg>::open_passive(&rt, topics::EPISODE_RESULT)
                     .map_err(|e| anyhow!(e))?,
-                Input::<Heartbeat>::open(&rt, topics::HEARTBEAT).map_err(|e| anyhow!(e))?,
+                Input::<Heartbeat>::open_passive(&rt, topics::HEARTBEAT).map_err(|e| anyhow!(e))?,
             ))
         };
         let (ticks, resets, done, results, heartbeats) = open()?;
@@ -819,6 +821,7 @@ impl Pipeline {
             status,
             status_file: pipeline.isolation.status_file(),
             status_written: Instant::now(),
+            supervised: Instant::now(),
             rt,
             ticks,
             resets,
@@ -1224,10 +1227,13 @@ impl Clock {
             if Instant::now() >= deadline {
                 return Ok(None);
             }
-            let beats = self.heartbeats.drain().map_err(|e| anyhow!(e))?;
-            self.services.note_heartbeats(&beats);
-            if let Some(f) = self.services.failure(&self.rt.config)? {
-                return Err(Interruption::Failure(f, tick));
+            if self.supervised.elapsed() >= SUPERVISION_SLICE {
+                self.supervised = Instant::now();
+                let beats = self.heartbeats.drain().map_err(|e| anyhow!(e))?;
+                self.services.note_heartbeats(&beats);
+                if let Some(f) = self.services.failure(&self.rt.config)? {
+                    return Err(Interruption::Failure(f, tick));
+                }
             }
             if start.elapsed() > TICK_TIMEOUT {
                 return Err(

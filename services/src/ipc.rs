@@ -105,7 +105,12 @@ impl Runtime {
 
     /// True once SIGINT/SIGTERM arrived or the parent (the orchestrator) is gone.
     pub fn should_stop(&self) -> bool {
-        self.stop.load(Ordering::SeqCst) || std::os::unix::process::parent_id() != self.parent
+        self.stop_requested() || std::os::unix::process::parent_id() != self.parent
+    }
+
+    /// True once SIGINT/SIGTERM arrived.
+    pub fn stop_requested(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
     }
 }
 
@@ -147,15 +152,31 @@ impl<T: Payload> Output<T> {
     }
 }
 
-/// A topic this process subscribes to.
+/// A topic this process subscribes to. A waking input also listens to the topic's events,
+/// so the process can sleep on it; a passive one is read when another input wakes the
+/// process, and its publisher's notifications never reach this process.
 pub struct Input<T: Payload> {
     subscriber: Subscriber<ipc::Service, T, ()>,
-    listener: Listener<ipc::Service>,
+    listener: Option<Listener<ipc::Service>>,
 }
 
 impl<T: Payload> Input<T> {
+    /// An input whose samples wake the process.
     pub fn open(rt: &Runtime, name: &str) -> Result<Self, String> {
+        Self::create(rt, name, true)
+    }
+
+    /// An input read only when something else wakes the process.
+    pub fn open_passive(rt: &Runtime, name: &str) -> Result<Self, String> {
+        Self::create(rt, name, false)
+    }
+
+    fn create(rt: &Runtime, name: &str, waking: bool) -> Result<Self, String> {
         let topic = open_topic::<T>(&rt.node, name)?;
+        let listener = waking
+            .then(|| topic.event.listener_builder().create())
+            .transpose()
+            .map_err(|e| format!("{name}: cannot create listener: {e:?}"))?;
         Ok(Input {
             subscriber: topic
                 .data
@@ -163,19 +184,13 @@ impl<T: Payload> Input<T> {
                 .buffer_size(it2track_types::messages::SUBSCRIBER_BUFFER)
                 .create()
                 .map_err(|e| format!("{name}: cannot create subscriber: {e:?}"))?,
-            listener: topic
-                .event
-                .listener_builder()
-                .create()
-                .map_err(|e| format!("{name}: cannot create listener: {e:?}"))?,
+            listener,
         })
     }
 
-    /// Everything received since the last call, oldest first.
+    /// Everything received since the last call, oldest first. Pending notifications stay:
+    /// while one is pending, further notifies cost the publisher no system call.
     pub fn drain(&self) -> Result<Vec<T>, String> {
-        self.listener
-            .try_wait(|_| {})
-            .map_err(|e| format!("listener failed: {e:?}"))?;
         let mut out = Vec::new();
         while let Some(sample) = self
             .subscriber
@@ -189,10 +204,11 @@ impl<T: Payload> Input<T> {
 
     /// Waits up to `timeout` for samples on this input alone: polls briefly, then blocks.
     pub fn wait(&self, timeout: Duration) -> Result<(), String> {
-        if spin_until(|| self.has_samples()) {
+        let listener = self.waking_listener()?;
+        if spin_until(|| self.has_samples()) || !sleep_is_safe(&[self])? {
             return Ok(());
         }
-        match self.listener.timed_wait(|_| {}, timeout) {
+        match listener.timed_wait(|_| {}, timeout) {
             // A signal cut the wait short; the caller's loop checks its stop flag, which the
             // signal-handling thread may set a moment later.
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
@@ -203,19 +219,35 @@ impl<T: Payload> Input<T> {
 
 /// An input a process can poll and sleep on.
 pub trait Waitable {
-    fn listener(&self) -> &Listener<ipc::Service>;
+    /// The listener to sleep on, or an error for a passive input.
+    fn waking_listener(&self) -> Result<&Listener<ipc::Service>, String>;
     /// True when a sample is waiting (or the check itself failed: the drain will say why).
     fn has_samples(&self) -> bool;
 }
 
 impl<T: Payload> Waitable for Input<T> {
-    fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
+    fn waking_listener(&self) -> Result<&Listener<ipc::Service>, String> {
+        self.listener
+            .as_ref()
+            .ok_or_else(|| "a passive input cannot wake the process".to_string())
     }
 
     fn has_samples(&self) -> bool {
         self.subscriber.has_samples().unwrap_or(true)
     }
+}
+
+/// Clears the inputs' pending notifications before the process sleeps, then checks again:
+/// a sample that came meanwhile is seen now, and every later one notifies afresh. False
+/// when samples are waiting (do not sleep).
+fn sleep_is_safe(inputs: &[&dyn Waitable]) -> Result<bool, String> {
+    for input in inputs {
+        input
+            .waking_listener()?
+            .try_wait(|_| {})
+            .map_err(|e| format!("listener failed: {e:?}"))?;
+    }
+    Ok(!inputs.iter().any(|i| i.has_samples()))
 }
 
 /// Calls `on_wake` whenever an input has samples, and at least every `POLL`, until it
@@ -230,13 +262,18 @@ pub fn wait_loop(
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| format!("cannot create waitset: {e:?}"))?;
-    let _guards = inputs
+    let listeners = inputs
         .iter()
-        .map(|i| waitset.attach_notification(i.listener()))
+        .map(|i| i.waking_listener())
+        .collect::<Result<Vec<_>, _>>()?;
+    let _guards = listeners
+        .iter()
+        .map(|l| waitset.attach_notification(*l))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| format!("cannot attach listener: {e:?}"))?;
     loop {
-        if !spin_until(|| inputs.iter().any(|i| i.has_samples())) {
+        let ready = || inputs.iter().any(|i| i.has_samples());
+        if !spin_until(ready) && sleep_is_safe(inputs)? {
             // A signal interrupts the wait itself; the stop flag tells it apart from a failure.
             let waited =
                 waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, POLL);
@@ -245,7 +282,8 @@ pub fn wait_loop(
             }
             waited.map_err(|e| format!("wait failed: {e:?}"))?;
         }
-        if rt.should_stop() || !on_wake()? {
+        // The parent is checked when the process sleeps; a busy process checks the flag alone.
+        if rt.stop_requested() || !on_wake()? {
             return Ok(());
         }
     }
@@ -383,16 +421,20 @@ pub enum ClockEvent {
 pub fn serve(
     rt: &Runtime,
     service: &str,
-    ticks: &Input<Tick>,
     inputs: &[&dyn Waitable],
     mut on_wake: impl FnMut(&[ClockEvent], &mut Rejections) -> Result<(), String>,
 ) -> Result<(), String> {
-    let resets = Input::<EpisodeReset>::open(rt, topics::EPISODE)?;
+    let resets = Input::<EpisodeReset>::open_passive(rt, topics::EPISODE)?;
     // `inputs` are what wake the service; with none, the clock does. A data-driven service
     // reads the clock when its data wakes it (a tick precedes the data it causes).
+    let ticks = if inputs.is_empty() {
+        Input::<Tick>::open(rt, topics::TICK)?
+    } else {
+        Input::<Tick>::open_passive(rt, topics::TICK)?
+    };
     let mut all: Vec<&dyn Waitable> = inputs.to_vec();
     if inputs.is_empty() {
-        all.push(ticks);
+        all.push(&ticks);
     }
     let mut clock = Sequence::default();
     let mut announced: Vec<EpisodeReset> = Vec::new();

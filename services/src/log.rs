@@ -192,34 +192,44 @@ pub const CSV_HEADER: [&str; 23] = [
     "applied_left",
 ];
 
-pub fn csv_row(record: &TickRecord, period: f64) -> [String; 23] {
+/// Writes one record as a CSV row in [`CSV_HEADER`] order, formatting without allocation.
+fn write_csv_row(
+    csv: &mut csv::Writer<std::fs::File>,
+    record: &TickRecord,
+    period: f64,
+) -> csv::Result<()> {
     let r = record;
     let c = &r.controller;
-    [
-        r.tick.to_string(),
-        (r.tick as f64 * period).to_string(),
-        r.reference.pose.x.to_string(),
-        r.reference.pose.y.to_string(),
-        r.reference.pose.theta.to_string(),
-        r.reference.v.to_string(),
-        r.reference.omega.to_string(),
-        r.pose.x.to_string(),
-        r.pose.y.to_string(),
-        r.pose.theta.to_string(),
-        r.measured.x.to_string(),
-        r.measured.y.to_string(),
-        r.measured.theta.to_string(),
-        r.error.x.to_string(),
-        r.error.y.to_string(),
-        r.error.theta.to_string(),
-        c.signals[0].to_string(),
-        c.signals[1].to_string(),
-        c.signals[2].to_string(),
-        c.command.right.to_string(),
-        c.command.left.to_string(),
-        r.applied.right.to_string(),
-        r.applied.left.to_string(),
-    ]
+    csv.write_field(itoa::Buffer::new().format(r.tick))?;
+    let values = [
+        r.tick as f64 * period,
+        r.reference.pose.x,
+        r.reference.pose.y,
+        r.reference.pose.theta,
+        r.reference.v,
+        r.reference.omega,
+        r.pose.x,
+        r.pose.y,
+        r.pose.theta,
+        r.measured.x,
+        r.measured.y,
+        r.measured.theta,
+        r.error.x,
+        r.error.y,
+        r.error.theta,
+        c.signals[0],
+        c.signals[1],
+        c.signals[2],
+        c.command.right,
+        c.command.left,
+        r.applied.right,
+        r.applied.left,
+    ];
+    let mut text = ryu::Buffer::new();
+    for v in values {
+        csv.write_field(text.format(v))?;
+    }
+    csv.write_record(None::<&[u8]>)
 }
 
 /// Writes the per-tick records as `ticks.csv` and `ticks.bin` under `dir`.
@@ -261,9 +271,7 @@ impl TickLog {
 
     pub fn append(&mut self, record: &TickRecord) -> Result<(), String> {
         let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", self.dir);
-        self.csv
-            .write_record(csv_row(record, self.period))
-            .map_err(|e| fail(&e))?;
+        write_csv_row(&mut self.csv, record, self.period).map_err(|e| fail(&e))?;
         self.csv.flush().map_err(|e| fail(&e))?;
         // One write per record, so a crash leaves whole records and at most one partial.
         let bytes =

@@ -11,8 +11,8 @@ use crate::sim::{EpisodeResult, TickRecord};
 use crate::tuning::Objective;
 use crate::validate::Rejections;
 use it2track_types::messages::{
-    tick_kind, topics, ControlMsg, EpisodeReset, EpisodeResultMsg, PoseMsg, ReferenceMsg, Tick,
-    TickDone, WheelMsg,
+    tick_kind, topics, ControlMsg, EpisodeReset, EpisodeResultMsg, PoseMsg, ReferenceMsg, TickDone,
+    WheelMsg,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -85,10 +85,9 @@ pub fn run_service(name: &str, args: ServiceArgs) -> Result<(), String> {
 }
 
 fn reference(rt: &Runtime, plan: &Plan) -> Result<(), String> {
-    let ticks = Input::<Tick>::open(rt, topics::TICK)?;
     let out = Output::<ReferenceMsg>::open(rt, topics::REFERENCE)?;
     let mut reference = None;
-    serve(rt, "reference", &ticks, &[], |events, _| {
+    serve(rt, "reference", &[], |events, _| {
         for event in events {
             match event {
                 ClockEvent::Reset(r, _) => reference = Some(plan.scenario(r)?.reference()),
@@ -175,13 +174,12 @@ impl<T: Stamped> Inbox<T> {
 }
 
 fn plant(rt: &Runtime, plan: &Plan) -> Result<(), String> {
-    let ticks = Input::<Tick>::open(rt, topics::TICK)?;
-    let wheels = Input::<WheelMsg>::open(rt, topics::WHEELS)?;
+    let wheels = Input::<WheelMsg>::open_passive(rt, topics::WHEELS)?;
     let out = Output::<PoseMsg>::open(rt, topics::POSE)?;
     let mut inbox = Inbox::new();
     let mut state: Option<(Scenario, it2track_types::Pose, Watchdog)> = None;
     // The clock wakes the plant; the wheels of tick k wait for tick k+1.
-    serve(rt, "plant", &ticks, &[], |events, counts| {
+    serve(rt, "plant", &[], |events, counts| {
         inbox.receive(wheels.drain()?);
         for event in events {
             match event {
@@ -224,56 +222,49 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let commands = Input::<ControlMsg>::open(rt, topics::CONTROL)?;
     let measured = Output::<PoseMsg>::open(rt, topics::MEASURED_POSE)?;
     let wheels = Output::<WheelMsg>::open(rt, topics::WHEELS)?;
-    let ticks = Input::<Tick>::open(rt, topics::TICK)?;
     let mut state: Option<(Disturbance, crate::validate::Limits)> = None;
     let (mut pose_inbox, mut command_inbox) = (Inbox::new(), Inbox::new());
-    serve(
-        rt,
-        "disturbance",
-        &ticks,
-        &[&poses, &commands],
-        |events, counts| {
-            for event in events {
-                if let ClockEvent::Reset(r, from) = event {
-                    let scenario = plan.scenario(r)?;
-                    state = Some((
-                        Disturbance::new(scenario.disturbance, scenario.period),
-                        scenario.limits,
-                    ));
-                    pose_inbox.reset("disturbance", r.episode, *from)?;
-                    command_inbox.reset("disturbance", r.episode, *from)?;
-                }
+    serve(rt, "disturbance", &[&poses, &commands], |events, counts| {
+        for event in events {
+            if let ClockEvent::Reset(r, from) = event {
+                let scenario = plan.scenario(r)?;
+                state = Some((
+                    Disturbance::new(scenario.disturbance, scenario.period),
+                    scenario.limits,
+                ));
+                pose_inbox.reset("disturbance", r.episode, *from)?;
+                command_inbox.reset("disturbance", r.episode, *from)?;
             }
-            pose_inbox.receive(poses.drain()?);
-            command_inbox.receive(commands.drain()?);
-            let Some((injector, limits)) = state.as_mut() else {
-                return Ok(());
-            };
-            for p in pose_inbox.take("disturbance", topics::POSE, counts)? {
-                if !limits.pose_ok(&p.pose) {
-                    counts.rejected += 1;
-                    continue;
-                }
-                for (tick, pose) in injector.pose_samples(p.tick, p.pose) {
-                    measured.send(PoseMsg { tick, pose, ..p })?;
-                }
+        }
+        pose_inbox.receive(poses.drain()?);
+        command_inbox.receive(commands.drain()?);
+        let Some((injector, limits)) = state.as_mut() else {
+            return Ok(());
+        };
+        for p in pose_inbox.take("disturbance", topics::POSE, counts)? {
+            if !limits.pose_ok(&p.pose) {
+                counts.rejected += 1;
+                continue;
             }
-            for c in command_inbox.take("disturbance", topics::CONTROL, counts)? {
-                if !limits.wheels_ok(&c.command) {
-                    counts.rejected += 1;
-                    continue;
-                }
-                for (tick, command) in injector.command_samples(c.tick, c.command) {
-                    wheels.send(WheelMsg {
-                        episode: c.episode,
-                        tick,
-                        command,
-                    })?;
-                }
+            for (tick, pose) in injector.pose_samples(p.tick, p.pose) {
+                measured.send(PoseMsg { tick, pose, ..p })?;
             }
-            Ok(())
-        },
-    )
+        }
+        for c in command_inbox.take("disturbance", topics::CONTROL, counts)? {
+            if !limits.wheels_ok(&c.command) {
+                counts.rejected += 1;
+                continue;
+            }
+            for (tick, command) in injector.command_samples(c.tick, c.command) {
+                wheels.send(WheelMsg {
+                    episode: c.episode,
+                    tick,
+                    command,
+                })?;
+            }
+        }
+        Ok(())
+    })
 }
 
 /// The controller's inputs of one episode: references and measured poses by tick.
@@ -307,7 +298,6 @@ impl ControllerInputs {
 fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let references = Input::<ReferenceMsg>::open(rt, topics::REFERENCE)?;
     let measured = Input::<PoseMsg>::open(rt, topics::MEASURED_POSE)?;
-    let ticks = Input::<Tick>::open(rt, topics::TICK)?;
     let out = Output::<ControlMsg>::open(rt, topics::CONTROL)?;
     let mut state: Option<(Controller, crate::validate::Limits)> = None;
     let (mut reference_inbox, mut pose_inbox) = (Inbox::new(), Inbox::new());
@@ -315,7 +305,6 @@ fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     serve(
         rt,
         "controller",
-        &ticks,
         &[&references, &measured],
         |events, counts| {
             for event in events {
@@ -450,11 +439,10 @@ struct LoggerInboxes {
 pub const GAPS_FILE: &str = "gaps.csv";
 
 fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> Result<(), String> {
-    let ticks = Input::<Tick>::open(rt, topics::TICK)?;
-    let references = Input::<ReferenceMsg>::open(rt, topics::REFERENCE)?;
-    let poses = Input::<PoseMsg>::open(rt, topics::POSE)?;
-    let measured = Input::<PoseMsg>::open(rt, topics::MEASURED_POSE)?;
-    let controls = Input::<ControlMsg>::open(rt, topics::CONTROL)?;
+    let references = Input::<ReferenceMsg>::open_passive(rt, topics::REFERENCE)?;
+    let poses = Input::<PoseMsg>::open_passive(rt, topics::POSE)?;
+    let measured = Input::<PoseMsg>::open_passive(rt, topics::MEASURED_POSE)?;
+    let controls = Input::<ControlMsg>::open_passive(rt, topics::CONTROL)?;
     let wheels = Input::<WheelMsg>::open(rt, topics::WHEELS)?;
     let done = Output::<TickDone>::open(rt, topics::TICK_DONE)?;
     let results = Output::<EpisodeResultMsg>::open(rt, topics::EPISODE_RESULT)?;
@@ -468,7 +456,7 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
     let mut current: Option<LoggerEpisode> = None;
     // The wheels of tick k are its last sample: everything else of tick k was published
     // before them (the controller and the disturbance needed it), so they alone wake the logger.
-    serve(rt, "logger", &ticks, &[&wheels], |events, counts| {
+    serve(rt, "logger", &[&wheels], |events, counts| {
         for event in events {
             match event {
                 ClockEvent::Reset(r, from) => {
@@ -675,13 +663,14 @@ fn record_complete_ticks(
             },
             applied: w.command,
         };
-        e.log.append(&record)?;
+        // The clock moves on while the record is written.
         done.send(TickDone {
             episode: e.episode,
             tick: e.next,
             episode_over: 0,
             diverged: 0,
         })?;
+        e.log.append(&record)?;
         e.parts.remove(&e.next);
         e.next += 1;
     }
