@@ -1,7 +1,7 @@
 //! `it2track bench`: timings of the maths and of the pipeline beside a raw iceoryx2 ring,
 //! printed as JSON.
 
-use crate::pipeline::{FaultRecord, Isolation, Launch, Pipeline};
+use crate::pipeline::{FaultRecord, Launch, Pipeline};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use iceoryx2::prelude::*;
@@ -35,19 +35,15 @@ pub struct BenchArgs {
 
 /// Median and spread of `repeats` timings of `f`, in seconds per call of `f` divided by `per`.
 fn time(repeats: usize, per: f64, mut f: impl FnMut()) -> Value {
-    let mut samples: Vec<f64> = (0..repeats)
-        .map(|_| {
-            let start = Instant::now();
-            f();
-            start.elapsed().as_secs_f64() / per
-        })
-        .collect();
-    samples.sort_by(f64::total_cmp);
-    json!({
-        "median_s": samples[samples.len() / 2],
-        "min_s": samples[0],
-        "p90_s": samples[(samples.len() * 9) / 10],
-    })
+    summary(
+        (0..repeats)
+            .map(|_| {
+                let start = Instant::now();
+                f();
+                start.elapsed().as_secs_f64() / per
+            })
+            .collect(),
+    )
 }
 
 pub(crate) fn block_evaluation(reducer: TypeReducer, repeats: usize) -> Value {
@@ -112,30 +108,44 @@ pub fn ring_hop(index: usize, iox_config: &Path) -> Result<()> {
     .map_err(|e| anyhow!(e))
 }
 
-/// Cycles per second of a ring of plain iceoryx2 publish-subscribe + event hops, built
-/// from the same ports and waits as the services.
-fn raw_ring(cycles: u64, repeats: usize) -> Result<Value> {
-    let dir = std::env::temp_dir().join(format!("it2track-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let isolation = Isolation::create(&dir)?;
-    let outcome = (|| -> Result<Value> {
-        let rt = Runtime::start(&isolation.config_file, "bench").map_err(|e| anyhow!(e))?;
+/// A ring of plain iceoryx2 publish-subscribe + event hops, built from the same ports and
+/// waits as the services: the bench sends a sample into hop 0 and waits for it at the end.
+/// It lives in a pipeline's iceoryx2 namespace, on topics of its own.
+struct RawRing {
+    ports: Option<RingPorts>,
+    children: Vec<std::process::Child>,
+    sent: u64,
+}
+
+struct RingPorts {
+    first: Output<Tick>,
+    last: Input<Tick>,
+    _rt: Runtime,
+}
+
+impl RawRing {
+    fn start(iox_config: &Path) -> Result<RawRing> {
+        let mut ring = RawRing {
+            ports: None,
+            children: Vec::new(),
+            sent: 0,
+        };
+        let rt = Runtime::start(iox_config, "bench").map_err(|e| anyhow!(e))?;
         let first = Output::<Tick>::open(&rt, &ring_topic(0)).map_err(|e| anyhow!(e))?;
         let last = Input::<Tick>::open(&rt, &ring_topic(RING_PROCESSES)).map_err(|e| anyhow!(e))?;
         let exe = std::env::current_exe()?;
-        let mut children = (1..=RING_PROCESSES)
-            .map(|i| {
-                Command::new(&exe)
-                    .args(["bench-hop", &i.to_string(), "--iox-config"])
-                    .arg(&isolation.config_file)
-                    .spawn()
-                    .context("cannot start a ring process")
-            })
-            .collect::<Result<Vec<_>>>()?;
+        for i in 1..=RING_PROCESSES {
+            let child = Command::new(&exe)
+                .args(["bench-hop", &i.to_string(), "--iox-config"])
+                .arg(iox_config)
+                .spawn()
+                .context("cannot start a ring process")?;
+            ring.children.push(child);
+        }
         let topic = |i| open_topic::<Tick>(&rt.node, &ring_topic(i)).map_err(|e| anyhow!(e));
-        let ports = (0..RING_PROCESSES).map(topic).collect::<Result<Vec<_>>>()?;
+        let topics = (0..RING_PROCESSES).map(topic).collect::<Result<Vec<_>>>()?;
         let start = Instant::now();
-        while ports
+        while topics
             .iter()
             .any(|p| p.data.dynamic_config().number_of_subscribers() < 1)
         {
@@ -144,76 +154,115 @@ fn raw_ring(cycles: u64, repeats: usize) -> Result<Value> {
             }
             std::thread::sleep(Duration::from_millis(2));
         }
-        let mut sent = 0u64;
-        let mut cycle = || -> Result<()> {
-            first
+        ring.ports = Some(RingPorts {
+            first,
+            last,
+            _rt: rt,
+        });
+        Ok(ring)
+    }
+
+    /// Sends `cycles` samples round the ring, one after the other.
+    fn cycles(&mut self, cycles: u64) -> Result<()> {
+        let ports = self.ports.as_ref().expect("a started ring");
+        for _ in 0..cycles {
+            let tick = self.sent;
+            ports
+                .first
                 .send(Tick {
-                    tick: sent,
+                    tick,
                     ..Tick::default()
                 })
                 .map_err(|e| anyhow!(e))?;
-            loop {
-                if last
-                    .drain()
-                    .map_err(|e| anyhow!(e))?
-                    .iter()
-                    .any(|t| t.tick == sent)
-                {
-                    sent += 1;
-                    return Ok(());
-                }
-                last.wait(Duration::from_secs(1)).map_err(|e| anyhow!(e))?;
+            while !ports
+                .last
+                .drain()
+                .map_err(|e| anyhow!(e))?
+                .iter()
+                .any(|t| t.tick == tick)
+            {
+                ports
+                    .last
+                    .wait(Duration::from_secs(1))
+                    .map_err(|e| anyhow!(e))?;
             }
-        };
-        let mut failure = Ok(());
-        let timing = time(repeats, cycles as f64, || {
-            for _ in 0..cycles {
-                if let Err(e) = cycle() {
-                    failure = Err(e);
-                    return;
-                }
-            }
-        });
-        let _ = first.send(Tick {
-            kind: tick_kind::SHUTDOWN,
-            ..Tick::default()
-        });
-        for child in &mut children {
-            let _ = child.wait();
+            self.sent += 1;
         }
-        failure?;
-        Ok(timing)
-    })();
-    isolation.remove();
-    let _ = std::fs::remove_dir_all(&dir);
-    outcome
+        Ok(())
+    }
 }
 
-/// Lockstep ticks through the five services: repeated 1000-step infinity episodes on one
-/// live pipeline.
-fn pipeline_episodes(repeats: usize) -> Result<Value> {
+impl Drop for RawRing {
+    fn drop(&mut self) {
+        if let Some(ports) = self.ports.take() {
+            let _ = ports.first.send(Tick {
+                kind: tick_kind::SHUTDOWN,
+                ..Tick::default()
+            });
+        }
+        for child in &mut self.children {
+            let _ = child.wait();
+        }
+    }
+}
+
+/// Cycles per raw-ring measurement.
+const RING_CYCLES: u64 = 1000;
+
+/// Lockstep ticks through the five services (repeated 1000-step infinity episodes on one
+/// live pipeline), measured in turn with 1000 cycles of the raw ring, so both see the same
+/// machine load.
+fn pipeline_beside_ring(repeats: usize) -> Result<Value> {
     let dir = std::env::temp_dir().join(format!("it2track-bench-run-{}", std::process::id()));
     let scenario = Scenario::load("paper/infinity-aligned")?;
     let mut pipeline = Pipeline::start(
         &Launch::plan(vec!["--config".into(), "paper/infinity-aligned".into()]),
         &dir,
     )?;
-    let mut episode = 0;
-    let mut failure = Ok(());
-    let timing = time(repeats, 1.0, || {
+    let mut ring = RawRing::start(pipeline.iox_config())?;
+    let (mut ring_s, mut pipeline_s, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let outcome = (0..repeats).try_for_each(|episode| -> Result<()> {
+        let start = Instant::now();
+        ring.cycles(RING_CYCLES)?;
+        let cycle = start.elapsed().as_secs_f64() / RING_CYCLES as f64;
         let reset = EpisodeReset {
-            episode,
+            episode: episode as u64,
             ..EpisodeReset::default()
         };
-        episode += 1;
-        if let Err(e) = pipeline.complete_episode(reset, scenario.steps, None) {
-            failure = Err(e);
-        }
+        let start = Instant::now();
+        pipeline.complete_episode(reset, scenario.steps, None)?;
+        let tick = start.elapsed().as_secs_f64() / (scenario.steps + 1) as f64;
+        ring_s.push(cycle);
+        pipeline_s.push(tick);
+        ratios.push(tick / cycle);
+        Ok(())
     });
+    drop(ring);
     drop(pipeline);
     let _ = std::fs::remove_dir_all(&dir);
-    failure?;
-    Ok(timing)
+    outcome?;
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (tick, cycle) = (median(pipeline_s.clone()), median(ring_s.clone()));
+    Ok(json!({
+        "tick": summary(pipeline_s),
+        "lockstep_ticks_per_s": 1.0 / tick,
+        "raw_ring_6_hops": {"cycle": summary(ring_s), "cycles_per_s": 1.0 / cycle},
+        "pipeline_vs_raw_ring": median(ratios),
+        "episode_infinity_1000_steps_median_s": tick * (scenario.steps + 1) as f64,
+    }))
+}
+
+/// Median, minimum and 90th percentile of `samples`.
+fn summary(mut samples: Vec<f64>) -> Value {
+    samples.sort_by(f64::total_cmp);
+    json!({
+        "median_s": samples[samples.len() / 2],
+        "min_s": samples[0],
+        "p90_s": samples[(samples.len() * 9) / 10],
+    })
 }
 
 /// The cross-check script, which also times PyIT2FLS on the same block.
@@ -365,23 +414,20 @@ pub fn run(args: BenchArgs) -> Result<()> {
         .as_f64()
         .unwrap_or(f64::NAN);
     let peer_ratio = peer["median_s"].as_f64().map(|s| s / ours);
-    let ring = raw_ring(1000, repeats)?;
-    let pipeline = pipeline_episodes(repeats)?;
-    let rate = |v: &Value, ticks: f64| ticks / v["median_s"].as_f64().unwrap_or(f64::NAN);
-    let pipeline_rate = rate(&pipeline, 1001.0);
-    let ring_rate = rate(&ring, 1.0);
+    let mut pipeline = pipeline_beside_ring(repeats)?;
+    pipeline["pipeline_vs_inproc_episode"] = json!(
+        pipeline["episode_infinity_1000_steps_median_s"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+            / episodes["centroid-km"]["median_s"]
+                .as_f64()
+                .unwrap_or(f64::NAN)
+    );
     let report = json!({
         "block_evaluation_101_points": blocks,
         "episode_infinity_1000_steps": episodes,
         "pyit2fls_0_9_block_km": {"timing": peer, "times_centroid_km": peer_ratio},
-        "pipeline": {
-            "episode_infinity_1000_steps": pipeline,
-            "lockstep_ticks_per_s": pipeline_rate,
-            "raw_ring_6_hops": {"cycle": ring, "cycles_per_s": ring_rate},
-            "pipeline_vs_raw_ring": ring_rate / pipeline_rate,
-            "pipeline_vs_inproc_episode": pipeline["median_s"].as_f64().unwrap_or(f64::NAN)
-                / episodes["centroid-km"]["median_s"].as_f64().unwrap_or(f64::NAN),
-        },
+        "pipeline": pipeline,
     });
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())

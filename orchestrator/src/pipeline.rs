@@ -841,6 +841,11 @@ impl Pipeline {
     }
 
     /// Every service's pid and restart count.
+    /// The run's iceoryx2 config: other processes load it to join the run's namespace.
+    pub fn iox_config(&self) -> &Path {
+        &self.isolation.config_file
+    }
+
     pub fn services(&self) -> Vec<ServiceStatus> {
         self.clock
             .as_ref()

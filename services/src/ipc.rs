@@ -192,6 +192,12 @@ impl<T: Payload> Input<T> {
     /// while one is pending, further notifies cost the publisher no system call.
     pub fn drain(&self) -> Result<Vec<T>, String> {
         let mut out = Vec::new();
+        self.drain_into(&mut out)?;
+        Ok(out)
+    }
+
+    /// Appends everything received since the last call to `out`, oldest first.
+    pub fn drain_into(&self, out: &mut Vec<T>) -> Result<(), String> {
         while let Some(sample) = self
             .subscriber
             .receive()
@@ -199,7 +205,7 @@ impl<T: Payload> Input<T> {
         {
             out.push(*sample.payload());
         }
-        Ok(out)
+        Ok(())
     }
 
     /// Waits up to `timeout` for samples on this input alone: polls briefly, then blocks.
@@ -438,14 +444,16 @@ pub fn serve(
     }
     let mut clock = Sequence::default();
     let mut announced: Vec<EpisodeReset> = Vec::new();
+    let (mut received, mut events) = (Vec::new(), Vec::new());
     let mut heartbeat = HeartbeatSender::open(rt, service)?;
     let mut counts = Rejections::default();
     heartbeat.beat(None, counts)?;
     wait_loop(rt, &all, || {
-        let received = ticks.drain()?;
-        let mut events = Vec::with_capacity(received.len());
+        received.clear();
+        events.clear();
+        ticks.drain_into(&mut received)?;
         let mut shutdown = false;
-        for t in received {
+        for &t in &received {
             match t.kind {
                 tick_kind::SHUTDOWN => {
                     shutdown = true;

@@ -2,7 +2,7 @@
 
 use crate::controller::Controller;
 use crate::disturbance::Disturbance;
-use crate::ipc::{serve, Admit, ClockEvent, Input, Output, Runtime, Sequence};
+use crate::ipc::{serve, Admit, ClockEvent, Input, Output, Payload, Runtime, Sequence};
 use crate::log::{EpisodeSource, LogHeader, TickLog};
 use crate::metrics::MetricsAccumulator;
 use crate::plant::Watchdog;
@@ -16,6 +16,7 @@ use it2track_types::messages::{
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// The service processes, by the name the orchestrator and `docs/interfaces.md` use.
 pub use it2track_types::messages::SERVICE_NAMES as SERVICES;
@@ -125,7 +126,7 @@ struct Inbox<T> {
     sequence: Sequence,
 }
 
-impl<T: Stamped> Inbox<T> {
+impl<T: Stamped + Payload> Inbox<T> {
     fn new() -> Self {
         Inbox {
             waiting: Vec::new(),
@@ -139,8 +140,9 @@ impl<T: Stamped> Inbox<T> {
         self.sequence.reset_from(service, episode, from)
     }
 
-    fn receive(&mut self, samples: Vec<T>) {
-        self.waiting.extend(samples);
+    /// Takes in everything `input` received.
+    fn receive(&mut self, input: &Input<T>) -> Result<(), String> {
+        input.drain_into(&mut self.waiting)
     }
 
     /// The waiting samples of the current episode, in order; earlier episodes' (stale),
@@ -151,16 +153,19 @@ impl<T: Stamped> Inbox<T> {
         topic: &str,
         counts: &mut Rejections,
     ) -> Result<Vec<T>, String> {
-        let Some(episode) = self.sequence.episode() else {
+        let Some(current_episode) = self.sequence.episode() else {
             return Ok(Vec::new());
         };
-        let (now, later): (Vec<T>, Vec<T>) = std::mem::take(&mut self.waiting)
-            .into_iter()
-            .partition(|s| s.stamp().0 <= episode);
-        self.waiting = later;
-        let mut current = Vec::with_capacity(now.len());
-        for s in now {
+        let mut current = Vec::new();
+        let mut later = 0;
+        for i in 0..self.waiting.len() {
+            let s = self.waiting[i];
             let (episode, tick) = s.stamp();
+            if episode > current_episode {
+                self.waiting[later] = s;
+                later += 1;
+                continue;
+            }
             match self.sequence.admit(service, topic, episode, tick)? {
                 Admit::Current { missing } => {
                     counts.missing += missing;
@@ -169,6 +174,7 @@ impl<T: Stamped> Inbox<T> {
                 Admit::Stale | Admit::OutOfOrder => counts.rejected += 1,
             }
         }
+        self.waiting.truncate(later);
         Ok(current)
     }
 }
@@ -180,7 +186,7 @@ fn plant(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let mut state: Option<(Scenario, it2track_types::Pose, Watchdog)> = None;
     // The clock wakes the plant; the wheels of tick k wait for tick k+1.
     serve(rt, "plant", &[], |events, counts| {
-        inbox.receive(wheels.drain()?);
+        inbox.receive(&wheels)?;
         for event in events {
             match event {
                 ClockEvent::Reset(r, from) => {
@@ -236,8 +242,8 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
                 command_inbox.reset("disturbance", r.episode, *from)?;
             }
         }
-        pose_inbox.receive(poses.drain()?);
-        command_inbox.receive(commands.drain()?);
+        pose_inbox.receive(&poses)?;
+        command_inbox.receive(&commands)?;
         let Some((injector, limits)) = state.as_mut() else {
             return Ok(());
         };
@@ -274,9 +280,16 @@ struct ControllerInputs {
     poses: BTreeMap<u64, PoseMsg>,
     /// The latest tick of any measured pose admitted, valid or not.
     poses_through: Option<u64>,
+    /// The latest tick of any reference admitted.
+    references_through: Option<u64>,
 }
 
 impl ControllerInputs {
+    /// Whether the latest measured pose is still without its reference.
+    fn reference_is_late(&self) -> bool {
+        self.poses_through > self.references_through
+    }
+
     /// The next tick with both inputs, in order; a reference whose measured pose was
     /// skipped or refused is dropped (that tick is lost).
     fn next(&mut self) -> Option<(ReferenceMsg, PoseMsg)> {
@@ -295,6 +308,11 @@ impl ControllerInputs {
     }
 }
 
+/// How long the controller waits for the reference of a measured pose that came first.
+const LATE_REFERENCE_WAIT: Duration = Duration::from_millis(2);
+
+/// The measured pose wakes the controller: the reference of the same tick went out at the
+/// tick itself, so it is normally here already; if not, the controller waits for it briefly.
 fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let references = Input::<ReferenceMsg>::open(rt, topics::REFERENCE)?;
     let measured = Input::<PoseMsg>::open(rt, topics::MEASURED_POSE)?;
@@ -302,26 +320,25 @@ fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     let mut state: Option<(Controller, crate::validate::Limits)> = None;
     let (mut reference_inbox, mut pose_inbox) = (Inbox::new(), Inbox::new());
     let mut inputs = ControllerInputs::default();
-    serve(
-        rt,
-        "controller",
-        &[&references, &measured],
-        |events, counts| {
-            for event in events {
-                if let ClockEvent::Reset(r, from) = event {
-                    let scenario = plan.scenario(r)?;
-                    state = Some((scenario.controller()?, scenario.limits));
-                    reference_inbox.reset("controller", r.episode, *from)?;
-                    pose_inbox.reset("controller", r.episode, *from)?;
-                    inputs = ControllerInputs::default();
-                }
+    serve(rt, "controller", &[&measured], |events, counts| {
+        for event in events {
+            if let ClockEvent::Reset(r, from) = event {
+                let scenario = plan.scenario(r)?;
+                state = Some((scenario.controller()?, scenario.limits));
+                reference_inbox.reset("controller", r.episode, *from)?;
+                pose_inbox.reset("controller", r.episode, *from)?;
+                inputs = ControllerInputs::default();
             }
-            reference_inbox.receive(references.drain()?);
-            pose_inbox.receive(measured.drain()?);
-            let Some((controller, limits)) = state.as_mut() else {
-                return Ok(());
-            };
+        }
+        let Some((controller, limits)) = state.as_mut() else {
+            return Ok(());
+        };
+        let mut waited = false;
+        loop {
+            reference_inbox.receive(&references)?;
+            pose_inbox.receive(&measured)?;
             for r in reference_inbox.take("controller", topics::REFERENCE, counts)? {
+                inputs.references_through = Some(r.tick);
                 inputs.references.insert(r.tick, r);
             }
             for p in pose_inbox.take("controller", topics::MEASURED_POSE, counts)? {
@@ -343,9 +360,13 @@ fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
                     signals: o.signals,
                 })?;
             }
-            Ok(())
-        },
-    )
+            if waited || !inputs.reference_is_late() {
+                return Ok(());
+            }
+            references.wait(LATE_REFERENCE_WAIT)?;
+            waited = true;
+        }
+    })
 }
 
 /// Everything the logger needs for one tick.
@@ -495,11 +516,11 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
                 }
             }
         }
-        inbox.references.receive(references.drain()?);
-        inbox.poses.receive(poses.drain()?);
-        inbox.measured.receive(measured.drain()?);
-        inbox.controls.receive(controls.drain()?);
-        inbox.wheels.receive(wheels.drain()?);
+        inbox.references.receive(&references)?;
+        inbox.poses.receive(&poses)?;
+        inbox.measured.receive(&measured)?;
+        inbox.controls.receive(&controls)?;
+        inbox.wheels.receive(&wheels)?;
         let Some(e) = current.as_mut() else {
             return Ok(());
         };
@@ -647,6 +668,13 @@ fn record_complete_ticks(
             e.next += 1;
             continue;
         };
+        // The clock moves on while the tick is measured and written.
+        done.send(TickDone {
+            episode: e.episode,
+            tick: e.next,
+            episode_over: 0,
+            diverged: 0,
+        })?;
         let error = crate::controller::tracking_error(&reference.reference.pose, &pose.pose);
         e.metrics
             .record(&error, &reference.reference.pose, &pose.pose, &c.command);
@@ -663,13 +691,6 @@ fn record_complete_ticks(
             },
             applied: w.command,
         };
-        // The clock moves on while the record is written.
-        done.send(TickDone {
-            episode: e.episode,
-            tick: e.next,
-            episode_over: 0,
-            diverged: 0,
-        })?;
         e.log.append(&record)?;
         e.parts.remove(&e.next);
         e.next += 1;
