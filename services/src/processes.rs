@@ -697,3 +697,46 @@ fn record_complete_ticks(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reference(tick: u64) -> ReferenceMsg {
+        ReferenceMsg {
+            tick,
+            ..ReferenceMsg::default()
+        }
+    }
+
+    fn pose(tick: u64) -> PoseMsg {
+        PoseMsg {
+            tick,
+            ..PoseMsg::default()
+        }
+    }
+
+    #[test]
+    fn a_measured_pose_waits_for_its_reference_and_then_pairs_with_it() {
+        let mut inputs = ControllerInputs::default();
+        assert!(!inputs.reference_is_late());
+        inputs.poses_through = Some(0);
+        inputs.poses.insert(0, pose(0));
+        assert!(inputs.reference_is_late());
+        assert!(inputs.next().is_none());
+        inputs.references_through = Some(0);
+        inputs.references.insert(0, reference(0));
+        assert!(!inputs.reference_is_late());
+        let (r, p) = inputs.next().unwrap();
+        assert_eq!((r.tick, p.tick), (0, 0));
+        // A reference whose measured pose was skipped is dropped once a later pose is in.
+        inputs.references.insert(1, reference(1));
+        inputs.references.insert(2, reference(2));
+        inputs.references_through = Some(2);
+        inputs.poses_through = Some(2);
+        inputs.poses.insert(2, pose(2));
+        let (r, _) = inputs.next().unwrap();
+        assert_eq!(r.tick, 2);
+        assert!(inputs.references.is_empty());
+    }
+}
