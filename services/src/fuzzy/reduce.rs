@@ -207,9 +207,14 @@ impl Totals {
         }
     }
 
-    /// Numerator and denominator of the endpoint on `side` at switch index `k`.
-    fn at(&self, x: &[f64], lower: &[f64], upper: &[f64], k: usize, side: Side) -> (f64, f64) {
-        let head = sums2(&x[..k], &lower[..k], &upper[..k]);
+    /// The sums over the first `k` points, for [`Totals::at`].
+    fn head(x: &[f64], lower: &[f64], upper: &[f64], k: usize) -> [f64; 4] {
+        sums2(&x[..k], &lower[..k], &upper[..k])
+    }
+
+    /// Numerator and denominator of the endpoint on `side` at a switch index whose
+    /// [`Totals::head`] is `head`.
+    fn at(&self, head: &[f64; 4], side: Side) -> (f64, f64) {
         let t = &self.all;
         match side {
             Side::Left => (head[2] + (t[0] - head[0]), head[3] + (t[1] - head[1])),
@@ -303,8 +308,9 @@ pub fn karnik_mendel(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
     let totals = Totals::new(x, lower, upper);
     let t = &totals.all;
     let k = switch_index(x, (t[0] + t[2]) / (t[1] + t[3]));
+    let head = Totals::head(x, lower, upper, k);
     let search = |side| {
-        let (a, b) = totals.at(x, lower, upper, k, side);
+        let (a, b) = totals.at(&head, side);
         switch_search(x, lower, upper, (k, a, b), side)
     };
     match (search(Side::Left), search(Side::Right)) {
@@ -324,7 +330,7 @@ pub fn enhanced_karnik_mendel(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduce
     let n = x.len();
     let search = |start: f64, side| {
         let k = (start.round() as usize).min(n);
-        let (a, b) = totals.at(x, lower, upper, k, side);
+        let (a, b) = totals.at(&Totals::head(x, lower, upper, k), side);
         switch_search(x, lower, upper, (k, a, b), side)
     };
     match (
