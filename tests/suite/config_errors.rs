@@ -125,6 +125,10 @@ fn bad_fuzzy_options_are_rejected() {
         &error_of(with_fis("centre_spread = -0.2")),
         &["controller.fis", "centre_low"],
     );
+    assert_names(
+        &error_of(with_fis("shape = \"trapezoidal\"\ntrapezoid_plateau = 0.8")),
+        &["controller.fis", "trapezoid_plateau"],
+    );
 }
 
 #[test]

@@ -20,6 +20,7 @@ fn any_config() -> impl Strategy<Value = FisConfig> {
             SetShape::GaussianUncertainCentre,
             SetShape::GaussianUncertainWidth,
             SetShape::Triangular,
+            SetShape::Trapezoidal,
         ]),
         0.0f64..0.2,
     )
@@ -88,7 +89,7 @@ proptest! {
     }
 
     #[test]
-    fn zero_footprint_is_type_1(shape in prop::sample::select(vec![SetShape::GaussianUncertainCentre, SetShape::GaussianUncertainWidth, SetShape::Triangular]), e in -1.0f64..1.0, de in -1.0f64..1.0) {
+    fn zero_footprint_is_type_1(shape in prop::sample::select(vec![SetShape::GaussianUncertainCentre, SetShape::GaussianUncertainWidth, SetShape::Triangular, SetShape::Trapezoidal]), e in -1.0f64..1.0, de in -1.0f64..1.0) {
         let config = FisConfig {
             shape,
             centre_spread: 0.0,

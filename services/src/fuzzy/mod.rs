@@ -17,6 +17,7 @@ pub enum SetShape {
     GaussianUncertainCentre,
     GaussianUncertainWidth,
     Triangular,
+    Trapezoidal,
 }
 
 /// Which rules of Table I the blocks use.
@@ -40,10 +41,13 @@ pub struct FisConfig {
     pub centre_spread: f64,
     /// Half-width of the sigma interval of `gaussian-uncertain-width` sets; 0 is type-1.
     pub sigma_spread: f64,
-    /// How far the lower triangle of `triangular` sets shrinks towards the peak; 0 is type-1.
+    /// How far the lower set of `triangular` and `trapezoidal` sets shrinks towards the top;
+    /// 0 is type-1.
     pub triangle_shrink: f64,
-    /// Height of the lower triangle of `triangular` sets.
+    /// Height of the lower set of `triangular` and `trapezoidal` sets.
     pub triangle_lower_height: f64,
+    /// Width of the flat top of `trapezoidal` sets, in [0, 2/3) (0 is a triangle).
+    pub trapezoid_plateau: f64,
     pub rules: RuleBase,
     pub tnorm: TNorm,
     pub reducer: TypeReducer,
@@ -60,6 +64,7 @@ impl Default for FisConfig {
             sigma_spread: 0.03,
             triangle_shrink: 0.3,
             triangle_lower_height: 1.0,
+            trapezoid_plateau: 0.1,
             rules: RuleBase::Diagonal,
             tnorm: TNorm::Min,
             reducer: TypeReducer::CentroidKm,
@@ -92,6 +97,14 @@ impl FisConfig {
                         shrink: self.triangle_shrink,
                         lower_height: self.triangle_lower_height,
                     },
+                    SetShape::Trapezoidal => It2Set::Trapezoidal {
+                        left: c - 1.0 / 3.0,
+                        left_top: c - 0.5 * self.trapezoid_plateau,
+                        right_top: c + 0.5 * self.trapezoid_plateau,
+                        right: c + 1.0 / 3.0,
+                        shrink: self.triangle_shrink,
+                        lower_height: self.triangle_lower_height,
+                    },
                 }
             })
             .collect()
@@ -113,6 +126,12 @@ impl FisConfig {
     }
 
     pub fn build(&self) -> Result<It2Fis, String> {
+        if !(0.0..2.0 / 3.0).contains(&self.trapezoid_plateau) {
+            return Err(format!(
+                "trapezoid_plateau must lie in [0, 2/3) (got {})",
+                self.trapezoid_plateau
+            ));
+        }
         if self.grid_points > 100_000 {
             return Err(format!(
                 "grid_points must be at most 100000 (got {})",

@@ -41,6 +41,17 @@ pub enum It2Set {
         shrink: f64,
         lower_height: f64,
     },
+    /// Trapezoid rising over `left..left_top`, 1 up to `right_top`, falling to `right`, as the
+    /// upper membership; the lower one is the same trapezoid with its slopes shrunk towards the
+    /// top by `shrink` (0 = no footprint) and scaled to `lower_height`.
+    Trapezoidal {
+        left: f64,
+        left_top: f64,
+        right_top: f64,
+        right: f64,
+        shrink: f64,
+        lower_height: f64,
+    },
 }
 
 fn gaussian(x: f64, centre: f64, sigma: f64) -> f64 {
@@ -48,20 +59,48 @@ fn gaussian(x: f64, centre: f64, sigma: f64) -> f64 {
     (-0.5 * z * z).exp()
 }
 
-fn triangle(x: f64, left: f64, peak: f64, right: f64) -> f64 {
+/// The trapezoid `left..left_top..right_top..right` (a triangle when the tops coincide).
+fn trapezoid(x: f64, left: f64, left_top: f64, right_top: f64, right: f64) -> f64 {
     if x < left || x > right {
         0.0
-    } else if x <= peak {
-        if peak > left {
-            (x - left) / (peak - left)
-        } else {
-            1.0
-        }
-    } else if right > peak {
-        (right - x) / (right - peak)
-    } else {
+    } else if x < left_top {
+        (x - left) / (left_top - left)
+    } else if x <= right_top {
         1.0
+    } else {
+        (right - x) / (right - right_top)
     }
+}
+
+/// A linear set's membership interval: the upper trapezoid, and the lower one with its feet
+/// moved towards the top by `shrink` and scaled to `lower_height`.
+fn linear_membership(
+    x: f64,
+    [left, left_top, right_top, right]: [f64; 4],
+    shrink: f64,
+    lower_height: f64,
+) -> Interval {
+    let upper = trapezoid(x, left, left_top, right_top, right);
+    let lower_left = left + shrink * (left_top - left);
+    let lower_right = right - shrink * (right - right_top);
+    let lower = lower_height * trapezoid(x, lower_left, left_top, right_top, lower_right);
+    Interval {
+        lower: lower.min(upper),
+        upper,
+    }
+}
+
+/// Checks the footprint parameters of a linear set.
+fn validate_footprint(shrink: f64, lower_height: f64) -> Result<(), String> {
+    if !(0.0..=1.0).contains(&shrink) {
+        return Err(format!("shrink must lie in [0, 1] (got {shrink})"));
+    }
+    if !(0.0..=1.0).contains(&lower_height) {
+        return Err(format!(
+            "lower_height must lie in [0, 1] (got {lower_height})"
+        ));
+    }
+    Ok(())
 }
 
 impl It2Set {
@@ -101,16 +140,15 @@ impl It2Set {
                 right,
                 shrink,
                 lower_height,
-            } => {
-                let upper = triangle(x, left, peak, right);
-                let lower_left = left + shrink * (peak - left);
-                let lower_right = right - shrink * (right - peak);
-                let lower = lower_height * triangle(x, lower_left, peak, lower_right);
-                Interval {
-                    lower: lower.min(upper),
-                    upper,
-                }
-            }
+            } => linear_membership(x, [left, peak, peak, right], shrink, lower_height),
+            It2Set::Trapezoidal {
+                left,
+                left_top,
+                right_top,
+                right,
+                shrink,
+                lower_height,
+            } => linear_membership(x, [left, left_top, right_top, right], shrink, lower_height),
         }
     }
 
@@ -124,6 +162,11 @@ impl It2Set {
             } => 0.5 * (centre_low + centre_high),
             It2Set::GaussianUncertainWidth { centre, .. } => centre,
             It2Set::Triangular { peak, .. } => peak,
+            It2Set::Trapezoidal {
+                left_top,
+                right_top,
+                ..
+            } => 0.5 * (left_top + right_top),
         }
     }
 
@@ -180,14 +223,36 @@ impl It2Set {
                         "need left <= peak <= right and left < right (got {left}, {peak}, {right})"
                     ));
                 }
-                if !(0.0..=1.0).contains(&shrink) {
-                    return Err(format!("shrink must lie in [0, 1] (got {shrink})"));
+                validate_footprint(shrink, lower_height)?;
+            }
+            It2Set::Trapezoidal {
+                left,
+                left_top,
+                right_top,
+                right,
+                shrink,
+                lower_height,
+            } => {
+                let corners = [
+                    ("left", left),
+                    ("left_top", left_top),
+                    ("right_top", right_top),
+                    ("right", right),
+                ];
+                for (name, v) in corners {
+                    finite(name, v)?;
                 }
-                if !(0.0..=1.0).contains(&lower_height) {
+                if !(left <= left_top
+                    && left_top <= right_top
+                    && right_top <= right
+                    && left < right)
+                {
                     return Err(format!(
-                        "lower_height must lie in [0, 1] (got {lower_height})"
+                        "need left <= left_top <= right_top <= right and left < right \
+                         (got {left}, {left_top}, {right_top}, {right})"
                     ));
                 }
+                validate_footprint(shrink, lower_height)?;
             }
         }
         Ok(())
@@ -254,6 +319,62 @@ mod tests {
             }
         );
         assert_eq!(set.membership(-0.75).lower, 0.0);
+    }
+
+    #[test]
+    fn trapezoidal_has_a_plateau_and_its_lower_set_shrinks_towards_it() {
+        let set = It2Set::Trapezoidal {
+            left: -1.0,
+            left_top: -0.2,
+            right_top: 0.2,
+            right: 1.0,
+            shrink: 0.5,
+            lower_height: 0.8,
+        };
+        let top = Interval {
+            lower: 0.8,
+            upper: 1.0,
+        };
+        assert_eq!(set.membership(-0.2), top);
+        assert_eq!(set.membership(0.1), top);
+        let slope = set.membership(0.6);
+        assert_eq!(slope.upper, 0.5);
+        // The lower foot sits at 0.6: half way from the right foot to the top.
+        assert_eq!(slope.lower, 0.0);
+        assert!((set.membership(0.4).lower - 0.8 * 0.5).abs() < 1e-15);
+        assert_eq!(set.membership(1.1), Interval::ZERO);
+        assert_eq!(set.centre(), 0.0);
+        let triangle = It2Set::Triangular {
+            left: -1.0,
+            peak: 0.0,
+            right: 1.0,
+            shrink: 0.5,
+            lower_height: 0.8,
+        };
+        let degenerate = It2Set::Trapezoidal {
+            left: -1.0,
+            left_top: 0.0,
+            right_top: 0.0,
+            right: 1.0,
+            shrink: 0.5,
+            lower_height: 0.8,
+        };
+        for i in 0..=40 {
+            let x = -1.0 + i as f64 * 0.05;
+            assert_eq!(triangle.membership(x), degenerate.membership(x));
+        }
+        let bad = It2Set::Trapezoidal {
+            left: -1.0,
+            left_top: 0.3,
+            right_top: 0.2,
+            right: 1.0,
+            shrink: 0.0,
+            lower_height: 1.0,
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .contains("left_top <= right_top"));
     }
 
     #[test]
