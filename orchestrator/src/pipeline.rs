@@ -962,9 +962,14 @@ impl Pipeline {
                 tick_kind::STEP
             };
             c.ticks.send(tick(k, kind)).map_err(|e| anyhow!(e))?;
-            // While a service rejoins, the clock keeps its schedule and those ticks are lost.
+            // While a service rejoins, the clock keeps its schedule and those ticks are lost;
+            // a clock already behind it still gives each tick one period, so an overloaded
+            // machine does not run out the episode before the replacement is up.
             let deadline = match (pacing, &rejoin) {
-                (Some(period), Some(_)) => start + Duration::from_secs_f64(period * (k + 1) as f64),
+                (Some(period), Some(_)) => {
+                    let period = Duration::from_secs_f64(period);
+                    (start + period * (k + 1) as u32).max(Instant::now() + period)
+                }
                 _ => Instant::now() + tick_deadline,
             };
             let done = match c.wait_done(episode, k, deadline) {
