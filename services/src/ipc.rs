@@ -38,17 +38,38 @@ const POLL: Duration = Duration::from_millis(50);
 /// blocking wake-up costs 8-14 us per hop, a poll about 1 us.
 const SPIN: Duration = Duration::from_micros(100);
 
-/// Polls `ready`, yielding between polls, for at most [`SPIN`].
+/// A yield that keeps the process off the CPU this long means other work holds it: polling
+/// then costs a time slice per wake-up, so the process stops polling for [`CONTENDED_FOR`].
+const CONTENDED_YIELD: Duration = Duration::from_micros(300);
+/// How long a process sleeps at once, without polling, after it found the CPU contended.
+const CONTENDED_FOR: Duration = Duration::from_millis(20);
+
+thread_local! {
+    /// Until when this thread sleeps at once instead of polling.
+    static CONTENDED_UNTIL: std::cell::Cell<Option<Instant>> = const { std::cell::Cell::new(None) };
+}
+
+/// Polls `ready`, yielding between polls, for at most [`SPIN`]; does not poll while the CPU
+/// is contended.
 fn spin_until(ready: impl Fn() -> bool) -> bool {
-    let end = Instant::now() + SPIN;
+    let start = Instant::now();
+    if CONTENDED_UNTIL.get().is_some_and(|until| start < until) {
+        return ready();
+    }
+    let end = start + SPIN;
     loop {
         if ready() {
             return true;
         }
-        if Instant::now() >= end {
+        let before = Instant::now();
+        if before >= end {
             return false;
         }
         std::thread::yield_now();
+        if before.elapsed() > CONTENDED_YIELD {
+            CONTENDED_UNTIL.set(Some(Instant::now() + CONTENDED_FOR));
+            return ready();
+        }
     }
 }
 
