@@ -668,13 +668,6 @@ fn record_complete_ticks(
             e.next += 1;
             continue;
         };
-        // The clock moves on while the tick is measured and written.
-        done.send(TickDone {
-            episode: e.episode,
-            tick: e.next,
-            episode_over: 0,
-            diverged: 0,
-        })?;
         let error = crate::controller::tracking_error(&reference.reference.pose, &pose.pose);
         e.metrics
             .record(&error, &reference.reference.pose, &pose.pose, &c.command);
@@ -692,6 +685,13 @@ fn record_complete_ticks(
             applied: w.command,
         };
         e.log.append(&record)?;
+        // A tick is acknowledged once it is written: a crash of the logger never loses one.
+        done.send(TickDone {
+            episode: e.episode,
+            tick: e.next,
+            episode_over: 0,
+            diverged: 0,
+        })?;
         e.parts.remove(&e.next);
         e.next += 1;
     }
