@@ -285,9 +285,14 @@ struct ControllerInputs {
 }
 
 impl ControllerInputs {
-    /// Whether the latest measured pose is still without its reference.
+    /// Whether the latest measured pose's reference is due but not here: the previous tick's
+    /// came (or none has yet). A reference stream that stopped earlier is not waited for.
     fn reference_is_late(&self) -> bool {
-        self.poses_through > self.references_through
+        match (self.poses_through, self.references_through) {
+            (Some(pose), Some(reference)) => pose == reference + 1,
+            (Some(_), None) => true,
+            (None, _) => false,
+        }
     }
 
     /// The next tick with both inputs, in order; a reference whose measured pose was
@@ -738,5 +743,11 @@ mod tests {
         let (r, _) = inputs.next().unwrap();
         assert_eq!(r.tick, 2);
         assert!(inputs.references.is_empty());
+        // The reference of tick 3 is due; once tick 4's pose is in without it, the reference
+        // stream has stopped (its service is restarting) and is not waited for.
+        inputs.poses_through = Some(3);
+        assert!(inputs.reference_is_late());
+        inputs.poses_through = Some(4);
+        assert!(!inputs.reference_is_late());
     }
 }
