@@ -112,77 +112,78 @@ pub fn ring_hop(index: usize, iox_config: &Path) -> Result<()> {
 /// waits as the services: the bench sends a sample into hop 0 and waits for it at the end.
 /// It lives in a pipeline's iceoryx2 namespace, on topics of its own.
 struct RawRing {
-    ports: Option<RingPorts>,
-    children: Vec<std::process::Child>,
-    sent: u64,
-}
-
-struct RingPorts {
     first: Output<Tick>,
     last: Input<Tick>,
+    children: Vec<std::process::Child>,
+    sent: u64,
     _rt: Runtime,
 }
 
 impl RawRing {
     fn start(iox_config: &Path) -> Result<RawRing> {
-        let mut ring = RawRing {
-            ports: None,
-            children: Vec::new(),
-            sent: 0,
-        };
         let rt = Runtime::start(iox_config, "bench").map_err(|e| anyhow!(e))?;
         let first = Output::<Tick>::open(&rt, &ring_topic(0)).map_err(|e| anyhow!(e))?;
         let last = Input::<Tick>::open(&rt, &ring_topic(RING_PROCESSES)).map_err(|e| anyhow!(e))?;
-        let exe = std::env::current_exe()?;
-        for i in 1..=RING_PROCESSES {
-            let child = Command::new(&exe)
-                .args(["bench-hop", &i.to_string(), "--iox-config"])
-                .arg(iox_config)
-                .spawn()
-                .context("cannot start a ring process")?;
-            ring.children.push(child);
-        }
-        let topic = |i| open_topic::<Tick>(&rt.node, &ring_topic(i)).map_err(|e| anyhow!(e));
-        let topics = (0..RING_PROCESSES).map(topic).collect::<Result<Vec<_>>>()?;
-        let start = Instant::now();
-        while topics
-            .iter()
-            .any(|p| p.data.dynamic_config().number_of_subscribers() < 1)
-        {
-            if start.elapsed() > Duration::from_secs(20) {
-                bail!("the ring processes did not connect within 20 s");
+        let mut children = Vec::new();
+        let connected = (|| -> Result<()> {
+            let exe = std::env::current_exe()?;
+            for i in 1..=RING_PROCESSES {
+                let child = Command::new(&exe)
+                    .args(["bench-hop", &i.to_string(), "--iox-config"])
+                    .arg(iox_config)
+                    .spawn()
+                    .context("cannot start a ring process")?;
+                children.push(child);
             }
-            std::thread::sleep(Duration::from_millis(2));
+            let topic = |i| open_topic::<Tick>(&rt.node, &ring_topic(i)).map_err(|e| anyhow!(e));
+            let topics = (0..RING_PROCESSES).map(topic).collect::<Result<Vec<_>>>()?;
+            let start = Instant::now();
+            while topics
+                .iter()
+                .any(|p| p.data.dynamic_config().number_of_subscribers() < 1)
+            {
+                if start.elapsed() > Duration::from_secs(20) {
+                    bail!("the ring processes did not connect within 20 s");
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            Ok(())
+        })();
+        if let Err(e) = connected {
+            // A hop that never connected would miss the shutdown sample.
+            for child in &mut children {
+                let _ = child.kill();
+                let _ = child.wait();
+            }
+            return Err(e);
         }
-        ring.ports = Some(RingPorts {
+        Ok(RawRing {
             first,
             last,
+            children,
+            sent: 0,
             _rt: rt,
-        });
-        Ok(ring)
+        })
     }
 
     /// Sends `cycles` samples round the ring, one after the other.
     fn cycles(&mut self, cycles: u64) -> Result<()> {
-        let ports = self.ports.as_ref().expect("a started ring");
         for _ in 0..cycles {
             let tick = self.sent;
-            ports
-                .first
+            self.first
                 .send(Tick {
                     tick,
                     ..Tick::default()
                 })
                 .map_err(|e| anyhow!(e))?;
-            while !ports
+            while !self
                 .last
                 .drain()
                 .map_err(|e| anyhow!(e))?
                 .iter()
                 .any(|t| t.tick == tick)
             {
-                ports
-                    .last
+                self.last
                     .wait(Duration::from_secs(1))
                     .map_err(|e| anyhow!(e))?;
             }
@@ -194,12 +195,10 @@ impl RawRing {
 
 impl Drop for RawRing {
     fn drop(&mut self) {
-        if let Some(ports) = self.ports.take() {
-            let _ = ports.first.send(Tick {
-                kind: tick_kind::SHUTDOWN,
-                ..Tick::default()
-            });
-        }
+        let _ = self.first.send(Tick {
+            kind: tick_kind::SHUTDOWN,
+            ..Tick::default()
+        });
         for child in &mut self.children {
             let _ = child.wait();
         }

@@ -967,8 +967,8 @@ impl Pipeline {
             // machine does not run out the episode before the replacement is up.
             let deadline = match (pacing, &rejoin) {
                 (Some(period), Some(_)) => {
-                    let period = Duration::from_secs_f64(period);
-                    (start + period * (k + 1) as u32).max(Instant::now() + period)
+                    let due = start + Duration::from_secs_f64(period * (k + 1) as f64);
+                    due.max(Instant::now() + Duration::from_secs_f64(period))
                 }
                 _ => Instant::now() + tick_deadline,
             };

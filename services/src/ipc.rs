@@ -454,22 +454,21 @@ pub fn serve(
     let resets = Input::<EpisodeReset>::open_passive(rt, topics::EPISODE)?;
     // `inputs` are what wake the service; with none, the clock does. A data-driven service
     // reads the clock when its data wakes it (a tick precedes the data it causes).
-    let ticks = if inputs.is_empty() {
+    let clock_wakes = inputs.is_empty();
+    let ticks = if clock_wakes {
         Input::<Tick>::open(rt, topics::TICK)?
     } else {
         Input::<Tick>::open_passive(rt, topics::TICK)?
     };
-    let mut all: Vec<&dyn Waitable> = inputs.to_vec();
-    if inputs.is_empty() {
-        all.push(&ticks);
-    }
+    let clock_only: [&dyn Waitable; 1] = [&ticks];
+    let all = if clock_wakes { &clock_only[..] } else { inputs };
     let mut clock = Sequence::default();
     let mut announced: Vec<EpisodeReset> = Vec::new();
     let (mut received, mut events) = (Vec::new(), Vec::new());
     let mut heartbeat = HeartbeatSender::open(rt, service)?;
     let mut counts = Rejections::default();
     heartbeat.beat(None, counts)?;
-    wait_loop(rt, &all, || {
+    wait_loop(rt, all, || {
         received.clear();
         events.clear();
         ticks.drain_into(&mut received)?;
