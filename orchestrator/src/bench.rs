@@ -46,7 +46,16 @@ fn time(repeats: usize, per: f64, mut f: impl FnMut()) -> Value {
     )
 }
 
-pub(crate) fn block_evaluation(reducer: TypeReducer, repeats: usize) -> Value {
+/// Where the block inputs of a benchmark come from.
+#[derive(Clone, Copy)]
+pub(crate) enum BlockInputs {
+    /// Scattered over the universe: each call far from the last.
+    Scattered,
+    /// Along a smooth path, as a control loop feeds a block: each call near the last.
+    Path,
+}
+
+pub(crate) fn block_evaluation(reducer: TypeReducer, inputs: BlockInputs, repeats: usize) -> Value {
     let mut fis = FisConfig {
         reducer,
         ..FisConfig::default()
@@ -54,9 +63,13 @@ pub(crate) fn block_evaluation(reducer: TypeReducer, repeats: usize) -> Value {
     .build()
     .expect("default block builds");
     const CALLS: usize = 2000;
+    let step = match inputs {
+        BlockInputs::Scattered => 0.618_033_988_7,
+        BlockInputs::Path => 0.005,
+    };
     let inputs: Vec<(f64, f64)> = (0..CALLS)
         .map(|i| {
-            let t = i as f64 * 0.618_033_988_7;
+            let t = i as f64 * step;
             ((t.sin()), (1.7 * t).cos())
         })
         .collect();
@@ -403,10 +416,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let repeats = args.repeats.max(3);
     let mut blocks = serde_json::Map::new();
+    let mut blocks_on_path = serde_json::Map::new();
     let mut episodes = serde_json::Map::new();
     for reducer in TypeReducer::ALL {
-        blocks.insert(reducer.name().into(), block_evaluation(reducer, repeats));
-        episodes.insert(reducer.name().into(), episode(reducer, repeats)?);
+        let name = reducer.name().to_string();
+        let scattered = block_evaluation(reducer, BlockInputs::Scattered, repeats);
+        blocks.insert(name.clone(), scattered);
+        let path = block_evaluation(reducer, BlockInputs::Path, repeats);
+        blocks_on_path.insert(name.clone(), path);
+        episodes.insert(name, episode(reducer, repeats)?);
     }
     let peer = pyit2fls_block(repeats.min(11));
     let ours = blocks["centroid-km"]["median_s"]
@@ -424,6 +442,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     );
     let report = json!({
         "block_evaluation_101_points": blocks,
+        "block_evaluation_101_points_along_a_path": blocks_on_path,
         "episode_infinity_1000_steps": episodes,
         "pyit2fls_0_9_block_km": {"timing": peer, "times_centroid_km": peer_ratio},
         "pipeline": pipeline,

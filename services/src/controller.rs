@@ -1,5 +1,6 @@
 //! Tracking controllers: the paper's IT2 fuzzy "like PID" and Kanayama's (1990) baseline.
 
+use crate::fuzzy::reduce::Switch;
 use crate::fuzzy::{FisConfig, It2Fis};
 use crate::gains::Gains;
 use it2track_types::{Pose, ReferenceSample, TrackingError, WheelCommand};
@@ -88,6 +89,8 @@ pub struct It2Pid {
     feed_forward: Option<f64>,
     integrators: [f64; 3],
     previous_error: Option<[f64; 3]>,
+    /// Per axis, the PI and PD blocks' last centroid-KM switch points, where they start next.
+    switches: [[Option<Switch>; 2]; 3],
 }
 
 fn saturate(v: f64) -> f64 {
@@ -110,12 +113,14 @@ impl It2Pid {
             feed_forward,
             integrators: [0.0; 3],
             previous_error: None,
+            switches: [[None; 2]; 3],
         })
     }
 
     pub fn reset(&mut self) {
         self.integrators = [0.0; 3];
         self.previous_error = None;
+        self.switches = [[None; 2]; 3];
     }
 
     pub fn step(&mut self, reference: &ReferenceSample, measured: &Pose) -> ControllerOutput {
@@ -130,14 +135,17 @@ impl It2Pid {
         let mut u = [0.0; 3];
         for axis in 0..3 {
             let g = self.gains.axis(axis);
-            let pi = self.fis.evaluate(
+            let [pi_switch, pd_switch] = &mut self.switches[axis];
+            let pi = self.fis.evaluate_from(
                 saturate(g.pi_error * e[axis]),
                 saturate(g.pi_derivative * de[axis]),
+                pi_switch,
             );
             self.integrators[axis] += g.integral * self.period * pi.crisp;
-            let pd = self.fis.evaluate(
+            let pd = self.fis.evaluate_from(
                 saturate(g.pd_error * e[axis]),
                 saturate(g.pd_derivative * de[axis]),
+                pd_switch,
             );
             u[axis] = self.integrators[axis] + g.pd_output * pd.crisp;
         }

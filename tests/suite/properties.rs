@@ -51,11 +51,31 @@ proptest! {
     }
 
     #[test]
-    fn km_ekm_and_eiasc_agree_exactly(tnorm in prop::sample::select(vec![TNorm::Min, TNorm::Product]), e in -1.0f64..1.0, de in -1.0f64..1.0) {
-        let eval = |reducer| FisConfig { reducer, tnorm, ..FisConfig::default() }.build().unwrap().evaluate(e, de);
+    fn km_ekm_and_eiasc_agree_exactly(config in any_config(), e in -1.0f64..1.0, de in -1.0f64..1.0) {
+        let eval = |reducer| FisConfig { reducer, ..config }.build().unwrap().evaluate(e, de);
         let km = eval(TypeReducer::CentroidKm);
         prop_assert_eq!(km, eval(TypeReducer::CentroidEkm));
         prop_assert_eq!(km, eval(TypeReducer::CentroidEiasc));
+    }
+
+    #[test]
+    fn km_gives_the_same_bits_from_any_start(config in any_config(), e in -1.0f64..1.0, de in -1.0f64..1.0, l in 0usize..60, r in 0usize..60) {
+        let mut fis = config.build().unwrap();
+        let (lower, upper) = fis.footprint(e, de);
+        let cold = reduce::karnik_mendel(fis.grid(), &lower, &upper);
+        let (warm, _) = reduce::karnik_mendel_from(fis.grid(), &lower, &upper, Some((l, r)));
+        prop_assert_eq!(cold, warm);
+    }
+
+    #[test]
+    fn a_block_started_from_its_last_switch_points_matches_a_cold_start(config in any_config(), e0 in -1.0f64..1.0, de0 in -1.0f64..1.0, step in 0.0f64..0.05) {
+        // Successive evaluations along a path, as in a control loop, each against a fresh block.
+        let mut warm = config.build().unwrap();
+        for i in 0..50 {
+            let t = i as f64 * step;
+            let (e, de) = (e0 * t.cos(), de0 * (1.3 * t).sin());
+            prop_assert_eq!(warm.evaluate(e, de), config.build().unwrap().evaluate(e, de), "step {}", i);
+        }
     }
 
     #[test]

@@ -81,7 +81,8 @@ pub fn run(args: &ReducersArgs) -> Result<StudyOutcome> {
     let mut rows = Vec::new();
     let repeats = args.repeats as usize;
     for reducer in TypeReducer::ALL {
-        let block = bench::block_evaluation(reducer, repeats)["median_s"]
+        let block = bench::block_evaluation(reducer, bench::BlockInputs::Scattered, repeats)
+            ["median_s"]
             .as_f64()
             .unwrap_or(f64::NAN);
         let episode = bench::episode(reducer, repeats)?["median_s"]

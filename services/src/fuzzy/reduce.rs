@@ -116,63 +116,108 @@ fn sums2(x: &[f64], w1: &[f64], w2: &[f64]) -> [f64; 4] {
 /// Every reducer that searches switch points ends here, so equal switch points give
 /// bit-identical results.
 pub fn endpoints_at(x: &[f64], lower: &[f64], upper: &[f64], l: usize, r: usize) -> (f64, f64) {
+    let [num_l, den_l, num_r, den_r] = endpoint_sums(x, lower, upper, (l, r));
+    (num_l / den_l, num_r / den_r)
+}
+
+/// Numerators and denominators of both endpoints at switch points `(l, r)`:
+/// `[num_l, den_l, num_r, den_r]`.
+fn endpoint_sums(x: &[f64], lower: &[f64], upper: &[f64], (l, r): Switch) -> [f64; 4] {
     let (m1, m2) = (l.min(r), l.max(r));
     // Between the switch points both endpoints use the same weight.
     let middle = if l <= r { lower } else { upper };
     let head = sums2(&x[..m1], &upper[..m1], &lower[..m1]);
     let mid = sums2(&x[m1..m2], &middle[m1..m2], &middle[m1..m2]);
     let tail = sums2(&x[m2..], &lower[m2..], &upper[m2..]);
-    let c_l = (head[0] + mid[0] + tail[0]) / (head[1] + mid[1] + tail[1]);
-    let c_r = (head[2] + mid[2] + tail[2]) / (head[3] + mid[3] + tail[3]);
-    (c_l, c_r)
+    [0, 1, 2, 3].map(|i| head[i] + mid[i] + tail[i])
 }
 
-fn finish(x: &[f64], lower: &[f64], upper: &[f64], l: usize, r: usize) -> Reduced {
-    let mut l = l;
-    let (mut c_l, mut c_r) = endpoints_at(x, lower, upper, l, r);
-    if near_switch(x, c_l, l) {
+/// Whether point `i` weighs differently either side of a switch point (equal weights,
+/// such as zero ones, do not move an endpoint when a switch point crosses them).
+fn movable(lower: &[f64], upper: &[f64], i: usize) -> bool {
+    lower[i] != upper[i]
+}
+
+/// The switch point `k` moved left past the points that cannot move an endpoint: every
+/// switch point in such a run gives the same endpoint, and this representative makes every
+/// search end on the same sums.
+fn canonical(lower: &[f64], upper: &[f64], mut k: usize) -> usize {
+    while k > 0 && !movable(lower, upper, k - 1) {
+        k -= 1;
+    }
+    k
+}
+
+/// The points a step of switch point `k` moves: the nearest movable one left of it and the
+/// nearest at or right of it.
+fn neighbours(lower: &[f64], upper: &[f64], k: usize) -> [Option<usize>; 2] {
+    [
+        (0..k).rev().find(|&i| movable(lower, upper, i)),
+        (k..lower.len()).find(|&i| movable(lower, upper, i)),
+    ]
+}
+
+/// The result at switch points `(l, r)`, polished where rounding may have stopped a search
+/// beside the optimum; with the switch points it ends at. `known` may hold the
+/// [`endpoint_sums`] at some switch points.
+fn finish(
+    x: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    (l, r): Switch,
+    known: Option<(Switch, [f64; 4])>,
+) -> (Reduced, Switch) {
+    let (mut l, mut r) = (canonical(lower, upper, l), canonical(lower, upper, r));
+    let [num_l, den_l, num_r, den_r] = match known {
+        Some((at, sums)) if at == (l, r) => sums,
+        _ => endpoint_sums(x, lower, upper, (l, r)),
+    };
+    let (mut c_l, mut c_r) = (num_l / den_l, num_r / den_r);
+    if near_switch(x, lower, upper, c_l, l) {
         (l, c_l) = polish(
-            l,
-            c_l,
+            (l, c_l),
             |k| endpoints_at(x, lower, upper, k, r).0,
             |a, b| a < b,
-            x.len(),
+            (lower, upper),
         );
     }
-    if near_switch(x, c_r, r) {
-        (_, c_r) = polish(
-            r,
-            c_r,
+    if near_switch(x, lower, upper, c_r, r) {
+        (r, c_r) = polish(
+            (r, c_r),
             |k| endpoints_at(x, lower, upper, l, k).1,
             |a, b| a > b,
-            x.len(),
+            (lower, upper),
         );
     }
-    Reduced {
+    let reduced = Reduced {
         crisp: 0.5 * (c_l + c_r),
         c_l,
         c_r,
-    }
+    };
+    (reduced, (l, r))
 }
 
-/// Whether the endpoint at switch `k` is NaN or within rounding of a neighbouring point,
-/// where the searches' running sums cannot tell the optimum from its neighbour.
-fn near_switch(x: &[f64], y: f64, k: usize) -> bool {
+/// Whether the endpoint at switch `k` is NaN or within rounding of a point a step of `k`
+/// moves, where the searches' running sums cannot tell the optimum from its neighbour.
+fn near_switch(x: &[f64], lower: &[f64], upper: &[f64], y: f64, k: usize) -> bool {
     let tol = 1e-12 * (x[x.len() - 1] - x[0]);
-    let near = |i: usize| x.get(i).is_some_and(|&xi| (xi - y).abs() <= tol);
-    y.is_nan() || near(k) || (k > 0 && near(k - 1))
+    let near = |i: usize| (x[i] - y).abs() <= tol;
+    y.is_nan() || neighbours(lower, upper, k).into_iter().flatten().any(near)
 }
 
-/// Steps the switch index to a neighbour while the exact endpoint improves.
+/// Steps the switch index to a neighbouring one while the exact endpoint improves.
 fn polish(
-    mut k: usize,
-    mut y: f64,
+    (mut k, mut y): (usize, f64),
     endpoint: impl Fn(usize) -> f64,
     better: impl Fn(f64, f64) -> bool,
-    n: usize,
+    (lower, upper): (&[f64], &[f64]),
 ) -> (usize, f64) {
-    for _ in 0..=n {
-        let candidates = [k.checked_sub(1), (k < n).then_some(k + 1)];
+    for _ in 0..=lower.len() {
+        let [left, right] = neighbours(lower, upper, k);
+        let candidates = [
+            left.map(|i| canonical(lower, upper, i)),
+            right.map(|i| i + 1),
+        ];
         let step = candidates
             .into_iter()
             .flatten()
@@ -186,6 +231,10 @@ fn polish(
     (k, y)
 }
 
+/// Switch indices `(l, r)`: for `c_l` the first `l` points take their upper weight, for `c_r`
+/// the first `r` points take their lower weight.
+pub type Switch = (usize, usize);
+
 /// Which endpoint a switch-point search is for.
 #[derive(Clone, Copy, PartialEq)]
 enum Side {
@@ -193,34 +242,6 @@ enum Side {
     Left,
     /// `c_r`: points left of the switch take their lower weight.
     Right,
-}
-
-/// Sums of lower and upper weights: totals and over the first `k` points.
-struct Totals {
-    all: [f64; 4],
-}
-
-impl Totals {
-    fn new(x: &[f64], lower: &[f64], upper: &[f64]) -> Self {
-        Totals {
-            all: sums2(x, lower, upper),
-        }
-    }
-
-    /// The sums over the first `k` points, for [`Totals::at`].
-    fn head(x: &[f64], lower: &[f64], upper: &[f64], k: usize) -> [f64; 4] {
-        sums2(&x[..k], &lower[..k], &upper[..k])
-    }
-
-    /// Numerator and denominator of the endpoint on `side` at a switch index whose
-    /// [`Totals::head`] is `head`.
-    fn at(&self, head: &[f64; 4], side: Side) -> (f64, f64) {
-        let t = &self.all;
-        match side {
-            Side::Left => (head[2] + (t[0] - head[0]), head[3] + (t[1] - head[1])),
-            Side::Right => (head[0] + (t[2] - head[2]), head[1] + (t[3] - head[3])),
-        }
-    }
 }
 
 /// The Karnik-Mendel iteration from switch index `k` with sums `(a, b)`, updating the
@@ -241,6 +262,8 @@ fn switch_search(
     if !(b > 0.0) {
         return None;
     }
+    // The denominator where the sums were last exact (they are at the start).
+    let mut exact_b = b;
     for _ in 0..=n {
         // A centroid lies inside the universe; rounding of the running sums may not.
         let y = (a / b).clamp(x[0], x[n - 1]);
@@ -261,11 +284,13 @@ fn switch_search(
             a_next += x[i] * delta;
             b_next += delta;
         }
-        // Incremental sums lose precision when the denominator nearly cancels: recompute.
-        if !(b_next > 1e-9 * b) {
+        // The running sums' error is about one rounding of the largest sum they held, so
+        // once the denominator has shrunk a thousandfold since they were exact, recompute.
+        if !(b_next > 1e-3 * exact_b) {
             let head = sums2(&x[..next], &before[..next], &before[..next]);
             let tail = sums2(&x[next..], &after[next..], &after[next..]);
             (a_next, b_next) = (head[0] + tail[0], head[1] + tail[1]);
+            exact_b = b_next;
         }
         // Rounding can put a one-point centroid just left of its point; stay put then.
         if !(b_next > 0.0) {
@@ -302,22 +327,69 @@ pub fn exhaustive(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
 /// Karnik-Mendel, started from the switch points of the midpoint (Nie-Tan) centroid;
 /// EIASC where rounding leaves that start on a zero denominator.
 pub fn karnik_mendel(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
+    karnik_mendel_from(x, lower, upper, None).0
+}
+
+/// Karnik-Mendel started from switch points `(l, r)`, such as those of a nearby earlier
+/// footprint, or as [`karnik_mendel`] without them; also returns the switch points found
+/// (`None` when nothing fires). The iterations reach the same switch points from any
+/// start, so the result is the same bit for bit; a good start only saves iterations.
+pub fn karnik_mendel_from(
+    x: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    start: Option<Switch>,
+) -> (Reduced, Option<Switch>) {
     if total_is_zero(lower, upper) {
-        return no_firing(x);
+        return (no_firing(x), None);
     }
-    let totals = Totals::new(x, lower, upper);
-    let t = &totals.all;
-    let k = switch_index(x, (t[0] + t[2]) / (t[1] + t[3]));
-    let head = Totals::head(x, lower, upper, k);
-    let search = |side| {
-        let (a, b) = totals.at(&head, side);
-        switch_search(x, lower, upper, (k, a, b), side)
+    let n = x.len();
+    let start = start.map_or_else(
+        || {
+            let [num_l, sum_l, num_u, sum_u] = sums2(x, lower, upper);
+            let k = switch_index(x, (num_l + num_u) / (sum_l + sum_u));
+            (k, k)
+        },
+        |(l, r)| (l.min(n), r.min(n)),
+    );
+    // EIASC where rounding leaves the start on a zero denominator.
+    let (reduced, switch) =
+        searches_from(x, lower, upper, start).unwrap_or_else(|| eiasc_switch(x, lower, upper));
+    (reduced, Some(switch))
+}
+
+/// Centre-of-sets from the consequents' centroids and the rules' firing intervals: `c_l`
+/// over the left centroid ends `left = [x, lower, upper]`, `c_r` over the right ends
+/// `right`; Karnik-Mendel from `start` as in [`karnik_mendel_from`], returning `(l, r)` of
+/// the two searches.
+pub fn centre_of_sets_from(
+    [x_l, lower_l, upper_l]: [&[f64]; 3],
+    [x_r, lower_r, upper_r]: [&[f64]; 3],
+    start: Option<Switch>,
+) -> (Reduced, Option<Switch>) {
+    let (left, left_switch) = karnik_mendel_from(x_l, lower_l, upper_l, start);
+    let (right, right_switch) = karnik_mendel_from(x_r, lower_r, upper_r, start);
+    let reduced = Reduced {
+        crisp: 0.5 * (left.c_l + right.c_r),
+        c_l: left.c_l,
+        c_r: right.c_r,
     };
-    match (search(Side::Left), search(Side::Right)) {
-        (Some(l), Some(r)) => finish(x, lower, upper, l, r),
-        // Rounding left the midpoint centroid's switch on a zero denominator.
-        _ => eiasc(x, lower, upper),
-    }
+    let switch = left_switch.zip(right_switch).map(|((l, _), (_, r))| (l, r));
+    (reduced, switch)
+}
+
+/// Both Karnik-Mendel searches from `start`, finished; `None` where a start has a zero
+/// denominator.
+fn searches_from(
+    x: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    start: Switch,
+) -> Option<(Reduced, Switch)> {
+    let sums = endpoint_sums(x, lower, upper, start);
+    let l = switch_search(x, lower, upper, (start.0, sums[0], sums[1]), Side::Left)?;
+    let r = switch_search(x, lower, upper, (start.1, sums[2], sums[3]), Side::Right)?;
+    Some(finish(x, lower, upper, (l, r), Some((start, sums))))
 }
 
 /// Enhanced Karnik-Mendel (Wu & Mendel 2009): the same iteration started at n/2.4 and
@@ -326,19 +398,11 @@ pub fn enhanced_karnik_mendel(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduce
     if total_is_zero(lower, upper) {
         return no_firing(x);
     }
-    let totals = Totals::new(x, lower, upper);
     let n = x.len();
-    let search = |start: f64, side| {
-        let k = (start.round() as usize).min(n);
-        let (a, b) = totals.at(&Totals::head(x, lower, upper, k), side);
-        switch_search(x, lower, upper, (k, a, b), side)
-    };
-    match (
-        search(n as f64 / 2.4, Side::Left),
-        search(n as f64 / 1.7, Side::Right),
-    ) {
-        (Some(l), Some(r)) => finish(x, lower, upper, l, r),
-        _ => karnik_mendel(x, lower, upper),
+    let at = |divisor: f64| ((n as f64 / divisor).round() as usize).min(n);
+    match searches_from(x, lower, upper, (at(2.4), at(1.7))) {
+        Some((reduced, _)) => reduced,
+        None => karnik_mendel(x, lower, upper),
     }
 }
 
@@ -347,12 +411,13 @@ pub fn eiasc(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
     if total_is_zero(lower, upper) {
         return no_firing(x);
     }
+    eiasc_switch(x, lower, upper).0
+}
+
+/// EIASC on weights that are not all zero, with the switch points it ends at.
+fn eiasc_switch(x: &[f64], lower: &[f64], upper: &[f64]) -> (Reduced, Switch) {
     let n = x.len();
-    let (mut a, mut b) = (0.0, 0.0);
-    for i in 0..n {
-        a += x[i] * lower[i];
-        b += lower[i];
-    }
+    let [mut a, mut b, ..] = sums2(x, lower, lower);
     let (mut a_r, mut b_r) = (a, b);
     let mut l = 0;
     while l < n {
@@ -360,8 +425,8 @@ pub fn eiasc(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
         a += x[l] * delta;
         b += delta;
         l += 1;
-        // A zero denominator gives NaN, which never stops the scan.
-        if l == n || a / b <= x[l] {
+        // `a / b <= x[l]`; a zero denominator never stops the scan.
+        if l == n || (b > 0.0 && a <= x[l] * b) {
             break;
         }
     }
@@ -371,11 +436,11 @@ pub fn eiasc(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
         a_r += x[r - 1] * delta;
         b_r += delta;
         r -= 1;
-        if r == 0 || a_r / b_r >= x[r - 1] {
+        if r == 0 || (b_r > 0.0 && a_r >= x[r - 1] * b_r) {
             break;
         }
     }
-    finish(x, lower, upper, l, r)
+    finish(x, lower, upper, (l, r), None)
 }
 
 /// Nie-Tan: the type-1 centroid of the vertical midpoints of the footprint.
@@ -383,13 +448,8 @@ pub fn nie_tan(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
     if total_is_zero(lower, upper) {
         return no_firing(x);
     }
-    let (mut num, mut den) = (0.0, 0.0);
-    for i in 0..x.len() {
-        let w = lower[i] + upper[i];
-        num += x[i] * w;
-        den += w;
-    }
-    let y = num / den;
+    let [num_l, sum_l, num_u, sum_u] = sums2(x, lower, upper);
+    let y = (num_l + num_u) / (sum_l + sum_u);
     Reduced {
         crisp: y,
         c_l: y,
@@ -410,15 +470,19 @@ pub fn wu_mendel_bounds(x: &[f64], lower: &[f64], upper: &[f64]) -> Option<[f64;
     let inner_l = mean_l.min(mean_u);
     let inner_r = mean_l.max(mean_u);
     let spread = (sum_u - sum_l) / (sum_u * sum_l);
-    let moment = |w: &[f64], from_first: bool| -> f64 {
-        x.iter()
-            .zip(w)
-            .map(|(a, w)| w * if from_first { a - first } else { last - a })
-            .sum()
+    // Moments about the universe's ends: sum w (x - first) and sum w (last - x).
+    let (from_first_l, to_last_l) = (num_l - first * sum_l, last * sum_l - num_l);
+    let (from_first_u, to_last_u) = (num_u - first * sum_u, last * sum_u - num_u);
+    let harmonic = |p: f64, q: f64| {
+        let (p, q) = (p.max(0.0), q.max(0.0));
+        if p + q > 0.0 {
+            p * q / (p + q)
+        } else {
+            0.0
+        }
     };
-    let harmonic = |p: f64, q: f64| if p + q > 0.0 { p * q / (p + q) } else { 0.0 };
-    let outer_l = inner_l - spread * harmonic(moment(lower, true), moment(upper, false));
-    let outer_r = inner_r + spread * harmonic(moment(upper, true), moment(lower, false));
+    let outer_l = inner_l - spread * harmonic(from_first_l, to_last_u);
+    let outer_r = inner_r + spread * harmonic(from_first_u, to_last_l);
     Some([outer_l, inner_l, inner_r, outer_r])
 }
 
@@ -463,6 +527,55 @@ mod tests {
             let out = reduce(&x, &lower, &upper);
             assert!((out.c_l - c_l).abs() < 1e-14, "{} vs {c_l}", out.c_l);
             assert!((out.c_r - c_r).abs() < 1e-14, "{} vs {c_r}", out.c_r);
+        }
+    }
+
+    #[test]
+    fn searches_do_not_stop_on_cancelled_running_sums() {
+        // Weights spanning 200 orders of magnitude: walking c_l down from the midpoint
+        // centroid cancels the running numerator to about 1e-8 relative.
+        let x = [
+            -0.97018127148236,
+            -0.7793659589484834,
+            -0.48685335178566647,
+            -0.1553108067934641,
+            0.17768572635465696,
+            0.5112013180727044,
+            0.8005485215638396,
+        ];
+        let lower = [
+            0.0,
+            1.1683902819048371e-197,
+            1.2095298244835861e-101,
+            7.049024664912476e-42,
+            2.312731852138594e-18,
+            4.271745162947996e-31,
+            4.4419042631731566e-80,
+        ];
+        let upper = [
+            4.2868169210507677e-17,
+            1.615866192675141e-10,
+            9.60127094102507e-6,
+            0.008993006934076522,
+            0.13278040943520658,
+            0.03090408936343628,
+            0.00011338373803555274,
+        ];
+        let exact = exhaustive(&x, &lower, &upper);
+        for reduce in [karnik_mendel, enhanced_karnik_mendel, eiasc] {
+            let out = reduce(&x, &lower, &upper);
+            assert!(
+                (out.c_l - exact.c_l).abs() < 1e-14,
+                "{} vs {}",
+                out.c_l,
+                exact.c_l
+            );
+            assert!(
+                (out.c_r - exact.c_r).abs() < 1e-14,
+                "{} vs {}",
+                out.c_r,
+                exact.c_r
+            );
         }
     }
 

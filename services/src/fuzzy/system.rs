@@ -1,6 +1,6 @@
 //! A two-input, one-output Mamdani interval type-2 fuzzy system.
 
-use super::reduce::{self, Reduced, TypeReducer};
+use super::reduce::{self, Reduced, Switch, TypeReducer};
 use super::sets::{Interval, It2Set};
 use serde::{Deserialize, Serialize};
 
@@ -21,23 +21,52 @@ impl TNorm {
     }
 }
 
-/// `agg = max(agg, T(firing, mu))` pointwise; written branch-free so it vectorises
-/// (memberships are never NaN). Min, max and one multiply round identically at every
-/// vector width, so the wider variants give bit-identical results.
+/// Points aggregated together; the sampled rows are padded to a multiple of it.
+const CHUNK: usize = 32;
+
+/// The aggregated footprint `max over sets of T(firing, mu)`, pointwise for the lower and
+/// the upper memberships at once, over whole chunks of the sampled rows (`rows_*[b]` = set
+/// `b`'s memberships, padded with zeros). Branch-free so it vectorises (memberships are
+/// never NaN); min, max and one multiply round identically at every vector width, so the
+/// wider variants give bit-identical results.
 #[multiversion::multiversion(targets("x86_64+avx512f", "x86_64+avx2"))]
-fn aggregate(agg: &mut [f64], mu: &[f64], firing: f64, tnorm: TNorm) {
-    let max = |a: f64, b: f64| if a > b { a } else { b };
+fn aggregate(
+    footprint: (&mut [f64], &mut [f64]),
+    rows: (&[f64], &[f64]),
+    firing: &[(usize, Interval)],
+    tnorm: TNorm,
+) {
     match tnorm {
-        TNorm::Min => {
-            for (a, &m) in agg.iter_mut().zip(mu) {
-                *a = max(*a, if m < firing { m } else { firing });
+        TNorm::Min => aggregate_with(footprint, rows, firing, |mu, f| if mu < f { mu } else { f }),
+        TNorm::Product => aggregate_with(footprint, rows, firing, |mu, f| mu * f),
+    }
+}
+
+#[inline(always)]
+fn aggregate_with(
+    (lower, upper): (&mut [f64], &mut [f64]),
+    (rows_lower, rows_upper): (&[f64], &[f64]),
+    firing: &[(usize, Interval)],
+    t: impl Fn(f64, f64) -> f64,
+) {
+    let max = |a: f64, b: f64| if a > b { a } else { b };
+    let n = lower.len();
+    let chunks = lower
+        .chunks_exact_mut(CHUNK)
+        .zip(upper.chunks_exact_mut(CHUNK));
+    for (start, (out_lower, out_upper)) in (0..n).step_by(CHUNK).zip(chunks) {
+        let (mut acc_lower, mut acc_upper) = ([0.0f64; CHUNK], [0.0f64; CHUNK]);
+        for &(row, f) in firing {
+            let at = row * n + start;
+            let mu_lower = &rows_lower[at..at + CHUNK];
+            let mu_upper = &rows_upper[at..at + CHUNK];
+            for k in 0..CHUNK {
+                acc_lower[k] = max(acc_lower[k], t(mu_lower[k], f.lower));
+                acc_upper[k] = max(acc_upper[k], t(mu_upper[k], f.upper));
             }
         }
-        TNorm::Product => {
-            for (a, &m) in agg.iter_mut().zip(mu) {
-                *a = max(*a, m * firing);
-            }
-        }
+        out_lower.copy_from_slice(&acc_lower);
+        out_upper.copy_from_slice(&acc_upper);
     }
 }
 
@@ -111,17 +140,25 @@ pub struct FisSpec {
 /// The crisp output of one evaluation and the type-reduced interval.
 pub type FisOutput = Reduced;
 
+/// `(output set, one end of its centroid)`, ascending by that end.
+type CentroidEnds = Vec<(usize, f64)>;
+
 /// A ready-to-evaluate fuzzy system with its output sets sampled on the grid.
 #[derive(Debug, Clone)]
 pub struct It2Fis {
     spec: FisSpec,
     grid: Vec<f64>,
-    /// Output set memberships on the grid, `[set][point]`.
-    output_lower: Vec<Vec<f64>>,
-    output_upper: Vec<Vec<f64>>,
-    /// Rules sorted by consequent, with the consequent's centroid interval.
-    cos_rules: Vec<(Rule, f64, f64)>,
+    /// Output set memberships on the grid, one row per set padded to whole chunks.
+    output_lower: Vec<f64>,
+    output_upper: Vec<f64>,
+    /// Row length of the sampled memberships: the grid rounded up to whole chunks.
+    padded: usize,
+    /// Centre-of-sets points: the output sets in ascending order of their centroid's left
+    /// end (`.0`) and of its right end (`.1`).
+    cos_points: (CentroidEnds, CentroidEnds),
     scratch: Scratch,
+    /// Switch points of the last centroid-KM evaluation by [`It2Fis::evaluate`].
+    switch: Option<Switch>,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -129,10 +166,11 @@ struct Scratch {
     mu_e: Vec<Interval>,
     mu_de: Vec<Interval>,
     firing_by_output: Vec<Interval>,
+    /// `(set, firing)` of the output sets that fire.
+    firing: Vec<(usize, Interval)>,
     lower: Vec<f64>,
     upper: Vec<f64>,
-    cos_x_l: Vec<f64>,
-    cos_x_r: Vec<f64>,
+    cos_x: Vec<f64>,
 }
 
 impl It2Fis {
@@ -173,41 +211,54 @@ impl It2Fis {
         let grid: Vec<f64> = (0..n)
             .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
             .collect();
+        let padded = n.div_ceil(CHUNK) * CHUNK;
         let sample = |set: &It2Set| -> (Vec<f64>, Vec<f64>) {
-            grid.iter()
+            let (mut lower, mut upper): (Vec<f64>, Vec<f64>) = grid
+                .iter()
                 .map(|&y| set.membership(y))
                 .map(|m| (m.lower, m.upper))
-                .unzip()
+                .unzip();
+            lower.resize(padded, 0.0);
+            upper.resize(padded, 0.0);
+            (lower, upper)
         };
-        let (output_lower, output_upper): (Vec<_>, Vec<_>) =
+        let (rows_lower, rows_upper): (Vec<_>, Vec<_>) =
             spec.output_sets.iter().map(sample).unzip();
-        let centroids: Vec<Reduced> = output_lower
+        let centroids: Vec<Reduced> = rows_lower
             .iter()
-            .zip(&output_upper)
-            .map(|(l, u)| reduce::karnik_mendel(&grid, l, u))
+            .zip(&rows_upper)
+            .map(|(l, u)| reduce::karnik_mendel(&grid, &l[..n], &u[..n]))
             .collect();
-        let mut cos_rules: Vec<(Rule, f64, f64)> = spec
-            .rules
-            .iter()
-            .map(|&r| (r, centroids[r.output].c_l, centroids[r.output].c_r))
-            .collect();
-        cos_rules.sort_by_key(|(r, _, _)| r.output);
+        let ascending = |end: fn(&Reduced) -> f64| {
+            let mut points: Vec<(usize, f64)> = centroids.iter().map(end).enumerate().collect();
+            points.sort_by(|a, b| a.1.total_cmp(&b.1));
+            points
+        };
+        let cos_points = (ascending(|c| c.c_l), ascending(|c| c.c_r));
+        let m = spec.output_sets.len();
         let scratch = Scratch {
             mu_e: vec![Interval::ZERO; spec.input_sets.len()],
             mu_de: vec![Interval::ZERO; spec.input_sets.len()],
             firing_by_output: vec![Interval::ZERO; spec.output_sets.len()],
-            lower: vec![0.0; n.max(spec.rules.len())],
-            upper: vec![0.0; n.max(spec.rules.len())],
-            cos_x_l: cos_rules.iter().map(|c| c.1).collect(),
-            cos_x_r: cos_rules.iter().map(|c| c.2).collect(),
+            firing: Vec::with_capacity(spec.output_sets.len()),
+            lower: vec![0.0; padded.max(2 * m)],
+            upper: vec![0.0; padded.max(2 * m)],
+            cos_x: cos_points
+                .0
+                .iter()
+                .chain(&cos_points.1)
+                .map(|p| p.1)
+                .collect(),
         };
         Ok(It2Fis {
             spec,
             grid,
-            output_lower,
-            output_upper,
-            cos_rules,
+            output_lower: rows_lower.concat(),
+            output_upper: rows_upper.concat(),
+            padded,
+            cos_points,
             scratch,
+            switch: None,
         })
     }
 
@@ -260,45 +311,70 @@ impl It2Fis {
             acc.lower = acc.lower.max(f.lower);
             acc.upper = acc.upper.max(f.upper);
         }
-        let n = self.grid.len();
-        let (lower, upper) = (&mut s.lower[..n], &mut s.upper[..n]);
-        lower.fill(0.0);
-        upper.fill(0.0);
-        for (b, f) in s.firing_by_output.iter().enumerate() {
-            if f.upper <= 0.0 {
-                continue;
-            }
-            aggregate(lower, &self.output_lower[b], f.lower, tnorm);
-            aggregate(upper, &self.output_upper[b], f.upper, tnorm);
-        }
+        s.firing.clear();
+        let fired = s.firing_by_output.iter().enumerate();
+        s.firing
+            .extend(fired.filter(|(_, f)| f.upper > 0.0).map(|(b, &f)| (b, f)));
+        let padded = self.padded;
+        aggregate(
+            (&mut s.lower[..padded], &mut s.upper[..padded]),
+            (&self.output_lower, &self.output_upper),
+            &s.firing,
+            tnorm,
+        );
     }
 
     /// Evaluates the system at `(e, de)`.
     pub fn evaluate(&mut self, e: f64, de: f64) -> FisOutput {
+        let mut switch = self.switch.take();
+        let out = self.evaluate_from(e, de, &mut switch);
+        self.switch = switch;
+        out
+    }
+
+    /// Evaluates the system at `(e, de)`, with centroid-KM starting from `switch`, the switch
+    /// points it found last time (updated here). Any start gives the same result; a close
+    /// one, such as the same block's at the previous tick, saves iterations.
+    pub fn evaluate_from(&mut self, e: f64, de: f64, switch: &mut Option<Switch>) -> FisOutput {
         self.fuzzify(e, de);
         let tnorm = self.spec.tnorm;
         if self.spec.reducer == TypeReducer::CentreOfSets {
-            let m = self.cos_rules.len();
             let s = &mut self.scratch;
-            for (k, (rule, _, _)) in self.cos_rules.iter().enumerate() {
+            // Rules sharing a consequent share its centroid: their firing intervals add up.
+            s.firing_by_output.fill(Interval::ZERO);
+            for rule in &self.spec.rules {
                 let f = fire(s, rule, tnorm);
-                s.lower[k] = f.lower;
-                s.upper[k] = f.upper;
+                let acc = &mut s.firing_by_output[rule.output];
+                acc.lower += f.lower;
+                acc.upper += f.upper;
             }
-            let (lower, upper) = (&s.lower[..m], &s.upper[..m]);
-            let left = reduce::karnik_mendel(&s.cos_x_l, lower, upper);
-            let right = reduce::karnik_mendel(&s.cos_x_r, lower, upper);
-            return Reduced {
-                crisp: 0.5 * (left.c_l + right.c_r),
-                c_l: left.c_l,
-                c_r: right.c_r,
+            let (left, right) = &self.cos_points;
+            for (k, &(output, _)) in left.iter().chain(right).enumerate() {
+                s.lower[k] = s.firing_by_output[output].lower;
+                s.upper[k] = s.firing_by_output[output].upper;
+            }
+            let m = left.len();
+            let ends = |from: usize| {
+                [
+                    &s.cos_x[from..][..m],
+                    &s.lower[from..][..m],
+                    &s.upper[from..][..m],
+                ]
             };
+            let (out, found) = reduce::centre_of_sets_from(ends(0), ends(m), *switch);
+            *switch = found;
+            return out;
         }
         self.aggregate_footprint();
         let s = &self.scratch;
         let n = self.grid.len();
         let (lower, upper) = (&s.lower[..n], &s.upper[..n]);
         let x = &self.grid[..];
+        if self.spec.reducer == TypeReducer::CentroidKm {
+            let (out, found) = reduce::karnik_mendel_from(x, lower, upper, *switch);
+            *switch = found;
+            return out;
+        }
         let reducer = match self.spec.reducer {
             TypeReducer::CentroidEkm => reduce::enhanced_karnik_mendel,
             TypeReducer::CentroidEiasc => reduce::eiasc,
