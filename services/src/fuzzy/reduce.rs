@@ -90,6 +90,12 @@ fn no_firing(x: &[f64]) -> Reduced {
 /// vector width (no fused multiply-add), so results are reproducible bit for bit.
 #[multiversion::multiversion(targets("x86_64+avx2"))]
 fn sums2(x: &[f64], w1: &[f64], w2: &[f64]) -> [f64; 4] {
+    lane_sums(x, w1, w2)
+}
+
+/// [`sums2`], inlined into callers that dispatch once for several sums.
+#[inline(always)]
+fn lane_sums(x: &[f64], w1: &[f64], w2: &[f64]) -> [f64; 4] {
     let (w1, w2) = (&w1[..x.len()], &w2[..x.len()]);
     let mut acc = [[0.0f64; 4]; 4];
     let mut add = |k: usize, x: f64, w1: f64, w2: f64| {
@@ -122,13 +128,14 @@ pub fn endpoints_at(x: &[f64], lower: &[f64], upper: &[f64], l: usize, r: usize)
 
 /// Numerators and denominators of both endpoints at switch points `(l, r)`:
 /// `[num_l, den_l, num_r, den_r]`.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 fn endpoint_sums(x: &[f64], lower: &[f64], upper: &[f64], (l, r): Switch) -> [f64; 4] {
     let (m1, m2) = (l.min(r), l.max(r));
     // Between the switch points both endpoints use the same weight.
     let middle = if l <= r { lower } else { upper };
-    let head = sums2(&x[..m1], &upper[..m1], &lower[..m1]);
-    let mid = sums2(&x[m1..m2], &middle[m1..m2], &middle[m1..m2]);
-    let tail = sums2(&x[m2..], &lower[m2..], &upper[m2..]);
+    let head = lane_sums(&x[..m1], &upper[..m1], &lower[..m1]);
+    let mid = lane_sums(&x[m1..m2], &middle[m1..m2], &middle[m1..m2]);
+    let tail = lane_sums(&x[m2..], &lower[m2..], &upper[m2..]);
     [0, 1, 2, 3].map(|i| head[i] + mid[i] + tail[i])
 }
 
@@ -279,9 +286,13 @@ fn switch_search(
             (next, k, -1.0)
         };
         let (mut a_next, mut b_next) = (a, b);
-        for i in from..to {
-            let delta = sign * (before[i] - after[i]);
-            a_next += x[i] * delta;
+        let moved = x[from..to]
+            .iter()
+            .zip(&before[from..to])
+            .zip(&after[from..to]);
+        for ((x, before), after) in moved {
+            let delta = sign * (before - after);
+            a_next += x * delta;
             b_next += delta;
         }
         // The running sums' error is about one rounding of the largest sum they held, so
