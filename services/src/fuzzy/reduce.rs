@@ -60,17 +60,6 @@ fn switch_index(x: &[f64], y: f64) -> usize {
     x.partition_point(|&xi| xi <= y)
 }
 
-/// `switch_index(x, y)` found by walking from `k`: cheap when the switch moves little.
-fn walk_switch_index(x: &[f64], y: f64, mut k: usize) -> usize {
-    while k < x.len() && x[k] <= y {
-        k += 1;
-    }
-    while k > 0 && !(x[k - 1] <= y) {
-        k -= 1;
-    }
-    k
-}
-
 fn total_is_zero(lower: &[f64], upper: &[f64]) -> bool {
     upper.iter().chain(lower).all(|&w| w <= 0.0)
 }
@@ -269,8 +258,9 @@ fn switch_search(
     if !(b > 0.0) {
         return None;
     }
-    // The denominator where the sums were last exact (they are at the start).
-    let mut exact_b = b;
+    // The largest denominator the running sums held since they were last exact (they are at
+    // the start): their error is about one rounding of it.
+    let mut largest_b = b;
     for _ in 0..=n {
         // A centroid lies inside the universe; rounding of the running sums may not.
         let y = (a / b).clamp(x[0], x[n - 1]);
@@ -278,30 +268,26 @@ fn switch_search(
         if (k == 0 || x[k - 1] <= y) && (k == n || y <= x[k]) {
             return Some(k);
         }
-        let next = walk_switch_index(x, y, k);
-        // Points in [k, next) move from `after` to `before` weights, or back.
-        let (from, to, sign) = if next > k {
-            (k, next, 1.0)
-        } else {
-            (next, k, -1.0)
-        };
-        let (mut a_next, mut b_next) = (a, b);
-        let moved = x[from..to]
-            .iter()
-            .zip(&before[from..to])
-            .zip(&after[from..to]);
-        for ((x, before), after) in moved {
-            let delta = sign * (before - after);
-            a_next += x * delta;
-            b_next += delta;
+        // Walk the switch to y, moving each point passed from `after` to `before` weights
+        // (walking right) or back (walking left).
+        let (mut next, mut a_next, mut b_next) = (k, a, b);
+        while next < n && x[next] <= y {
+            let delta = before[next] - after[next];
+            (a_next, b_next) = (a_next + x[next] * delta, b_next + delta);
+            next += 1;
         }
-        // The running sums' error is about one rounding of the largest sum they held, so
-        // once the denominator has shrunk a thousandfold since they were exact, recompute.
-        if !(b_next > 1e-3 * exact_b) {
+        while next > 0 && !(x[next - 1] <= y) {
+            next -= 1;
+            let delta = after[next] - before[next];
+            (a_next, b_next) = (a_next + x[next] * delta, b_next + delta);
+        }
+        // Once the denominator is a thousandth of the largest one held, recompute exactly.
+        largest_b = largest_b.max(b_next);
+        if !(b_next > 1e-3 * largest_b) {
             let head = sums2(&x[..next], &before[..next], &before[..next]);
             let tail = sums2(&x[next..], &after[next..], &after[next..]);
             (a_next, b_next) = (head[0] + tail[0], head[1] + tail[1]);
-            exact_b = b_next;
+            largest_b = b_next;
         }
         // Rounding can put a one-point centroid just left of its point; stay put then.
         if !(b_next > 0.0) {
@@ -354,6 +340,7 @@ pub fn karnik_mendel_from(
     if total_is_zero(lower, upper) {
         return (no_firing(x), None);
     }
+
     let n = x.len();
     let start = start.map_or_else(
         || {
@@ -588,6 +575,48 @@ mod tests {
                 exact.c_r
             );
         }
+    }
+
+    #[test]
+    fn a_search_from_tiny_weights_recomputes_once_its_sums_shrink() {
+        // Started where the denominator is 1e-19, a walk raises it to 0.06 and back down to
+        // 3e-13: the running sums then carry the rounding of the 0.06.
+        let x = [
+            -0.9661204655156896,
+            -0.7724461265035403,
+            -0.4752995226680695,
+            -0.14366542978587704,
+            0.1897771295560941,
+            0.5233519989876303,
+            0.8093512443977163,
+        ];
+        let lower = [
+            1.1426480431167798e-49,
+            8.186151404565743e-20,
+            7.155400191904778e-20,
+            7.630885670423958e-50,
+            9.928938674132889e-110,
+            1.5762226820736833e-199,
+            3.05293e-319,
+        ];
+        let upper = [
+            0.0008202728738343133,
+            0.06258566910083806,
+            0.062056831686894395,
+            0.0007996546143450054,
+            1.339101343841178e-7,
+            2.914221739165525e-13,
+            8.24194839056507e-21,
+        ];
+        let exact = exhaustive(&x, &lower, &upper);
+        let (warm, _) = karnik_mendel_from(&x, &lower, &upper, Some((1, 6)));
+        assert!(
+            (warm.c_r - exact.c_r).abs() < 1e-14,
+            "{} vs {}",
+            warm.c_r,
+            exact.c_r
+        );
+        assert_eq!(warm, karnik_mendel(&x, &lower, &upper));
     }
 
     #[test]
