@@ -423,8 +423,8 @@ fn eiasc_switch(x: &[f64], lower: &[f64], upper: &[f64]) -> (Reduced, Switch) {
         a += x[l] * delta;
         b += delta;
         l += 1;
-        // `a / b <= x[l]`; a zero denominator never stops the scan.
-        if l == n || (b > 0.0 && a <= x[l] * b) {
+        // A zero denominator gives NaN, which never stops the scan.
+        if l == n || a / b <= x[l] {
             break;
         }
     }
@@ -434,7 +434,7 @@ fn eiasc_switch(x: &[f64], lower: &[f64], upper: &[f64]) -> (Reduced, Switch) {
         a_r += x[r - 1] * delta;
         b_r += delta;
         r -= 1;
-        if r == 0 || (b_r > 0.0 && a_r >= x[r - 1] * b_r) {
+        if r == 0 || a_r / b_r >= x[r - 1] {
             break;
         }
     }
