@@ -21,8 +21,10 @@ impl TNorm {
     }
 }
 
-/// Points aggregated together; the sampled rows are padded to a multiple of it.
-const CHUNK: usize = 32;
+/// Points aggregated together: wide chunks, then narrow ones for the rest; the sampled rows
+/// are padded to a multiple of the narrow chunk.
+const WIDE: usize = 32;
+const NARROW: usize = 8;
 
 /// The aggregated footprint `max over sets of T(firing, mu)`, pointwise for the lower and
 /// the upper memberships at once, over whole chunks of the sampled rows (`rows_*[b]` = set
@@ -45,22 +47,37 @@ fn aggregate(
 #[inline(always)]
 fn aggregate_with(
     (lower, upper): (&mut [f64], &mut [f64]),
+    rows: (&[f64], &[f64]),
+    firing: &[(usize, Interval)],
+    t: impl Fn(f64, f64) -> f64 + Copy,
+) {
+    let n = lower.len();
+    let wide = n / WIDE * WIDE;
+    let (lower_wide, lower_rest) = lower.split_at_mut(wide);
+    let (upper_wide, upper_rest) = upper.split_at_mut(wide);
+    aggregate_chunks::<WIDE>((lower_wide, upper_wide), 0, n, rows, firing, t);
+    aggregate_chunks::<NARROW>((lower_rest, upper_rest), wide, n, rows, firing, t);
+}
+
+/// [`aggregate`] over the points `from..` in chunks of `N` (rows of length `stride`).
+#[inline(always)]
+fn aggregate_chunks<const N: usize>(
+    (lower, upper): (&mut [f64], &mut [f64]),
+    from: usize,
+    stride: usize,
     (rows_lower, rows_upper): (&[f64], &[f64]),
     firing: &[(usize, Interval)],
     t: impl Fn(f64, f64) -> f64,
 ) {
     let max = |a: f64, b: f64| if a > b { a } else { b };
-    let n = lower.len();
-    let chunks = lower
-        .chunks_exact_mut(CHUNK)
-        .zip(upper.chunks_exact_mut(CHUNK));
-    for (start, (out_lower, out_upper)) in (0..n).step_by(CHUNK).zip(chunks) {
-        let (mut acc_lower, mut acc_upper) = ([0.0f64; CHUNK], [0.0f64; CHUNK]);
+    let chunks = lower.chunks_exact_mut(N).zip(upper.chunks_exact_mut(N));
+    for (start, (out_lower, out_upper)) in (from..).step_by(N).zip(chunks) {
+        let (mut acc_lower, mut acc_upper) = ([0.0f64; N], [0.0f64; N]);
         for &(row, f) in firing {
-            let at = row * n + start;
-            let mu_lower = &rows_lower[at..at + CHUNK];
-            let mu_upper = &rows_upper[at..at + CHUNK];
-            for k in 0..CHUNK {
+            let at = row * stride + start;
+            let mu_lower = &rows_lower[at..at + N];
+            let mu_upper = &rows_upper[at..at + N];
+            for k in 0..N {
                 acc_lower[k] = max(acc_lower[k], t(mu_lower[k], f.lower));
                 acc_upper[k] = max(acc_upper[k], t(mu_upper[k], f.upper));
             }
@@ -211,7 +228,7 @@ impl It2Fis {
         let grid: Vec<f64> = (0..n)
             .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
             .collect();
-        let padded = n.div_ceil(CHUNK) * CHUNK;
+        let padded = n.div_ceil(NARROW) * NARROW;
         let sample = |set: &It2Set| -> (Vec<f64>, Vec<f64>) {
             let (mut lower, mut upper): (Vec<f64>, Vec<f64>) = grid
                 .iter()
