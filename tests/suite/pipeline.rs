@@ -319,10 +319,18 @@ fn ps_lists_a_running_pipeline_and_sees_a_stopped_service() {
         .status()
         .unwrap()
         .success());
-    let stopped = ps_rows(pid)
-        .into_iter()
-        .find(|r| r["name"] == "controller")
-        .unwrap();
+    // SIGSTOP takes effect when the kernel next handles the process, not when kill returns.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let stopped = loop {
+        let controller = ps_rows(pid)
+            .into_iter()
+            .find(|r| r["name"] == "controller")
+            .unwrap();
+        if controller["state"] == "stopped" || Instant::now() > deadline {
+            break controller;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
     assert!(Command::new("kill")
         .args(["-CONT", &controller])
         .status()
