@@ -67,14 +67,14 @@ pub(crate) fn block_evaluation(reducer: TypeReducer, inputs: BlockInputs, repeat
         BlockInputs::Scattered => 0.618_033_988_7,
         BlockInputs::Path => 0.005,
     };
-    let inputs: Vec<(f64, f64)> = (0..CALLS)
+    let points: Vec<(f64, f64)> = (0..CALLS)
         .map(|i| {
             let t = i as f64 * step;
             ((t.sin()), (1.7 * t).cos())
         })
         .collect();
     time(repeats, CALLS as f64, || {
-        for &(e, de) in &inputs {
+        for &(e, de) in &points {
             black_box(fis.evaluate(black_box(e), black_box(de)));
         }
     })

@@ -157,9 +157,6 @@ pub struct FisSpec {
 /// The crisp output of one evaluation and the type-reduced interval.
 pub type FisOutput = Reduced;
 
-/// `(output set, one end of its centroid)`, ascending by that end.
-type CentroidEnds = Vec<(usize, f64)>;
-
 /// A ready-to-evaluate fuzzy system with its output sets sampled on the grid.
 #[derive(Debug, Clone)]
 pub struct It2Fis {
@@ -171,8 +168,9 @@ pub struct It2Fis {
     /// Row length of the sampled memberships: the grid rounded up to whole chunks.
     padded: usize,
     /// Centre-of-sets points: the output sets in ascending order of their centroid's left
-    /// end (`.0`) and of its right end (`.1`).
-    cos_points: (CentroidEnds, CentroidEnds),
+    /// end, then again in ascending order of its right end, with that end in `cos_x`.
+    cos_outputs: Vec<usize>,
+    cos_x: Vec<f64>,
     scratch: Scratch,
     /// Switch points of the last centroid-KM evaluation by [`It2Fis::evaluate`].
     switch: Option<Switch>,
@@ -187,7 +185,6 @@ struct Scratch {
     firing: Vec<(usize, Interval)>,
     lower: Vec<f64>,
     upper: Vec<f64>,
-    cos_x: Vec<f64>,
 }
 
 impl It2Fis {
@@ -251,7 +248,10 @@ impl It2Fis {
             points.sort_by(|a, b| a.1.total_cmp(&b.1));
             points
         };
-        let cos_points = (ascending(|c| c.c_l), ascending(|c| c.c_r));
+        let (cos_outputs, cos_x) = ascending(|c| c.c_l)
+            .into_iter()
+            .chain(ascending(|c| c.c_r))
+            .unzip();
         let m = spec.output_sets.len();
         let scratch = Scratch {
             mu_e: vec![Interval::ZERO; spec.input_sets.len()],
@@ -260,12 +260,6 @@ impl It2Fis {
             firing: Vec::with_capacity(spec.output_sets.len()),
             lower: vec![0.0; padded.max(2 * m)],
             upper: vec![0.0; padded.max(2 * m)],
-            cos_x: cos_points
-                .0
-                .iter()
-                .chain(&cos_points.1)
-                .map(|p| p.1)
-                .collect(),
         };
         Ok(It2Fis {
             spec,
@@ -273,7 +267,8 @@ impl It2Fis {
             output_lower: rows_lower.concat(),
             output_upper: rows_upper.concat(),
             padded,
-            cos_points,
+            cos_outputs,
+            cos_x,
             scratch,
             switch: None,
         })
@@ -365,15 +360,14 @@ impl It2Fis {
                 acc.lower += f.lower;
                 acc.upper += f.upper;
             }
-            let (left, right) = &self.cos_points;
-            for (k, &(output, _)) in left.iter().chain(right).enumerate() {
+            for (k, &output) in self.cos_outputs.iter().enumerate() {
                 s.lower[k] = s.firing_by_output[output].lower;
                 s.upper[k] = s.firing_by_output[output].upper;
             }
-            let m = left.len();
+            let m = self.cos_outputs.len() / 2;
             let ends = |from: usize| {
                 [
-                    &s.cos_x[from..][..m],
+                    &self.cos_x[from..][..m],
                     &s.lower[from..][..m],
                     &s.upper[from..][..m],
                 ]
@@ -387,17 +381,16 @@ impl It2Fis {
         let n = self.grid.len();
         let (lower, upper) = (&s.lower[..n], &s.upper[..n]);
         let x = &self.grid[..];
-        if self.spec.reducer == TypeReducer::CentroidKm {
-            let (out, found) = reduce::karnik_mendel_from(x, lower, upper, *switch);
-            *switch = found;
-            return out;
-        }
         let reducer = match self.spec.reducer {
             TypeReducer::CentroidEkm => reduce::enhanced_karnik_mendel,
             TypeReducer::CentroidEiasc => reduce::eiasc,
             TypeReducer::CentroidNieTan => reduce::nie_tan,
             TypeReducer::CentroidWuMendel => reduce::wu_mendel,
-            TypeReducer::CentroidKm | TypeReducer::CentreOfSets => reduce::karnik_mendel,
+            TypeReducer::CentroidKm | TypeReducer::CentreOfSets => {
+                let (out, found) = reduce::karnik_mendel_from(x, lower, upper, *switch);
+                *switch = found;
+                return out;
+            }
         };
         reducer(x, lower, upper)
     }
