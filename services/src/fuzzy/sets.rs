@@ -14,6 +14,14 @@ impl Interval {
         lower: 0.0,
         upper: 0.0,
     };
+
+    /// Both ends through `exp`.
+    pub fn exp(self) -> Interval {
+        Interval {
+            lower: self.lower.exp(),
+            upper: self.upper.exp(),
+        }
+    }
 }
 
 /// An interval type-2 fuzzy set on the real line.
@@ -54,9 +62,41 @@ pub enum It2Set {
     },
 }
 
-fn gaussian(x: f64, centre: f64, sigma: f64) -> f64 {
+/// The exponent of a Gaussian membership: `gaussian(x) = exp(gaussian_exponent(x))`.
+fn gaussian_exponent(x: f64, centre: f64, sigma: f64) -> f64 {
     let z = (x - centre) / sigma;
-    (-0.5 * z * z).exp()
+    -0.5 * z * z
+}
+
+/// Eqs. 34/35: the upper Gaussian from the nearer centre (1 between them), the lower one
+/// from the farther centre; as exponents.
+fn uncertain_centre_exponents(x: f64, centre_low: f64, centre_high: f64, sigma: f64) -> Interval {
+    let upper = if x < centre_low {
+        gaussian_exponent(x, centre_low, sigma)
+    } else if x > centre_high {
+        gaussian_exponent(x, centre_high, sigma)
+    } else {
+        0.0
+    };
+    let lower = if x <= 0.5 * (centre_low + centre_high) {
+        gaussian_exponent(x, centre_high, sigma)
+    } else {
+        gaussian_exponent(x, centre_low, sigma)
+    };
+    Interval { lower, upper }
+}
+
+/// Eqs. 32/33: the narrow Gaussian below, the wide one above; as exponents.
+fn uncertain_width_exponents(x: f64, centre: f64, sigma_low: f64, sigma_high: f64) -> Interval {
+    Interval {
+        lower: gaussian_exponent(x, centre, sigma_low),
+        upper: gaussian_exponent(x, centre, sigma_high),
+    }
+}
+
+#[cfg(test)]
+fn gaussian(x: f64, centre: f64, sigma: f64) -> f64 {
+    gaussian_exponent(x, centre, sigma).exp()
 }
 
 /// The trapezoid `left..left_top..right_top..right` (a triangle when the tops coincide).
@@ -111,29 +151,12 @@ impl It2Set {
                 centre_low,
                 centre_high,
                 sigma,
-            } => {
-                let upper = if x < centre_low {
-                    gaussian(x, centre_low, sigma)
-                } else if x > centre_high {
-                    gaussian(x, centre_high, sigma)
-                } else {
-                    1.0
-                };
-                let lower = if x <= 0.5 * (centre_low + centre_high) {
-                    gaussian(x, centre_high, sigma)
-                } else {
-                    gaussian(x, centre_low, sigma)
-                };
-                Interval { lower, upper }
-            }
+            } => uncertain_centre_exponents(x, centre_low, centre_high, sigma).exp(),
             It2Set::GaussianUncertainWidth {
                 centre,
                 sigma_low,
                 sigma_high,
-            } => Interval {
-                lower: gaussian(x, centre, sigma_low),
-                upper: gaussian(x, centre, sigma_high),
-            },
+            } => uncertain_width_exponents(x, centre, sigma_low, sigma_high).exp(),
             It2Set::Triangular {
                 left,
                 peak,
@@ -149,6 +172,29 @@ impl It2Set {
                 shrink,
                 lower_height,
             } => linear_membership(x, [left, left_top, right_top, right], shrink, lower_height),
+        }
+    }
+
+    /// For the Gaussian shapes, the exponents of the membership interval of `x`: the
+    /// interval is their `exp` (an exponent of 0 gives exactly 1).
+    pub fn exponents(&self, x: f64) -> Option<Interval> {
+        match *self {
+            It2Set::GaussianUncertainCentre {
+                centre_low,
+                centre_high,
+                sigma,
+            } => Some(uncertain_centre_exponents(
+                x,
+                centre_low,
+                centre_high,
+                sigma,
+            )),
+            It2Set::GaussianUncertainWidth {
+                centre,
+                sigma_low,
+                sigma_high,
+            } => Some(uncertain_width_exponents(x, centre, sigma_low, sigma_high)),
+            It2Set::Triangular { .. } | It2Set::Trapezoidal { .. } => None,
         }
     }
 

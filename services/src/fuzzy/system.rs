@@ -87,11 +87,29 @@ fn aggregate_chunks<const N: usize>(
     }
 }
 
+/// What the fuzzified inputs hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Grades {
+    Memberships,
+    /// The memberships' exponents, for the min t-norm on Gaussian sets: `exp` is monotone,
+    /// so the min of two memberships is the `exp` of the min of their exponents, one `exp`
+    /// per rule instead of one per set and input.
+    Exponents,
+}
+
 /// The firing interval of `rule` from the fuzzified inputs.
-fn fire(s: &Scratch, rule: &Rule, tnorm: TNorm) -> Interval {
-    Interval {
-        lower: tnorm.apply(s.mu_e[rule.e].lower, s.mu_de[rule.de].lower),
-        upper: tnorm.apply(s.mu_e[rule.e].upper, s.mu_de[rule.de].upper),
+fn fire(s: &Scratch, rule: &Rule, tnorm: TNorm, grades: Grades) -> Interval {
+    let (e, de) = (s.mu_e[rule.e], s.mu_de[rule.de]);
+    match grades {
+        Grades::Memberships => Interval {
+            lower: tnorm.apply(e.lower, de.lower),
+            upper: tnorm.apply(e.upper, de.upper),
+        },
+        Grades::Exponents => Interval {
+            lower: e.lower.min(de.lower),
+            upper: e.upper.min(de.upper),
+        }
+        .exp(),
     }
 }
 
@@ -171,6 +189,7 @@ pub struct It2Fis {
     /// end, then again in ascending order of its right end, with that end in `cos_x`.
     cos_outputs: Vec<usize>,
     cos_x: Vec<f64>,
+    grades: Grades,
     scratch: Scratch,
     /// Switch points of the last centroid-KM evaluation by [`It2Fis::evaluate`].
     switch: Option<Switch>,
@@ -178,6 +197,7 @@ pub struct It2Fis {
 
 #[derive(Debug, Clone, Default)]
 struct Scratch {
+    /// The inputs' [`Grades`] in each input set.
     mu_e: Vec<Interval>,
     mu_de: Vec<Interval>,
     firing_by_output: Vec<Interval>,
@@ -252,6 +272,18 @@ impl It2Fis {
             .into_iter()
             .chain(ascending(|c| c.c_r))
             .unzip();
+        // Two exps per rule against two per set and input.
+        let exponents_pay = spec.tnorm == TNorm::Min
+            && spec.rules.len() < 2 * spec.input_sets.len()
+            && spec
+                .input_sets
+                .iter()
+                .all(|set| set.exponents(lo).is_some());
+        let grades = if exponents_pay {
+            Grades::Exponents
+        } else {
+            Grades::Memberships
+        };
         let m = spec.output_sets.len();
         let scratch = Scratch {
             mu_e: vec![Interval::ZERO; spec.input_sets.len()],
@@ -269,6 +301,7 @@ impl It2Fis {
             padded,
             cos_outputs,
             cos_x,
+            grades,
             scratch,
             switch: None,
         })
@@ -306,9 +339,15 @@ impl It2Fis {
 
     fn fuzzify(&mut self, e: f64, de: f64) {
         let (e, de) = (self.sanitize(e), self.sanitize(de));
+        let exponents = self.grades == Grades::Exponents;
+        let grade = |set: &It2Set, x: f64| {
+            set.exponents(x)
+                .filter(|_| exponents)
+                .unwrap_or_else(|| set.membership(x))
+        };
         for (i, set) in self.spec.input_sets.iter().enumerate() {
-            self.scratch.mu_e[i] = set.membership(e);
-            self.scratch.mu_de[i] = set.membership(de);
+            self.scratch.mu_e[i] = grade(set, e);
+            self.scratch.mu_de[i] = grade(set, de);
         }
     }
 
@@ -318,7 +357,7 @@ impl It2Fis {
         // max over rules of T(f, mu_B) equals T(max f, mu_B) for rules sharing a consequent.
         s.firing_by_output.fill(Interval::ZERO);
         for rule in &self.spec.rules {
-            let f = fire(s, rule, tnorm);
+            let f = fire(s, rule, tnorm, self.grades);
             let acc = &mut s.firing_by_output[rule.output];
             acc.lower = acc.lower.max(f.lower);
             acc.upper = acc.upper.max(f.upper);
@@ -355,7 +394,7 @@ impl It2Fis {
             // Rules sharing a consequent share its centroid: their firing intervals add up.
             s.firing_by_output.fill(Interval::ZERO);
             for rule in &self.spec.rules {
-                let f = fire(s, rule, tnorm);
+                let f = fire(s, rule, tnorm, self.grades);
                 let acc = &mut s.firing_by_output[rule.output];
                 acc.lower += f.lower;
                 acc.upper += f.upper;
@@ -393,5 +432,38 @@ impl It2Fis {
             }
         };
         reducer(x, lower, upper)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fuzzy::{FisConfig, SetShape};
+
+    #[test]
+    fn firing_on_exponents_gives_the_memberships_bits() {
+        for shape in [
+            SetShape::GaussianUncertainCentre,
+            SetShape::GaussianUncertainWidth,
+        ] {
+            let config = FisConfig {
+                shape,
+                ..FisConfig::default()
+            };
+            let mut on_exponents = config.build().unwrap();
+            assert_eq!(on_exponents.grades, Grades::Exponents);
+            let mut on_memberships = on_exponents.clone();
+            on_memberships.grades = Grades::Memberships;
+            for i in 0..=120 {
+                for j in 0..=120 {
+                    let (e, de) = (-1.2 + 0.02 * i as f64, 1.2 - 0.0199 * j as f64);
+                    assert_eq!(
+                        on_exponents.footprint(e, de),
+                        on_memberships.footprint(e, de),
+                        "{shape:?} at ({e}, {de})"
+                    );
+                }
+            }
+        }
     }
 }
