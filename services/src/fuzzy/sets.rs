@@ -68,29 +68,71 @@ fn gaussian_exponent(x: f64, centre: f64, sigma: f64) -> f64 {
     -0.5 * z * z
 }
 
-/// Eqs. 34/35: the upper Gaussian from the nearer centre (1 between them), the lower one
-/// from the farther centre; as exponents.
-fn uncertain_centre_exponents(x: f64, centre_low: f64, centre_high: f64, sigma: f64) -> Interval {
-    let upper = if x < centre_low {
-        gaussian_exponent(x, centre_low, sigma)
-    } else if x > centre_high {
-        gaussian_exponent(x, centre_high, sigma)
+/// Eqs. 32-35 as exponents, in one branch-free formula: the upper Gaussian from the point of
+/// `[centre_low, centre_high]` nearest `x` (exponent 0 inside it), the lower one from the end
+/// of it beyond `middle`; an uncertain width has both ends at its centre.
+#[inline(always)]
+fn gaussian_exponents(
+    x: f64,
+    [centre_low, centre_high, middle, sigma_lower, sigma_upper]: [f64; 5],
+) -> Interval {
+    let above_low = if x > centre_low { x } else { centre_low };
+    let nearest = if above_low < centre_high {
+        above_low
     } else {
-        0.0
+        centre_high
     };
-    let lower = if x <= 0.5 * (centre_low + centre_high) {
-        gaussian_exponent(x, centre_high, sigma)
-    } else {
-        gaussian_exponent(x, centre_low, sigma)
-    };
-    Interval { lower, upper }
+    let farther = if x <= middle { centre_high } else { centre_low };
+    Interval {
+        lower: gaussian_exponent(x, farther, sigma_lower),
+        upper: gaussian_exponent(x, nearest, sigma_upper),
+    }
 }
 
-/// Eqs. 32/33: the narrow Gaussian below, the wide one above; as exponents.
-fn uncertain_width_exponents(x: f64, centre: f64, sigma_low: f64, sigma_high: f64) -> Interval {
-    Interval {
-        lower: gaussian_exponent(x, centre, sigma_low),
-        upper: gaussian_exponent(x, centre, sigma_high),
+/// A Gaussian set's parameters as [`gaussian_exponents`] takes them.
+fn gaussian_row(low: f64, high: f64, sigma_lower: f64, sigma_upper: f64) -> [f64; 5] {
+    [low, high, 0.5 * (low + high), sigma_lower, sigma_upper]
+}
+
+/// Gaussian sets in columns, so that one input's exponents in all of them are computed
+/// together (the loop vectorises).
+#[derive(Debug, Clone)]
+pub struct GaussianColumns {
+    /// `[centre_low, centre_high, middle, sigma_lower, sigma_upper]` of each set.
+    columns: [Vec<f64>; 5],
+}
+
+impl GaussianColumns {
+    /// `None` unless every set is Gaussian.
+    pub fn new(sets: &[It2Set]) -> Option<Self> {
+        let mut columns: [Vec<f64>; 5] = Default::default();
+        for set in sets {
+            for (column, value) in columns.iter_mut().zip(set.gaussian_parameters()?) {
+                column.push(value);
+            }
+        }
+        Some(GaussianColumns { columns })
+    }
+
+    /// The exponents of `x` in every set, as [`It2Set::exponents`] gives them.
+    pub fn exponents(&self, x: f64, out: &mut [Interval]) {
+        columns_exponents(&self.columns, x, out);
+    }
+}
+
+#[multiversion::multiversion(targets("x86_64+avx512f", "x86_64+avx2"))]
+fn columns_exponents(columns: &[Vec<f64>; 5], x: f64, out: &mut [Interval]) {
+    let [centre_low, centre_high, middle, sigma_lower, sigma_upper] = columns;
+    let n = out.len().min(centre_low.len());
+    for i in 0..n {
+        let parameters = [
+            centre_low[i],
+            centre_high[i],
+            middle[i],
+            sigma_lower[i],
+            sigma_upper[i],
+        ];
+        out[i] = gaussian_exponents(x, parameters);
     }
 }
 
@@ -151,12 +193,12 @@ impl It2Set {
                 centre_low,
                 centre_high,
                 sigma,
-            } => uncertain_centre_exponents(x, centre_low, centre_high, sigma).exp(),
+            } => gaussian_exponents(x, gaussian_row(centre_low, centre_high, sigma, sigma)).exp(),
             It2Set::GaussianUncertainWidth {
                 centre,
                 sigma_low,
                 sigma_high,
-            } => uncertain_width_exponents(x, centre, sigma_low, sigma_high).exp(),
+            } => gaussian_exponents(x, gaussian_row(centre, centre, sigma_low, sigma_high)).exp(),
             It2Set::Triangular {
                 left,
                 peak,
@@ -178,22 +220,22 @@ impl It2Set {
     /// For the Gaussian shapes, the exponents of the membership interval of `x`: the
     /// interval is their `exp` (an exponent of 0 gives exactly 1).
     pub fn exponents(&self, x: f64) -> Option<Interval> {
+        Some(gaussian_exponents(x, self.gaussian_parameters()?))
+    }
+
+    /// `[centre_low, centre_high, middle, sigma_lower, sigma_upper]` of a Gaussian set.
+    fn gaussian_parameters(&self) -> Option<[f64; 5]> {
         match *self {
             It2Set::GaussianUncertainCentre {
                 centre_low,
                 centre_high,
                 sigma,
-            } => Some(uncertain_centre_exponents(
-                x,
-                centre_low,
-                centre_high,
-                sigma,
-            )),
+            } => Some(gaussian_row(centre_low, centre_high, sigma, sigma)),
             It2Set::GaussianUncertainWidth {
                 centre,
                 sigma_low,
                 sigma_high,
-            } => Some(uncertain_width_exponents(x, centre, sigma_low, sigma_high)),
+            } => Some(gaussian_row(centre, centre, sigma_low, sigma_high)),
             It2Set::Triangular { .. } | It2Set::Trapezoidal { .. } => None,
         }
     }

@@ -1,7 +1,7 @@
 //! A two-input, one-output Mamdani interval type-2 fuzzy system.
 
 use super::reduce::{self, Reduced, Switch, TypeReducer};
-use super::sets::{Interval, It2Set};
+use super::sets::{GaussianColumns, Interval, It2Set};
 use serde::{Deserialize, Serialize};
 
 /// Conjunction and implication operator.
@@ -189,6 +189,8 @@ pub struct It2Fis {
     /// end, then again in ascending order of its right end, with that end in `cos_x`.
     cos_outputs: Vec<usize>,
     cos_x: Vec<f64>,
+    /// The input sets in columns, when they are all Gaussian.
+    input_gaussians: Option<GaussianColumns>,
     grades: Grades,
     scratch: Scratch,
     /// Switch points of the last centroid-KM evaluation by [`It2Fis::evaluate`].
@@ -273,12 +275,10 @@ impl It2Fis {
             .chain(ascending(|c| c.c_r))
             .unzip();
         // Two exps per rule against two per set and input.
+        let input_gaussians = GaussianColumns::new(&spec.input_sets);
         let exponents_pay = spec.tnorm == TNorm::Min
             && spec.rules.len() < 2 * spec.input_sets.len()
-            && spec
-                .input_sets
-                .iter()
-                .all(|set| set.exponents(lo).is_some());
+            && input_gaussians.is_some();
         let grades = if exponents_pay {
             Grades::Exponents
         } else {
@@ -301,6 +301,7 @@ impl It2Fis {
             padded,
             cos_outputs,
             cos_x,
+            input_gaussians,
             grades,
             scratch,
             switch: None,
@@ -339,15 +340,20 @@ impl It2Fis {
 
     fn fuzzify(&mut self, e: f64, de: f64) {
         let (e, de) = (self.sanitize(e), self.sanitize(de));
-        let exponents = self.grades == Grades::Exponents;
-        let grade = |set: &It2Set, x: f64| {
-            set.exponents(x)
-                .filter(|_| exponents)
-                .unwrap_or_else(|| set.membership(x))
+        let s = &mut self.scratch;
+        let Some(gaussians) = &self.input_gaussians else {
+            for (i, set) in self.spec.input_sets.iter().enumerate() {
+                s.mu_e[i] = set.membership(e);
+                s.mu_de[i] = set.membership(de);
+            }
+            return;
         };
-        for (i, set) in self.spec.input_sets.iter().enumerate() {
-            self.scratch.mu_e[i] = grade(set, e);
-            self.scratch.mu_de[i] = grade(set, de);
+        gaussians.exponents(e, &mut s.mu_e);
+        gaussians.exponents(de, &mut s.mu_de);
+        if self.grades == Grades::Memberships {
+            for mu in s.mu_e.iter_mut().chain(&mut s.mu_de) {
+                *mu = mu.exp();
+            }
         }
     }
 
@@ -441,7 +447,7 @@ mod tests {
     use crate::fuzzy::{FisConfig, SetShape};
 
     #[test]
-    fn firing_on_exponents_gives_the_memberships_bits() {
+    fn firing_on_exponents_and_columns_give_the_set_by_set_bits() {
         for shape in [
             SetShape::GaussianUncertainCentre,
             SetShape::GaussianUncertainWidth,
@@ -452,15 +458,24 @@ mod tests {
             };
             let mut on_exponents = config.build().unwrap();
             assert_eq!(on_exponents.grades, Grades::Exponents);
+            assert!(on_exponents.input_gaussians.is_some());
             let mut on_memberships = on_exponents.clone();
             on_memberships.grades = Grades::Memberships;
+            let mut set_by_set = on_memberships.clone();
+            set_by_set.input_gaussians = None;
             for i in 0..=120 {
                 for j in 0..=120 {
                     let (e, de) = (-1.2 + 0.02 * i as f64, 1.2 - 0.0199 * j as f64);
+                    let footprint = on_exponents.footprint(e, de);
                     assert_eq!(
-                        on_exponents.footprint(e, de),
+                        footprint,
                         on_memberships.footprint(e, de),
-                        "{shape:?} at ({e}, {de})"
+                        "{shape:?} ({e}, {de})"
+                    );
+                    assert_eq!(
+                        footprint,
+                        set_by_set.footprint(e, de),
+                        "{shape:?} ({e}, {de})"
                     );
                 }
             }
