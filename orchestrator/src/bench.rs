@@ -33,8 +33,17 @@ pub struct BenchArgs {
     soak: Option<u64>,
 }
 
+/// How long `f` runs before it is timed, so that the processor's clock has ramped up and the
+/// caches hold its data (a measurement of 20 ms straight after start-up ran up to 1.4 times
+/// slower).
+const WARM_UP: Duration = Duration::from_millis(100);
+
 /// Median and spread of `repeats` timings of `f`, in seconds per call of `f` divided by `per`.
 fn time(repeats: usize, per: f64, mut f: impl FnMut()) -> Value {
+    let warm_up = Instant::now();
+    while warm_up.elapsed() < WARM_UP {
+        f();
+    }
     summary(
         (0..repeats)
             .map(|_| {
