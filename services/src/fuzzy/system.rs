@@ -365,8 +365,9 @@ impl It2Fis {
         for rule in &self.spec.rules {
             let f = fire(s, rule, tnorm, self.grades);
             let acc = &mut s.firing_by_output[rule.output];
-            acc.lower = acc.lower.max(f.lower);
-            acc.upper = acc.upper.max(f.upper);
+            // Firing strengths are never NaN.
+            let max = |a: f64, b: f64| if a > b { a } else { b };
+            (acc.lower, acc.upper) = (max(acc.lower, f.lower), max(acc.upper, f.upper));
         }
         s.firing.clear();
         let fired = s.firing_by_output.iter().enumerate();
