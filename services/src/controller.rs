@@ -1,7 +1,6 @@
 //! Tracking controllers: the paper's IT2 fuzzy "like PID" and Kanayama's (1990) baseline.
 
-use crate::fuzzy::reduce::Switch;
-use crate::fuzzy::{FisConfig, It2Fis};
+use crate::fuzzy::{FisConfig, It2Fis, WarmStart};
 use crate::gains::Gains;
 use it2track_types::{Pose, ReferenceSample, TrackingError, WheelCommand};
 use nalgebra::{Rotation2, Vector2};
@@ -89,8 +88,8 @@ pub struct It2Pid {
     feed_forward: Option<f64>,
     integrators: [f64; 3],
     previous_error: Option<[f64; 3]>,
-    /// Per axis, the PI and PD blocks' last centroid-KM switch points, where they start next.
-    switches: [[Option<Switch>; 2]; 3],
+    /// Per axis, where the PI and PD blocks' centroid-KM searches start next.
+    switches: [[WarmStart; 2]; 3],
 }
 
 fn saturate(v: f64) -> f64 {
@@ -113,14 +112,14 @@ impl It2Pid {
             feed_forward,
             integrators: [0.0; 3],
             previous_error: None,
-            switches: [[None; 2]; 3],
+            switches: [[WarmStart::default(); 2]; 3],
         })
     }
 
     pub fn reset(&mut self) {
         self.integrators = [0.0; 3];
         self.previous_error = None;
-        self.switches = [[None; 2]; 3];
+        self.switches = [[WarmStart::default(); 2]; 3];
     }
 
     pub fn step(&mut self, reference: &ReferenceSample, measured: &Pose) -> ControllerOutput {

@@ -6,7 +6,9 @@ pub mod system;
 
 pub use reduce::{Reduced, TypeReducer};
 pub use sets::{Interval, It2Set};
-pub use system::{diagonal_rules, table_i_rules, FisOutput, FisSpec, It2Fis, Rule, TNorm, TABLE_I};
+pub use system::{
+    diagonal_rules, table_i_rules, FisOutput, FisSpec, It2Fis, Rule, TNorm, WarmStart, TABLE_I,
+};
 
 use serde::{Deserialize, Serialize};
 

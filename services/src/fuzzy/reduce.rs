@@ -412,15 +412,19 @@ fn searches_from(
     Some(finish(x, lower, upper, (l, r), Some((start, sums))))
 }
 
+/// Enhanced Karnik-Mendel's switch points to start from on `n` points: n/2.4 and n/1.7.
+pub fn enhanced_start(n: usize) -> Switch {
+    let at = |divisor: f64| ((n as f64 / divisor).round() as usize).min(n);
+    (at(2.4), at(1.7))
+}
+
 /// Enhanced Karnik-Mendel (Wu & Mendel 2009): the same iteration started at n/2.4 and
 /// n/1.7; falls back to KM where that start has a zero denominator.
 pub fn enhanced_karnik_mendel(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
     if total_is_zero(lower, upper) {
         return no_firing(x);
     }
-    let n = x.len();
-    let at = |divisor: f64| ((n as f64 / divisor).round() as usize).min(n);
-    match searches_from(x, lower, upper, (at(2.4), at(1.7))) {
+    match searches_from(x, lower, upper, enhanced_start(x.len())) {
         Some((reduced, _)) => reduced,
         None => karnik_mendel(x, lower, upper),
     }

@@ -113,6 +113,29 @@ fn fire(s: &Scratch, rule: &Rule, tnorm: TNorm, grades: Grades) -> Interval {
     }
 }
 
+/// How far (in either input) a block's inputs may move from where its last switch points were
+/// found for them to be its next start; further away they are no better than a fixed start.
+pub const WARM_RADIUS: f64 = 0.05;
+
+/// Where a block's centroid-KM searches start: the switch points of its last evaluation and
+/// the inputs they were found at.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WarmStart {
+    last: Option<(Switch, (f64, f64))>,
+}
+
+impl WarmStart {
+    /// The last switch points, if they were found within [`WARM_RADIUS`] of `(e, de)`.
+    fn near(&self, e: f64, de: f64) -> Option<Switch> {
+        let (switch, (e0, de0)) = self.last?;
+        ((e - e0).abs() <= WARM_RADIUS && (de - de0).abs() <= WARM_RADIUS).then_some(switch)
+    }
+
+    fn remember(&mut self, found: Option<Switch>, e: f64, de: f64) {
+        self.last = found.map(|switch| (switch, (e, de)));
+    }
+}
+
 /// `IF E is inputs[e] AND DE is inputs[de] THEN U is outputs[output]`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rule {
@@ -193,8 +216,8 @@ pub struct It2Fis {
     input_gaussians: Option<GaussianColumns>,
     grades: Grades,
     scratch: Scratch,
-    /// Switch points of the last centroid-KM evaluation by [`It2Fis::evaluate`].
-    switch: Option<Switch>,
+    /// Where the centroid-KM searches of [`It2Fis::evaluate`] start.
+    warm: WarmStart,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -304,7 +327,7 @@ impl It2Fis {
             input_gaussians,
             grades,
             scratch,
-            switch: None,
+            warm: WarmStart::default(),
         })
     }
 
@@ -384,16 +407,18 @@ impl It2Fis {
 
     /// Evaluates the system at `(e, de)`.
     pub fn evaluate(&mut self, e: f64, de: f64) -> FisOutput {
-        let mut switch = self.switch.take();
-        let out = self.evaluate_from(e, de, &mut switch);
-        self.switch = switch;
+        let mut warm = self.warm;
+        let out = self.evaluate_from(e, de, &mut warm);
+        self.warm = warm;
         out
     }
 
-    /// Evaluates the system at `(e, de)`, with centroid-KM starting from `switch`, the switch
-    /// points it found last time (updated here). Any start gives the same result; a close
-    /// one, such as the same block's at the previous tick, saves iterations.
-    pub fn evaluate_from(&mut self, e: f64, de: f64, switch: &mut Option<Switch>) -> FisOutput {
+    /// Evaluates the system at `(e, de)`, with the centroid-KM searches starting from `warm`
+    /// (updated here) when it is near, else where Enhanced KM starts. Any start gives the
+    /// same result; a close one, such as the same block's at the previous tick, saves
+    /// iterations.
+    pub fn evaluate_from(&mut self, e: f64, de: f64, warm: &mut WarmStart) -> FisOutput {
+        let near = warm.near(e, de);
         self.fuzzify(e, de);
         let tnorm = self.spec.tnorm;
         if self.spec.reducer == TypeReducer::CentreOfSets {
@@ -418,8 +443,8 @@ impl It2Fis {
                     &s.upper[from..][..m],
                 ]
             };
-            let (out, found) = reduce::centre_of_sets_from(ends(0), ends(m), *switch);
-            *switch = found;
+            let (out, found) = reduce::centre_of_sets_from(ends(0), ends(m), near);
+            warm.remember(found, e, de);
             return out;
         }
         self.aggregate_footprint();
@@ -433,8 +458,9 @@ impl It2Fis {
             TypeReducer::CentroidNieTan => reduce::nie_tan,
             TypeReducer::CentroidWuMendel => reduce::wu_mendel,
             TypeReducer::CentroidKm | TypeReducer::CentreOfSets => {
-                let (out, found) = reduce::karnik_mendel_from(x, lower, upper, *switch);
-                *switch = found;
+                let start = near.unwrap_or_else(|| reduce::enhanced_start(n));
+                let (out, found) = reduce::karnik_mendel_from(x, lower, upper, Some(start));
+                warm.remember(found, e, de);
                 return out;
             }
         };
@@ -446,6 +472,22 @@ impl It2Fis {
 mod tests {
     use super::*;
     use crate::fuzzy::{FisConfig, SetShape};
+
+    #[test]
+    fn a_block_starts_warm_only_near_its_last_inputs() {
+        let mut fis = FisConfig::default().build().unwrap();
+        let mut warm = WarmStart::default();
+        assert_eq!(warm.near(0.3, -0.2), None);
+        fis.evaluate_from(0.3, -0.2, &mut warm);
+        let (found, inputs) = warm.last.unwrap();
+        assert_eq!(inputs, (0.3, -0.2));
+        assert_eq!(
+            warm.near(0.3 + WARM_RADIUS, -0.2 - WARM_RADIUS),
+            Some(found)
+        );
+        assert_eq!(warm.near(0.3 + 2.0 * WARM_RADIUS, -0.2), None);
+        assert_eq!(warm.near(0.3, f64::NAN), None);
+    }
 
     #[test]
     fn firing_on_exponents_and_columns_give_the_set_by_set_bits() {
