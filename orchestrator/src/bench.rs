@@ -33,26 +33,36 @@ pub struct BenchArgs {
     soak: Option<u64>,
 }
 
-/// How long `f` runs before it is timed, so that the processor's clock has ramped up and the
-/// caches hold its data (a measurement of 20 ms straight after start-up ran up to 1.4 times
-/// slower).
+/// How long each workload runs before it is timed, so that the processor's clock has ramped up
+/// and the caches hold its data (a measurement of 20 ms straight after start-up ran up to 1.4
+/// times slower).
 const WARM_UP: Duration = Duration::from_millis(100);
 
-/// Median and spread of `repeats` timings of `f`, in seconds per call of `f` divided by `per`.
-fn time(repeats: usize, per: f64, mut f: impl FnMut()) -> Value {
-    let warm_up = Instant::now();
-    while warm_up.elapsed() < WARM_UP {
-        f();
+/// Something to time: one call of `run` makes one timing, reported divided by `per`.
+pub(crate) struct Workload {
+    per: f64,
+    run: Box<dyn FnMut()>,
+}
+
+/// Median and spread of `repeats` timings of each workload. The timings are taken round-robin,
+/// one of each workload in turn, so that a burst of load from the host (they last up to about a
+/// second here) falls on every workload alike instead of on whichever ran then.
+pub(crate) fn time_round_robin(repeats: usize, workloads: &mut [Workload]) -> Vec<Value> {
+    for workload in workloads.iter_mut() {
+        let warm_up = Instant::now();
+        while warm_up.elapsed() < WARM_UP {
+            (workload.run)();
+        }
     }
-    summary(
-        (0..repeats)
-            .map(|_| {
-                let start = Instant::now();
-                f();
-                start.elapsed().as_secs_f64() / per
-            })
-            .collect(),
-    )
+    let mut timings = vec![Vec::with_capacity(repeats); workloads.len()];
+    for _ in 0..repeats {
+        for (workload, timings) in workloads.iter_mut().zip(&mut timings) {
+            let start = Instant::now();
+            (workload.run)();
+            timings.push(start.elapsed().as_secs_f64() / workload.per);
+        }
+    }
+    timings.into_iter().map(summary).collect()
 }
 
 /// Where the block inputs of a benchmark come from.
@@ -64,7 +74,8 @@ pub(crate) enum BlockInputs {
     Path,
 }
 
-pub(crate) fn block_evaluation(reducer: TypeReducer, inputs: BlockInputs, repeats: usize) -> Value {
+/// 2000 evaluations of the default block with `reducer`.
+pub(crate) fn block_evaluation(reducer: TypeReducer, inputs: BlockInputs) -> Workload {
     let mut fis = FisConfig {
         reducer,
         ..FisConfig::default()
@@ -82,26 +93,30 @@ pub(crate) fn block_evaluation(reducer: TypeReducer, inputs: BlockInputs, repeat
             ((t.sin()), (1.7 * t).cos())
         })
         .collect();
-    time(repeats, CALLS as f64, || {
-        for &(e, de) in &points {
-            black_box(fis.evaluate(black_box(e), black_box(de)));
-        }
-    })
+    Workload {
+        per: CALLS as f64,
+        run: Box::new(move || {
+            for &(e, de) in &points {
+                black_box(fis.evaluate(black_box(e), black_box(de)));
+            }
+        }),
+    }
 }
 
-pub(crate) fn episode(reducer: TypeReducer, repeats: usize) -> Result<Value> {
+/// One 1000-step infinity episode in process with `reducer`.
+pub(crate) fn episode(reducer: TypeReducer) -> Result<Workload> {
     let mut scenario = Scenario::load("paper/infinity-aligned")?;
     if let ControllerSpec::It2Pid { fis, .. } = &mut scenario.controller {
         fis.reducer = reducer;
     }
-    let mut outcome = Ok(());
-    let timing = time(repeats, 1.0, || {
-        if let Err(e) = simulate(&scenario, |_| {}) {
-            outcome = Err(e);
-        }
-    });
-    outcome.map_err(anyhow::Error::msg)?;
-    Ok(timing)
+    // The same episode runs every time: once it succeeds, it always does.
+    simulate(&scenario, |_| {}).map_err(anyhow::Error::msg)?;
+    Ok(Workload {
+        per: 1.0,
+        run: Box::new(move || {
+            black_box(simulate(&scenario, |_| {}).is_ok());
+        }),
+    })
 }
 
 /// Topic of hop `i` of the raw ring.
@@ -424,16 +439,22 @@ pub fn run(args: BenchArgs) -> Result<()> {
         return Ok(());
     }
     let repeats = args.repeats.max(3);
-    let mut blocks = serde_json::Map::new();
-    let mut blocks_on_path = serde_json::Map::new();
-    let mut episodes = serde_json::Map::new();
+    let mut workloads = Vec::new();
     for reducer in TypeReducer::ALL {
+        workloads.push(block_evaluation(reducer, BlockInputs::Scattered));
+        workloads.push(block_evaluation(reducer, BlockInputs::Path));
+        workloads.push(episode(reducer)?);
+    }
+    let timings = time_round_robin(repeats, &mut workloads);
+    let (mut blocks, mut blocks_on_path, mut episodes) = Default::default();
+    for (reducer, timing) in TypeReducer::ALL.iter().zip(timings.chunks(3)) {
         let name = reducer.name().to_string();
-        let scattered = block_evaluation(reducer, BlockInputs::Scattered, repeats);
-        blocks.insert(name.clone(), scattered);
-        let path = block_evaluation(reducer, BlockInputs::Path, repeats);
-        blocks_on_path.insert(name.clone(), path);
-        episodes.insert(name, episode(reducer, repeats)?);
+        let insert = |map: &mut serde_json::Map<String, Value>, value: &Value| {
+            map.insert(name.clone(), value.clone());
+        };
+        insert(&mut blocks, &timing[0]);
+        insert(&mut blocks_on_path, &timing[1]);
+        insert(&mut episodes, &timing[2]);
     }
     let peer = pyit2fls_block(repeats.min(11));
     let ours = blocks["centroid-km"]["median_s"]

@@ -80,14 +80,18 @@ pub fn run(args: &ReducersArgs) -> Result<StudyOutcome> {
     ]);
     let mut rows = Vec::new();
     let repeats = args.repeats as usize;
+    let mut workloads = Vec::new();
     for reducer in TypeReducer::ALL {
-        let block = bench::block_evaluation(reducer, bench::BlockInputs::Scattered, repeats)
-            ["median_s"]
-            .as_f64()
-            .unwrap_or(f64::NAN);
-        let episode = bench::episode(reducer, repeats)?["median_s"]
-            .as_f64()
-            .unwrap_or(f64::NAN);
+        workloads.push(bench::block_evaluation(
+            reducer,
+            bench::BlockInputs::Scattered,
+        ));
+        workloads.push(bench::episode(reducer)?);
+    }
+    let timings = bench::time_round_robin(repeats, &mut workloads);
+    let median = |timing: &serde_json::Value| timing["median_s"].as_f64().unwrap_or(f64::NAN);
+    for (reducer, timing) in TypeReducer::ALL.into_iter().zip(timings.chunks(2)) {
+        let (block, episode) = (median(&timing[0]), median(&timing[1]));
         let [mean_crisp, crisp, c_l, c_r] = accuracy(reducer, &inputs)?;
         // Nie-Tan gives a point, not an interval.
         let interval = |v: f64| match reducer {
@@ -127,7 +131,8 @@ pub fn run(args: &ReducersArgs) -> Result<StudyOutcome> {
              Accuracy: largest distance from the exact centroid (every switch point tried) over \
              {} seeded random inputs in [-1, 1]^2; centre-of-sets reduces a different set, so its \
              column measures how far that choice moves the output. Speed: median of {} timings \
-             of 2000 block evaluations and of one 1000-step infinity episode, in process. Closed \
+             of 2000 block evaluations and of one 1000-step infinity episode, in process, taken \
+             round-robin over the reducers. Closed \
              loop: MSE_path with the Table II gains (tuned for centroid KM), no retuning.",
             args.inputs, args.repeats
         ),
