@@ -253,46 +253,54 @@ fn polish(
 /// the first `r` points take their lower weight.
 pub type Switch = (usize, usize);
 
-/// Which endpoint a switch-point search is for.
-#[derive(Clone, Copy, PartialEq)]
-enum Side {
-    /// `c_l`: points left of the switch take their upper weight.
-    Left,
-    /// `c_r`: points left of the switch take their lower weight.
-    Right,
+/// One endpoint's Karnik-Mendel iteration in progress: switch index `k` with sums `(a, b)`,
+/// updated only over the points whose weight changes. Points left of the switch take their
+/// `before` weight (the upper one for `c_l`, the lower one for `c_r`), the others `after`.
+struct Search<'a> {
+    x: &'a [f64],
+    before: &'a [f64],
+    after: &'a [f64],
+    k: usize,
+    a: f64,
+    b: f64,
+    /// The largest denominator the running sums held since they were last exact (they are at
+    /// the start): their error is about one rounding of it.
+    largest_b: f64,
 }
 
-/// The Karnik-Mendel iteration from switch index `k` with sums `(a, b)`, updating the
-/// sums only over the points whose weight changes. `None` if a denominator vanishes.
-fn switch_search(
-    x: &[f64],
-    lower: &[f64],
-    upper: &[f64],
-    (mut k, mut a, mut b): (usize, f64, f64),
-    side: Side,
-) -> Option<usize> {
-    let n = x.len();
-    let (before, after) = match side {
-        Side::Left => (upper, lower),
-        Side::Right => (lower, upper),
-    };
-    // The iteration terminates in at most n steps; the bound guards against rounding cycles.
-    if !(b > 0.0) {
-        return None;
+impl<'a> Search<'a> {
+    /// `None` if the denominator vanishes.
+    fn new(
+        x: &'a [f64],
+        before: &'a [f64],
+        after: &'a [f64],
+        (k, a, b): (usize, f64, f64),
+    ) -> Option<Self> {
+        (b > 0.0).then_some(Search {
+            x,
+            before,
+            after,
+            k,
+            a,
+            b,
+            largest_b: b,
+        })
     }
-    // The largest denominator the running sums held since they were last exact (they are at
-    // the start): their error is about one rounding of it.
-    let mut largest_b = b;
-    for _ in 0..=n {
+
+    /// One iteration: the optimal switch index once it is there.
+    #[inline(always)]
+    fn step(&mut self) -> Option<usize> {
+        let (x, before, after, n) = (self.x, self.before, self.after, self.x.len());
+        let k = self.k;
         // A centroid lies inside the universe; rounding of the running sums may not.
-        let y = (a / b).clamp(x[0], x[n - 1]);
+        let y = (self.a / self.b).clamp(x[0], x[n - 1]);
         // The optimum: the endpoint lies between the points either side of its switch.
         if (k == 0 || x[k - 1] <= y) && (k == n || y <= x[k]) {
             return Some(k);
         }
         // Walk the switch to y, moving each point passed from `after` to `before` weights
         // (walking right) or back (walking left).
-        let (mut next, mut a_next, mut b_next) = (k, a, b);
+        let (mut next, mut a_next, mut b_next) = (k, self.a, self.b);
         while next < n && x[next] <= y {
             let delta = before[next] - after[next];
             (a_next, b_next) = (a_next + x[next] * delta, b_next + delta);
@@ -304,20 +312,49 @@ fn switch_search(
             (a_next, b_next) = (a_next + x[next] * delta, b_next + delta);
         }
         // Once the denominator is a thousandth of the largest one held, recompute exactly.
-        largest_b = largest_b.max(b_next);
-        if !(b_next > 1e-3 * largest_b) {
+        self.largest_b = self.largest_b.max(b_next);
+        if !(b_next > 1e-3 * self.largest_b) {
             let head = sums1(&x[..next], &before[..next]);
             let tail = sums1(&x[next..], &after[next..]);
             (a_next, b_next) = (head[0] + tail[0], head[1] + tail[1]);
-            largest_b = b_next;
+            self.largest_b = b_next;
         }
         // Rounding can put a one-point centroid just left of its point; stay put then.
         if !(b_next > 0.0) {
             return Some(k);
         }
-        (k, a, b) = (next, a_next, b_next);
+        (self.k, self.a, self.b) = (next, a_next, b_next);
+        None
     }
-    Some(k)
+}
+
+/// Both Karnik-Mendel searches, `c_l`'s from `(l, a, b)` and `c_r`'s from `(r, a, b)`, a step
+/// of each in turn so that the processor overlaps them; `None` if a denominator vanishes.
+fn switch_searches(
+    x: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    left: (usize, f64, f64),
+    right: (usize, f64, f64),
+) -> Option<Switch> {
+    let mut searches = [
+        Search::new(x, upper, lower, left)?,
+        Search::new(x, lower, upper, right)?,
+    ];
+    let mut found = [None, None];
+    // Each search terminates in at most n steps; the bound guards against rounding cycles.
+    for _ in 0..=x.len() {
+        for (search, found) in searches.iter_mut().zip(&mut found) {
+            if found.is_none() {
+                *found = search.step();
+            }
+        }
+        if let [Some(l), Some(r)] = found {
+            return Some((l, r));
+        }
+    }
+    let [l, r] = [0, 1].map(|i| found[i].unwrap_or(searches[i].k));
+    Some((l, r))
 }
 
 /// The centroid by definition: every switch point tried, the extreme endpoints kept. O(n^2);
@@ -407,9 +444,10 @@ fn searches_from(
     start: Switch,
 ) -> Option<(Reduced, Switch)> {
     let sums = endpoint_sums(x, lower, upper, start);
-    let l = switch_search(x, lower, upper, (start.0, sums[0], sums[1]), Side::Left)?;
-    let r = switch_search(x, lower, upper, (start.1, sums[2], sums[3]), Side::Right)?;
-    Some(finish(x, lower, upper, (l, r), Some((start, sums))))
+    let left = (start.0, sums[0], sums[1]);
+    let right = (start.1, sums[2], sums[3]);
+    let found = switch_searches(x, lower, upper, left, right)?;
+    Some(finish(x, lower, upper, found, Some((start, sums))))
 }
 
 /// Enhanced Karnik-Mendel's switch points to start from on `n` points: n/2.4 and n/1.7.
