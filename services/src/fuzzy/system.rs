@@ -218,6 +218,8 @@ pub struct It2Fis {
     scratch: Scratch,
     /// Where the centroid-KM searches of [`It2Fis::evaluate`] start.
     warm: WarmStart,
+    /// Where a block starts its centroid-KM searches when it cannot start warm.
+    cold_start: Switch,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -328,6 +330,7 @@ impl It2Fis {
             grades,
             scratch,
             warm: WarmStart::default(),
+            cold_start: reduce::enhanced_start(n),
         })
     }
 
@@ -458,7 +461,7 @@ impl It2Fis {
             TypeReducer::CentroidNieTan => reduce::nie_tan,
             TypeReducer::CentroidWuMendel => reduce::wu_mendel,
             TypeReducer::CentroidKm | TypeReducer::CentreOfSets => {
-                let start = near.unwrap_or_else(|| reduce::enhanced_start(n));
+                let start = near.unwrap_or(self.cold_start);
                 let (out, found) = reduce::karnik_mendel_from(x, lower, upper, Some(start));
                 warm.remember(found, e, de);
                 return out;
