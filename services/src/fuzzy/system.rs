@@ -105,11 +105,25 @@ fn fire(s: &Scratch, rule: &Rule, tnorm: TNorm, grades: Grades) -> Interval {
             lower: tnorm.apply(e.lower, de.lower),
             upper: tnorm.apply(e.upper, de.upper),
         },
-        Grades::Exponents => Interval {
-            lower: e.lower.min(de.lower),
-            upper: e.upper.min(de.upper),
-        }
-        .exp(),
+        Grades::Exponents => firing_exponents(s, rule).exp(),
+    }
+}
+
+/// On [`Grades::Exponents`], the exponents of `rule`'s firing interval.
+fn firing_exponents(s: &Scratch, rule: &Rule) -> Interval {
+    let (e, de) = (s.mu_e[rule.e], s.mu_de[rule.de]);
+    Interval {
+        lower: e.lower.min(de.lower),
+        upper: e.upper.min(de.upper),
+    }
+}
+
+/// `a` and `b`'s larger ends; they are never NaN.
+fn max_ends(a: Interval, b: Interval) -> Interval {
+    let max = |a: f64, b: f64| if a > b { a } else { b };
+    Interval {
+        lower: max(a.lower, b.lower),
+        upper: max(a.upper, b.upper),
     }
 }
 
@@ -299,11 +313,14 @@ impl It2Fis {
             .into_iter()
             .chain(ascending(|c| c.c_r))
             .unzip();
-        // Two exps per rule against two per set and input.
+        // On exponents the centroid takes two exps per fired consequent (the max of its rules'
+        // firings is the exp of the max exponent) and centre-of-sets, which adds them, two per
+        // rule; on memberships both take two per set and input.
         let input_gaussians = GaussianColumns::new(&spec.input_sets);
         let exponents_pay = spec.tnorm == TNorm::Min
-            && spec.rules.len() < 2 * spec.input_sets.len()
-            && input_gaussians.is_some();
+            && input_gaussians.is_some()
+            && (spec.reducer != TypeReducer::CentreOfSets
+                || spec.rules.len() < 2 * spec.input_sets.len());
         let grades = if exponents_pay {
             Grades::Exponents
         } else {
@@ -387,13 +404,30 @@ impl It2Fis {
         let s = &mut self.scratch;
         let tnorm = self.spec.tnorm;
         // max over rules of T(f, mu_B) equals T(max f, mu_B) for rules sharing a consequent.
-        s.firing_by_output.fill(Interval::ZERO);
-        for rule in &self.spec.rules {
-            let f = fire(s, rule, tnorm, self.grades);
-            let acc = &mut s.firing_by_output[rule.output];
-            // Firing strengths are never NaN.
-            let max = |a: f64, b: f64| if a > b { a } else { b };
-            (acc.lower, acc.upper) = (max(acc.lower, f.lower), max(acc.upper, f.upper));
+        match self.grades {
+            Grades::Memberships => {
+                s.firing_by_output.fill(Interval::ZERO);
+                for rule in &self.spec.rules {
+                    let f = fire(s, rule, tnorm, self.grades);
+                    let acc = &mut s.firing_by_output[rule.output];
+                    *acc = max_ends(*acc, f);
+                }
+            }
+            Grades::Exponents => {
+                let nothing = Interval {
+                    lower: f64::NEG_INFINITY,
+                    upper: f64::NEG_INFINITY,
+                };
+                s.firing_by_output.fill(nothing);
+                for rule in &self.spec.rules {
+                    let f = firing_exponents(s, rule);
+                    let acc = &mut s.firing_by_output[rule.output];
+                    *acc = max_ends(*acc, f);
+                }
+                for firing in &mut s.firing_by_output {
+                    *firing = firing.exp();
+                }
+            }
         }
         s.firing.clear();
         let fired = s.firing_by_output.iter().enumerate();
@@ -474,7 +508,7 @@ impl It2Fis {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fuzzy::{FisConfig, SetShape};
+    use crate::fuzzy::{FisConfig, RuleBase, SetShape};
 
     #[test]
     fn a_block_starts_warm_only_near_its_last_inputs() {
@@ -494,35 +528,45 @@ mod tests {
 
     #[test]
     fn firing_on_exponents_and_columns_give_the_set_by_set_bits() {
-        for shape in [
+        let shapes = [
             SetShape::GaussianUncertainCentre,
             SetShape::GaussianUncertainWidth,
-        ] {
+        ];
+        let reducers = [TypeReducer::CentroidKm, TypeReducer::CentreOfSets];
+        for (shape, rules, reducer) in shapes.into_iter().flat_map(|shape| {
+            [RuleBase::Diagonal, RuleBase::TableI]
+                .into_iter()
+                .flat_map(move |rules| reducers.map(|reducer| (shape, rules, reducer)))
+        }) {
             let config = FisConfig {
                 shape,
+                rules,
+                reducer,
                 ..FisConfig::default()
             };
-            let mut on_exponents = config.build().unwrap();
-            assert_eq!(on_exponents.grades, Grades::Exponents);
-            assert!(on_exponents.input_gaussians.is_some());
-            let mut on_memberships = on_exponents.clone();
+            let mut fis = config.build().unwrap();
+            // Centre-of-sets adds its rules' firings: exponents pay only with few rules.
+            let expected = if reducer == TypeReducer::CentreOfSets && rules == RuleBase::TableI {
+                Grades::Memberships
+            } else {
+                Grades::Exponents
+            };
+            assert_eq!(fis.grades, expected, "{config:?}");
+            assert!(fis.input_gaussians.is_some());
+            let mut on_memberships = fis.clone();
             on_memberships.grades = Grades::Memberships;
             let mut set_by_set = on_memberships.clone();
             set_by_set.input_gaussians = None;
-            for i in 0..=120 {
-                for j in 0..=120 {
-                    let (e, de) = (-1.2 + 0.02 * i as f64, 1.2 - 0.0199 * j as f64);
-                    let footprint = on_exponents.footprint(e, de);
-                    assert_eq!(
-                        footprint,
-                        on_memberships.footprint(e, de),
-                        "{shape:?} ({e}, {de})"
-                    );
-                    assert_eq!(
-                        footprint,
-                        set_by_set.footprint(e, de),
-                        "{shape:?} ({e}, {de})"
-                    );
+            for i in 0..=60 {
+                for j in 0..=60 {
+                    let (e, de) = (-1.2 + 0.04 * i as f64, 1.2 - 0.0398 * j as f64);
+                    let at = format!("{shape:?} {rules:?} {reducer:?} ({e}, {de})");
+                    let footprint = fis.footprint(e, de);
+                    assert_eq!(footprint, on_memberships.footprint(e, de), "{at}");
+                    assert_eq!(footprint, set_by_set.footprint(e, de), "{at}");
+                    let out = fis.evaluate(e, de);
+                    assert_eq!(out, on_memberships.evaluate(e, de), "{at}");
+                    assert_eq!(out, set_by_set.evaluate(e, de), "{at}");
                 }
             }
         }
