@@ -33,9 +33,10 @@ pub struct BenchArgs {
     soak: Option<u64>,
 }
 
-/// How long each workload runs before it is timed, so that the processor's clock has ramped up
-/// and the caches hold its data (a measurement of 20 ms straight after start-up ran up to 1.4
-/// times slower).
+/// How long each workload runs before it is timed, so that the caches hold its data and its
+/// first timing is not the process's first work (straight after start-up a 20 ms measurement
+/// once ran 1.4 times slower; slow phases of the host can last longer, which the round-robin
+/// order spreads over all workloads).
 const WARM_UP: Duration = Duration::from_millis(100);
 
 /// Something to time: one call of `run` makes one timing, reported divided by `per`.

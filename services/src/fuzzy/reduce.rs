@@ -82,28 +82,6 @@ fn sums2(x: &[f64], w1: &[f64], w2: &[f64]) -> [f64; 4] {
     lane_sums(x, w1, w2)
 }
 
-/// [`sums2`] under one weight vector: `[sum x w, sum w]`, the same bits as either half of it.
-#[multiversion::multiversion(targets("x86_64+avx2"))]
-fn sums1(x: &[f64], w: &[f64]) -> [f64; 2] {
-    let w = &w[..x.len()];
-    let mut acc = [[0.0f64; 4]; 2];
-    let mut add = |k: usize, x: f64, w: f64| {
-        acc[0][k] += x * w;
-        acc[1][k] += w;
-    };
-    let (xs, ws) = (x.chunks_exact(4), w.chunks_exact(4));
-    let rest = (xs.remainder(), ws.remainder());
-    for (x, w) in xs.zip(ws) {
-        for k in 0..4 {
-            add(k, x[k], w[k]);
-        }
-    }
-    for k in 0..rest.0.len() {
-        add(k, rest.0[k], rest.1[k]);
-    }
-    acc.map(|a| (a[0] + a[1]) + (a[2] + a[3]))
-}
-
 /// [`sums2`], inlined into callers that dispatch once for several sums.
 #[inline(always)]
 fn lane_sums(x: &[f64], w1: &[f64], w2: &[f64]) -> [f64; 4] {
@@ -314,8 +292,8 @@ impl<'a> Search<'a> {
         // Once the denominator is a thousandth of the largest one held, recompute exactly.
         self.largest_b = self.largest_b.max(b_next);
         if !(b_next > 1e-3 * self.largest_b) {
-            let head = sums1(&x[..next], &before[..next]);
-            let tail = sums1(&x[next..], &after[next..]);
+            let head = sums2(&x[..next], &before[..next], &before[..next]);
+            let tail = sums2(&x[next..], &after[next..], &after[next..]);
             (a_next, b_next) = (head[0] + tail[0], head[1] + tail[1]);
             self.largest_b = b_next;
         }
@@ -479,7 +457,7 @@ pub fn eiasc(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
 /// EIASC on weights that are not all zero, with the switch points it ends at.
 fn eiasc_switch(x: &[f64], lower: &[f64], upper: &[f64]) -> (Reduced, Switch) {
     let n = x.len();
-    let [mut a, mut b] = sums1(x, lower);
+    let [mut a, mut b, ..] = sums2(x, lower, lower);
     let (mut a_r, mut b_r) = (a, b);
     let mut l = 0;
     while l < n {

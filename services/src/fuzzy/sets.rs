@@ -114,7 +114,8 @@ impl GaussianColumns {
         Some(GaussianColumns { columns })
     }
 
-    /// The exponents of `x` in every set, as [`It2Set::exponents`] gives them.
+    /// The exponents of `x`'s membership intervals in every set: the intervals are their
+    /// `exp` (an exponent of 0 gives exactly 1), bit for bit [`It2Set::membership`].
     pub fn exponents(&self, x: f64, out: &mut [Interval]) {
         columns_exponents(&self.columns, x, out);
     }
@@ -215,12 +216,6 @@ impl It2Set {
                 lower_height,
             } => linear_membership(x, [left, left_top, right_top, right], shrink, lower_height),
         }
-    }
-
-    /// For the Gaussian shapes, the exponents of the membership interval of `x`: the
-    /// interval is their `exp` (an exponent of 0 gives exactly 1).
-    pub fn exponents(&self, x: f64) -> Option<Interval> {
-        Some(gaussian_exponents(x, self.gaussian_parameters()?))
     }
 
     /// `[centre_low, centre_high, middle, sigma_lower, sigma_upper]` of a Gaussian set.

@@ -92,8 +92,8 @@ fn aggregate_chunks<const N: usize>(
 enum Grades {
     Memberships,
     /// The memberships' exponents, for the min t-norm on Gaussian sets: `exp` is monotone,
-    /// so the min of two memberships is the `exp` of the min of their exponents, one `exp`
-    /// per rule instead of one per set and input.
+    /// so the min (and the max) of memberships is the `exp` of the min (the max) of their
+    /// exponents, and `exp` is taken per firing interval instead of per set and input.
     Exponents,
 }
 
