@@ -69,8 +69,12 @@ pub(crate) fn time_round_robin(repeats: usize, workloads: &mut [Workload]) -> Ve
 /// Where the block inputs of a benchmark come from.
 #[derive(Clone, Copy)]
 pub(crate) enum BlockInputs {
-    /// Scattered over the universe: each call far from the last.
+    /// Scattered over the universe: each call far from the last, in a cell of the input plane
+    /// visited before (the 2000 inputs repeat).
     Scattered,
+    /// Scattered, each call the first in its cell: the switch-point memory is cleared before
+    /// every call.
+    FirstVisit,
     /// Along a smooth path, as a control loop feeds a block: each call near the last.
     Path,
 }
@@ -85,7 +89,7 @@ pub(crate) fn block_evaluation(reducer: TypeReducer, inputs: BlockInputs) -> Wor
     .expect("default block builds");
     const CALLS: usize = 2000;
     let step = match inputs {
-        BlockInputs::Scattered => 0.618_033_988_7,
+        BlockInputs::Scattered | BlockInputs::FirstVisit => 0.618_033_988_7,
         BlockInputs::Path => 0.005,
     };
     let points: Vec<(f64, f64)> = (0..CALLS)
@@ -94,10 +98,14 @@ pub(crate) fn block_evaluation(reducer: TypeReducer, inputs: BlockInputs) -> Wor
             ((t.sin()), (1.7 * t).cos())
         })
         .collect();
+    let first_visit = matches!(inputs, BlockInputs::FirstVisit);
     Workload {
         per: CALLS as f64,
         run: Box::new(move || {
             for &(e, de) in &points {
+                if first_visit {
+                    fis.forget_switches();
+                }
                 black_box(fis.evaluate(black_box(e), black_box(de)));
             }
         }),
@@ -443,22 +451,25 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let mut workloads = Vec::new();
     for reducer in TypeReducer::ALL {
         workloads.push(block_evaluation(reducer, BlockInputs::Scattered));
+        workloads.push(block_evaluation(reducer, BlockInputs::FirstVisit));
         workloads.push(block_evaluation(reducer, BlockInputs::Path));
         workloads.push(episode(reducer)?);
     }
     let timings = time_round_robin(repeats, &mut workloads);
-    let (mut blocks, mut blocks_on_path, mut episodes) = Default::default();
-    for (reducer, timing) in TypeReducer::ALL.iter().zip(timings.chunks(3)) {
+    let (mut blocks, mut first_visits, mut blocks_on_path, mut episodes) = Default::default();
+    for (reducer, timing) in TypeReducer::ALL.iter().zip(timings.chunks(4)) {
         let name = reducer.name().to_string();
         let insert = |map: &mut serde_json::Map<String, Value>, value: &Value| {
             map.insert(name.clone(), value.clone());
         };
         insert(&mut blocks, &timing[0]);
-        insert(&mut blocks_on_path, &timing[1]);
-        insert(&mut episodes, &timing[2]);
+        insert(&mut first_visits, &timing[1]);
+        insert(&mut blocks_on_path, &timing[2]);
+        insert(&mut episodes, &timing[3]);
     }
+    // The peer has no memory of earlier calls: it is compared with a first visit.
     let peer = pyit2fls_block(repeats.min(11));
-    let ours = blocks["centroid-km"]["median_s"]
+    let ours = first_visits["centroid-km"]["median_s"]
         .as_f64()
         .unwrap_or(f64::NAN);
     let peer_ratio = peer["median_s"].as_f64().map(|s| s / ours);
@@ -473,6 +484,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     );
     let report = json!({
         "block_evaluation_101_points": blocks,
+        "block_evaluation_101_points_first_visit": first_visits,
         "block_evaluation_101_points_along_a_path": blocks_on_path,
         "episode_infinity_1000_steps": episodes,
         "pyit2fls_0_9_block_km": {"timing": peer, "times_centroid_km": peer_ratio},

@@ -120,6 +120,7 @@ impl It2Pid {
         self.integrators = [0.0; 3];
         self.previous_error = None;
         self.switches = [[WarmStart::default(); 2]; 3];
+        self.fis.forget_switches();
     }
 
     pub fn step(&mut self, reference: &ReferenceSample, measured: &Pose) -> ControllerOutput {

@@ -164,12 +164,14 @@ fn bad_input_gives_a_clear_error_and_no_panic() {
 #[test]
 fn bench_reports_the_maths_and_the_pipeline_beside_the_raw_ring() {
     let json = stdout_json(&it2track(&["bench", "--repeats", "3"]));
-    assert!(
-        json["block_evaluation_101_points"]["centroid-km"]["median_s"]
-            .as_f64()
-            .unwrap()
-            > 0.0
-    );
+    for inputs in [
+        "block_evaluation_101_points",
+        "block_evaluation_101_points_first_visit",
+        "block_evaluation_101_points_along_a_path",
+    ] {
+        let seconds = json[inputs]["centroid-km"]["median_s"].as_f64();
+        assert!(seconds.is_some_and(|s| s > 0.0), "{inputs}: {json}");
+    }
     let pipeline = &json["pipeline"];
     for key in [
         "lockstep_ticks_per_s",

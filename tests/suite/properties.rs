@@ -79,6 +79,16 @@ proptest! {
     }
 
     #[test]
+    fn a_block_started_from_its_switch_memory_matches_a_cold_start(config in any_config(), inputs in prop::collection::vec((-0.3f64..0.3, -0.3f64..0.3), 1..60)) {
+        // Scattered inputs in a few cells: each start is the switch points last found in the
+        // inputs' cell, or those of the block's own last inputs.
+        let mut remembering = config.build().unwrap();
+        for (i, &(e, de)) in inputs.iter().enumerate() {
+            prop_assert_eq!(remembering.evaluate(e, de), config.build().unwrap().evaluate(e, de), "input {}", i);
+        }
+    }
+
+    #[test]
     fn km_is_the_exact_centroid(config in any_config(), e in -1.0f64..1.0, de in -1.0f64..1.0) {
         let mut fis = FisConfig { reducer: TypeReducer::CentroidKm, ..config }.build().unwrap();
         let out = fis.evaluate(e, de);

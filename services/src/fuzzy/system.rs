@@ -150,6 +150,61 @@ impl WarmStart {
     }
 }
 
+/// Cells per input of a system's switch-point memory: each input's universe is cut into this
+/// many, and each cell of the input plane remembers the switch points last found in it.
+const SWITCH_CELLS: usize = 16;
+
+/// The switch points last found in each cell of the input plane, shared by every block that
+/// evaluates the same system: where a block starts when its own last inputs are far.
+#[derive(Debug, Clone)]
+struct SwitchMemory {
+    /// Per cell `(generation, l, r)`; a cell holds switch points while its generation is the
+    /// memory's, so forgetting them all takes one increment.
+    cells: Vec<(u32, u32, u32)>,
+    generation: u32,
+    /// The universe's low end, and cells per unit of input.
+    low: f64,
+    scale: f64,
+}
+
+impl SwitchMemory {
+    fn new((lo, hi): (f64, f64)) -> Self {
+        SwitchMemory {
+            cells: vec![(0, 0, 0); SWITCH_CELLS * SWITCH_CELLS],
+            generation: 1,
+            low: lo,
+            scale: SWITCH_CELLS as f64 / (hi - lo),
+        }
+    }
+
+    /// The cell of inputs `(e, de)`, already within the universe.
+    fn cell(&self, e: f64, de: f64) -> usize {
+        let index = |v: f64| (((v - self.low) * self.scale) as usize).min(SWITCH_CELLS - 1);
+        index(e) * SWITCH_CELLS + index(de)
+    }
+
+    fn recall(&self, cell: usize) -> Option<Switch> {
+        let (generation, l, r) = self.cells[cell];
+        (generation == self.generation).then_some((l as usize, r as usize))
+    }
+
+    fn remember(&mut self, cell: usize, found: Option<Switch>) {
+        if let Some((l, r)) = found {
+            if let (Ok(l), Ok(r)) = (u32::try_from(l), u32::try_from(r)) {
+                self.cells[cell] = (self.generation, l, r);
+            }
+        }
+    }
+
+    fn forget(&mut self) {
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.cells.fill((0, 0, 0));
+            self.generation = 1;
+        }
+    }
+}
+
 /// `IF E is inputs[e] AND DE is inputs[de] THEN U is outputs[output]`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rule {
@@ -234,6 +289,8 @@ pub struct It2Fis {
     warm: WarmStart,
     /// Where a block starts its centroid-KM searches when it cannot start warm.
     cold_start: Switch,
+    /// Where a block starts when its own last inputs are far, before the cold start.
+    switch_memory: SwitchMemory,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -335,6 +392,7 @@ impl It2Fis {
             lower: vec![0.0; padded.max(2 * m)],
             upper: vec![0.0; padded.max(2 * m)],
         };
+        let switch_memory = SwitchMemory::new(spec.universe);
         Ok(It2Fis {
             spec,
             grid,
@@ -348,11 +406,17 @@ impl It2Fis {
             scratch,
             warm: WarmStart::default(),
             cold_start: reduce::enhanced_start(n),
+            switch_memory,
         })
     }
 
     pub fn spec(&self) -> &FisSpec {
         &self.spec
+    }
+
+    /// Clears the switch-point memory: the next evaluations start as a new system's would.
+    pub fn forget_switches(&mut self) {
+        self.switch_memory.forget();
     }
 
     /// The discretised output universe.
@@ -451,11 +515,12 @@ impl It2Fis {
     }
 
     /// Evaluates the system at `(e, de)`, with the centroid-KM searches starting from `warm`
-    /// (updated here) when it is near, else where Enhanced KM starts. Any start gives the
-    /// same result; a close one, such as the same block's at the previous tick, saves
-    /// iterations.
+    /// (updated here) when it is near, else from the switch points last found in the inputs'
+    /// cell, else where Enhanced KM starts. Any start gives the same result; a close one,
+    /// such as the same block's at the previous tick, saves iterations.
     pub fn evaluate_from(&mut self, e: f64, de: f64, warm: &mut WarmStart) -> FisOutput {
-        let near = warm.near(e, de);
+        let cell = self.switch_memory.cell(self.sanitize(e), self.sanitize(de));
+        let near = warm.near(e, de).or_else(|| self.switch_memory.recall(cell));
         self.fuzzify(e, de);
         let tnorm = self.spec.tnorm;
         if self.spec.reducer == TypeReducer::CentreOfSets {
@@ -482,6 +547,7 @@ impl It2Fis {
             };
             let (out, found) = reduce::centre_of_sets_from(ends(0), ends(m), near);
             warm.remember(found, e, de);
+            self.switch_memory.remember(cell, found);
             return out;
         }
         self.aggregate_footprint();
@@ -498,6 +564,7 @@ impl It2Fis {
                 let start = near.unwrap_or(self.cold_start);
                 let (out, found) = reduce::karnik_mendel_from(x, lower, upper, Some(start));
                 warm.remember(found, e, de);
+                self.switch_memory.remember(cell, found);
                 return out;
             }
         };
@@ -524,6 +591,37 @@ mod tests {
         );
         assert_eq!(warm.near(0.3 + 2.0 * WARM_RADIUS, -0.2), None);
         assert_eq!(warm.near(0.3, f64::NAN), None);
+    }
+
+    #[test]
+    fn a_block_starts_from_the_switch_points_last_found_in_its_cell() {
+        let mut fis = FisConfig::default().build().unwrap();
+        assert_eq!(fis.spec.universe, (-1.0, 1.0));
+        let memory = &fis.switch_memory;
+        assert_eq!(memory.cell(-1.0, -1.0), 0);
+        assert_eq!(memory.cell(1.0, 1.0), SWITCH_CELLS * SWITCH_CELLS - 1);
+        assert_eq!(memory.cell(-1.0, 1.0), SWITCH_CELLS - 1);
+        assert_eq!(memory.cell(0.0, -1.0), SWITCH_CELLS / 2 * SWITCH_CELLS);
+        let cell = memory.cell(0.3, -0.2);
+        assert_eq!(fis.switch_memory.recall(cell), None);
+        let mut warm = WarmStart::default();
+        fis.evaluate_from(0.3, -0.2, &mut warm);
+        let found = warm.last.unwrap().0;
+        assert_eq!(fis.switch_memory.recall(cell), Some(found));
+        // Inputs are placed in cells as the system sanitises them: clamped to the universe.
+        fis.evaluate_from(7.0, -7.0, &mut warm);
+        let corner = fis.switch_memory.cell(1.0, -1.0);
+        assert_eq!(fis.switch_memory.recall(corner), Some(warm.last.unwrap().0));
+        fis.forget_switches();
+        assert_eq!(fis.switch_memory.recall(cell), None);
+        // Once the generations wrap round, cells of the first generation are not current.
+        let mut fis = FisConfig::default().build().unwrap();
+        fis.evaluate_from(0.3, -0.2, &mut WarmStart::default());
+        assert_eq!(fis.switch_memory.generation, 1);
+        fis.switch_memory.generation = u32::MAX;
+        fis.forget_switches();
+        assert_eq!(fis.switch_memory.generation, 1);
+        assert_eq!(fis.switch_memory.recall(cell), None);
     }
 
     #[test]
