@@ -151,11 +151,12 @@ impl WarmStart {
 }
 
 /// Cells per input of a system's switch-point memory: each input's universe is cut into this
-/// many, and each cell of the input plane remembers the switch points last found in it.
+/// many.
 const SWITCH_CELLS: usize = 16;
 
-/// The switch points last found in each cell of the input plane, shared by every block that
-/// evaluates the same system: where a block starts when its own last inputs are far.
+/// The switch points last found in each cell of the input plane by a block whose own last
+/// inputs were far, shared by every block that evaluates the same system: where such a block
+/// starts.
 #[derive(Debug, Clone)]
 struct SwitchMemory {
     /// Per cell `(generation, l, r)`; a cell holds switch points while its generation is the
@@ -188,8 +189,9 @@ impl SwitchMemory {
         (generation == self.generation).then_some((l as usize, r as usize))
     }
 
-    fn remember(&mut self, cell: usize, found: Option<Switch>) {
-        if let Some((l, r)) = found {
+    /// Keeps `found` for `cell`, if the evaluation had a cell.
+    fn remember(&mut self, cell: Option<usize>, found: Option<Switch>) {
+        if let (Some(cell), Some((l, r))) = (cell, found) {
             if let (Ok(l), Ok(r)) = (u32::try_from(l), u32::try_from(r)) {
                 self.cells[cell] = (self.generation, l, r);
             }
@@ -519,8 +521,12 @@ impl It2Fis {
     /// cell, else where Enhanced KM starts. Any start gives the same result; a close one,
     /// such as the same block's at the previous tick, saves iterations.
     pub fn evaluate_from(&mut self, e: f64, de: f64, warm: &mut WarmStart) -> FisOutput {
-        let cell = self.switch_memory.cell(self.sanitize(e), self.sanitize(de));
-        let near = warm.near(e, de).or_else(|| self.switch_memory.recall(cell));
+        // The memory is consulted, and kept, only where the block's own last inputs are far.
+        let own = warm.near(e, de);
+        let cell = own
+            .is_none()
+            .then(|| self.switch_memory.cell(self.sanitize(e), self.sanitize(de)));
+        let near = own.or_else(|| cell.and_then(|c| self.switch_memory.recall(c)));
         self.fuzzify(e, de);
         let tnorm = self.spec.tnorm;
         if self.spec.reducer == TypeReducer::CentreOfSets {
