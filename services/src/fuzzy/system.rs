@@ -516,20 +516,26 @@ impl It2Fis {
         out
     }
 
+    /// Where the KM searches at `(e, de)` start: the block's last switch points when its inputs
+    /// are near them, else those its cell keeps in the memory; with that cell, where the memory
+    /// keeps what is found (the memory is consulted and kept only after a jump).
+    fn km_start(&self, e: f64, de: f64, warm: &WarmStart) -> (Option<Switch>, Option<usize>) {
+        if let Some(own) = warm.near(e, de) {
+            return (Some(own), None);
+        }
+        let cell = self.switch_memory.cell(self.sanitize(e), self.sanitize(de));
+        (self.switch_memory.recall(cell), Some(cell))
+    }
+
     /// Evaluates the system at `(e, de)`, with the centroid-KM searches starting from `warm`
     /// (updated here) when it is near, else from the switch points last found in the inputs'
     /// cell, else where Enhanced KM starts. Any start gives the same result; a close one,
     /// such as the same block's at the previous tick, saves iterations.
     pub fn evaluate_from(&mut self, e: f64, de: f64, warm: &mut WarmStart) -> FisOutput {
-        // The memory is consulted, and kept, only where the block's own last inputs are far.
-        let own = warm.near(e, de);
-        let cell = own
-            .is_none()
-            .then(|| self.switch_memory.cell(self.sanitize(e), self.sanitize(de)));
-        let near = own.or_else(|| cell.and_then(|c| self.switch_memory.recall(c)));
         self.fuzzify(e, de);
         let tnorm = self.spec.tnorm;
         if self.spec.reducer == TypeReducer::CentreOfSets {
+            let (near, cell) = self.km_start(e, de, warm);
             let s = &mut self.scratch;
             // Rules sharing a consequent share its centroid: their firing intervals add up.
             s.firing_by_output.fill(Interval::ZERO);
@@ -567,6 +573,7 @@ impl It2Fis {
             TypeReducer::CentroidNieTan => reduce::nie_tan,
             TypeReducer::CentroidWuMendel => reduce::wu_mendel,
             TypeReducer::CentroidKm | TypeReducer::CentreOfSets => {
+                let (near, cell) = self.km_start(e, de, warm);
                 let start = near.unwrap_or(self.cold_start);
                 let (out, found) = reduce::karnik_mendel_from(x, lower, upper, Some(start));
                 warm.remember(found, e, de);
@@ -614,6 +621,10 @@ mod tests {
         fis.evaluate_from(0.3, -0.2, &mut warm);
         let found = warm.last.unwrap().0;
         assert_eq!(fis.switch_memory.recall(cell), Some(found));
+        // A block starting from its own last switch points leaves the memory alone.
+        fis.forget_switches();
+        fis.evaluate_from(0.31, -0.2, &mut warm);
+        assert_eq!(fis.switch_memory.recall(cell), None);
         // Inputs are placed in cells as the system sanitises them: clamped to the universe.
         fis.evaluate_from(7.0, -7.0, &mut warm);
         let corner = fis.switch_memory.cell(1.0, -1.0);
