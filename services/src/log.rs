@@ -241,6 +241,9 @@ pub fn write_log(dir: &Path, header: &LogHeader, records: &[TickRecord]) -> Resu
     Ok(())
 }
 
+/// The most a [`LogRow`] takes in bincode's standard encoding: 21 doubles and a varint tick.
+const MAX_RECORD_BYTES: usize = 21 * 8 + 9;
+
 /// `ticks.csv` and `ticks.bin` being written, both flushed after every tick so a crash
 /// loses at most one tick.
 pub struct TickLog {
@@ -274,9 +277,36 @@ impl TickLog {
         write_csv_row(&mut self.csv, record, self.period).map_err(|e| fail(&e))?;
         self.csv.flush().map_err(|e| fail(&e))?;
         // One write per record, so a crash leaves whole records and at most one partial.
-        let bytes =
-            bincode::serde::encode_to_vec(LogRow::from(record), bincode::config::standard())
-                .map_err(|e| fail(&e))?;
-        self.binary.write_all(&bytes).map_err(|e| fail(&e))
+        let mut bytes = [0u8; MAX_RECORD_BYTES];
+        let length = bincode::serde::encode_into_slice(
+            LogRow::from(record),
+            &mut bytes,
+            bincode::config::standard(),
+        )
+        .map_err(|e| fail(&e))?;
+        self.binary
+            .write_all(&bytes[..length])
+            .map_err(|e| fail(&e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_largest_record_fits_the_write_buffer() {
+        let row = LogRow {
+            tick: u64::MAX,
+            reference: [f64::MAX; 5],
+            pose: [f64::MIN; 3],
+            measured: [f64::NAN; 3],
+            error: [1.0; 3],
+            signals: [-1.0; 3],
+            command: [0.5; 2],
+            applied: [f64::INFINITY; 2],
+        };
+        let bytes = bincode::serde::encode_to_vec(row, bincode::config::standard()).unwrap();
+        assert_eq!(bytes.len(), MAX_RECORD_BYTES);
     }
 }

@@ -123,6 +123,8 @@ stamped!(ReferenceMsg, PoseMsg, ControlMsg, WheelMsg);
 /// Samples received but not yet handled, kept until their episode starts.
 struct Inbox<T> {
     waiting: Vec<T>,
+    /// What the last [`Inbox::take`] handed out, kept to reuse its allocation.
+    taken: Vec<T>,
     sequence: Sequence,
 }
 
@@ -130,6 +132,7 @@ impl<T: Stamped + Payload> Inbox<T> {
     fn new() -> Self {
         Inbox {
             waiting: Vec::new(),
+            taken: Vec::new(),
             sequence: Sequence::default(),
         }
     }
@@ -152,11 +155,11 @@ impl<T: Stamped + Payload> Inbox<T> {
         service: &str,
         topic: &str,
         counts: &mut Rejections,
-    ) -> Result<Vec<T>, String> {
+    ) -> Result<&[T], String> {
+        self.taken.clear();
         let Some(current_episode) = self.sequence.episode() else {
-            return Ok(Vec::new());
+            return Ok(&self.taken);
         };
-        let mut current = Vec::new();
         let mut later = 0;
         for i in 0..self.waiting.len() {
             let s = self.waiting[i];
@@ -169,13 +172,13 @@ impl<T: Stamped + Payload> Inbox<T> {
             match self.sequence.admit(service, topic, episode, tick)? {
                 Admit::Current { missing } => {
                     counts.missing += missing;
-                    current.push(s);
+                    self.taken.push(s);
                 }
                 Admit::Stale | Admit::OutOfOrder => counts.rejected += 1,
             }
         }
         self.waiting.truncate(later);
-        Ok(current)
+        Ok(&self.taken)
     }
 }
 
@@ -201,7 +204,7 @@ fn plant(rt: &Runtime, plan: &Plan) -> Result<(), String> {
                     // The command of tick k arrives before tick k+1: integrate it first.
                     if t.tick > 0 {
                         let mut fresh = None;
-                        for w in inbox.take("plant", topics::WHEELS, counts)? {
+                        for &w in inbox.take("plant", topics::WHEELS, counts)? {
                             if w.tick + 1 == t.tick && scenario.limits.wheels_ok(&w.command) {
                                 fresh = Some(w.command);
                             } else {
@@ -247,7 +250,7 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
         let Some((injector, limits)) = state.as_mut() else {
             return Ok(());
         };
-        for p in pose_inbox.take("disturbance", topics::POSE, counts)? {
+        for &p in pose_inbox.take("disturbance", topics::POSE, counts)? {
             if !limits.pose_ok(&p.pose) {
                 counts.rejected += 1;
                 continue;
@@ -256,7 +259,7 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
                 measured.send(PoseMsg { tick, pose, ..p })?;
             }
         }
-        for c in command_inbox.take("disturbance", topics::CONTROL, counts)? {
+        for &c in command_inbox.take("disturbance", topics::CONTROL, counts)? {
             if !limits.wheels_ok(&c.command) {
                 counts.rejected += 1;
                 continue;
@@ -342,11 +345,11 @@ fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
         loop {
             reference_inbox.receive(&references)?;
             pose_inbox.receive(&measured)?;
-            for r in reference_inbox.take("controller", topics::REFERENCE, counts)? {
+            for &r in reference_inbox.take("controller", topics::REFERENCE, counts)? {
                 inputs.references_through = Some(r.tick);
                 inputs.references.insert(r.tick, r);
             }
-            for p in pose_inbox.take("controller", topics::MEASURED_POSE, counts)? {
+            for &p in pose_inbox.take("controller", topics::MEASURED_POSE, counts)? {
                 inputs.poses_through = Some(p.tick);
                 if limits.pose_ok(&p.pose) {
                     inputs.poses.insert(p.tick, p);
@@ -530,10 +533,10 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
             return Ok(());
         };
         let limits = e.scenario.limits;
-        for r in inbox.references.take("logger", topics::REFERENCE, counts)? {
+        for &r in inbox.references.take("logger", topics::REFERENCE, counts)? {
             e.parts.entry(r.tick).or_default().reference = Some(r);
         }
-        for p in inbox.poses.take("logger", topics::POSE, counts)? {
+        for &p in inbox.poses.take("logger", topics::POSE, counts)? {
             e.parts.entry(p.tick).or_default().pose = Some(p);
         }
         let measured = inbox
@@ -547,17 +550,17 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
             }
             ok
         };
-        for m in measured {
+        for &m in measured {
             if refuse(limits.pose_ok(&m.pose)) {
                 e.parts.entry(m.tick).or_default().measured = Some(m);
             }
         }
-        for c in controls {
+        for &c in controls {
             if refuse(limits.wheels_ok(&c.command)) {
                 e.parts.entry(c.tick).or_default().control = Some(c);
             }
         }
-        for w in wheels {
+        for &w in wheels {
             if refuse(limits.wheels_ok(&w.command)) {
                 e.parts.entry(w.tick).or_default().wheels = Some(w);
             }
