@@ -14,7 +14,7 @@ use it2track_types::messages::{
     tick_kind, topics, ControlMsg, EpisodeReset, EpisodeResultMsg, PoseMsg, ReferenceMsg, TickDone,
     WheelMsg,
 };
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -276,11 +276,12 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
     })
 }
 
-/// The controller's inputs of one episode: references and measured poses by tick.
+/// The controller's inputs of one episode: references and valid measured poses, each in the
+/// order of their ticks (their inboxes admit them so).
 #[derive(Default)]
 struct ControllerInputs {
-    references: BTreeMap<u64, ReferenceMsg>,
-    poses: BTreeMap<u64, PoseMsg>,
+    references: VecDeque<ReferenceMsg>,
+    poses: VecDeque<PoseMsg>,
     /// The latest tick of any measured pose admitted, valid or not.
     poses_through: Option<u64>,
     /// The latest tick of any reference admitted.
@@ -299,15 +300,18 @@ impl ControllerInputs {
     }
 
     /// The next tick with both inputs, in order; a reference whose measured pose was
-    /// skipped or refused is dropped (that tick is lost).
+    /// skipped or refused is dropped (that tick is lost), and so is a pose whose reference
+    /// was (a later reference came first).
     fn next(&mut self) -> Option<(ReferenceMsg, PoseMsg)> {
-        while let Some((&tick, _)) = self.references.first_key_value() {
-            if let Some(pose) = self.poses.remove(&tick) {
-                let reference = self.references.remove(&tick)?;
-                return Some((reference, pose));
+        while let Some(tick) = self.references.front().map(|r| r.tick) {
+            while self.poses.front().is_some_and(|p| p.tick < tick) {
+                self.poses.pop_front();
+            }
+            if self.poses.front().is_some_and(|p| p.tick == tick) {
+                return self.references.pop_front().zip(self.poses.pop_front());
             }
             if self.poses_through.is_some_and(|t| t >= tick) {
-                self.references.remove(&tick);
+                self.references.pop_front();
                 continue;
             }
             break;
@@ -347,12 +351,12 @@ fn controller(rt: &Runtime, plan: &Plan) -> Result<(), String> {
             pose_inbox.receive(&measured)?;
             for &r in reference_inbox.take("controller", topics::REFERENCE, counts)? {
                 inputs.references_through = Some(r.tick);
-                inputs.references.insert(r.tick, r);
+                inputs.references.push_back(r);
             }
             for &p in pose_inbox.take("controller", topics::MEASURED_POSE, counts)? {
                 inputs.poses_through = Some(p.tick);
                 if limits.pose_ok(&p.pose) {
-                    inputs.poses.insert(p.tick, p);
+                    inputs.poses.push_back(p);
                 } else {
                     counts.rejected += 1;
                 }
@@ -729,20 +733,20 @@ mod tests {
         let mut inputs = ControllerInputs::default();
         assert!(!inputs.reference_is_late());
         inputs.poses_through = Some(0);
-        inputs.poses.insert(0, pose(0));
+        inputs.poses.push_back(pose(0));
         assert!(inputs.reference_is_late());
         assert!(inputs.next().is_none());
         inputs.references_through = Some(0);
-        inputs.references.insert(0, reference(0));
+        inputs.references.push_back(reference(0));
         assert!(!inputs.reference_is_late());
         let (r, p) = inputs.next().unwrap();
         assert_eq!((r.tick, p.tick), (0, 0));
         // A reference whose measured pose was skipped is dropped once a later pose is in.
-        inputs.references.insert(1, reference(1));
-        inputs.references.insert(2, reference(2));
+        inputs.references.push_back(reference(1));
+        inputs.references.push_back(reference(2));
         inputs.references_through = Some(2);
         inputs.poses_through = Some(2);
-        inputs.poses.insert(2, pose(2));
+        inputs.poses.push_back(pose(2));
         let (r, _) = inputs.next().unwrap();
         assert_eq!(r.tick, 2);
         assert!(inputs.references.is_empty());
@@ -752,5 +756,13 @@ mod tests {
         assert!(inputs.reference_is_late());
         inputs.poses_through = Some(4);
         assert!(!inputs.reference_is_late());
+        // A pose whose reference was lost is dropped once a later reference is in.
+        inputs.poses.extend([pose(5), pose(6)]);
+        inputs.poses_through = Some(6);
+        inputs.references.push_back(reference(6));
+        inputs.references_through = Some(6);
+        let (r, p) = inputs.next().unwrap();
+        assert_eq!((r.tick, p.tick), (6, 6));
+        assert!(inputs.poses.is_empty() && inputs.references.is_empty());
     }
 }
