@@ -59,6 +59,27 @@ proptest! {
     }
 
     #[test]
+    fn km_ekm_and_eiasc_find_the_exact_centroid_of_any_weights(points in prop::collection::vec((0.0f64..1.0, 0.0f64..1.0, 0.0f64..1.0), 1..40)) {
+        // Uneven spacing and weights (some zero, some equal), short and long enough for
+        // every chunk and tail of the scans.
+        let mut x = 0.0;
+        let (mut xs, mut lower, mut upper) = (Vec::new(), Vec::new(), Vec::new());
+        for &(gap, a, b) in &points {
+            x += 0.01 + gap;
+            xs.push(x);
+            let (a, b) = (if a < 0.2 { 0.0 } else { a }, if b > 0.8 { a } else { b });
+            lower.push(a.min(b));
+            upper.push(a.max(b));
+        }
+        let exact = reduce::exhaustive(&xs, &lower, &upper);
+        let km = reduce::karnik_mendel(&xs, &lower, &upper);
+        let tol = 1e-12 * x;
+        prop_assert!((km.c_l - exact.c_l).abs() <= tol && (km.c_r - exact.c_r).abs() <= tol, "{km:?} vs {exact:?}");
+        prop_assert_eq!(km, reduce::enhanced_karnik_mendel(&xs, &lower, &upper));
+        prop_assert_eq!(km, reduce::eiasc(&xs, &lower, &upper));
+    }
+
+    #[test]
     fn km_gives_the_same_bits_from_any_start(config in any_config(), e in -1.0f64..1.0, de in -1.0f64..1.0, l in 0usize..60, r in 0usize..60) {
         let mut fis = config.build().unwrap();
         let (lower, upper) = fis.footprint(e, de);

@@ -196,7 +196,9 @@ fn finish(
 /// Whether the endpoint at switch `k` is NaN or within rounding of a point a step of `k`
 /// moves, where the searches' running sums cannot tell the optimum from its neighbour.
 fn near_switch(x: &[f64], lower: &[f64], upper: &[f64], y: f64, k: usize) -> bool {
-    let tol = 1e-12 * (x[x.len() - 1] - x[0]);
+    let (first, last) = (x[0], x[x.len() - 1]);
+    // Rounding scales with the points' magnitude too: a single point's universe has no width.
+    let tol = 1e-12 * (last - first).max(first.abs()).max(last.abs());
     let near = |i: usize| (x[i] - y).abs() <= tol;
     y.is_nan() || neighbours(lower, upper, k).into_iter().flatten().any(near)
 }
