@@ -459,30 +459,56 @@ pub fn eiasc(x: &[f64], lower: &[f64], upper: &[f64]) -> Reduced {
 /// EIASC on weights that are not all zero, with the switch points it ends at.
 fn eiasc_switch(x: &[f64], lower: &[f64], upper: &[f64]) -> (Reduced, Switch) {
     let n = x.len();
-    let [mut a, mut b, ..] = sums2(x, lower, lower);
-    let (mut a_r, mut b_r) = (a, b);
-    let mut l = 0;
-    while l < n {
-        let delta = upper[l] - lower[l];
-        a += x[l] * delta;
-        b += delta;
-        l += 1;
-        // A zero denominator gives NaN, which never stops the scan.
-        if l == n || a / b <= x[l] {
-            break;
-        }
-    }
-    let mut r = n;
-    while r > 0 {
-        let delta = upper[r - 1] - lower[r - 1];
-        a_r += x[r - 1] * delta;
-        b_r += delta;
-        r -= 1;
-        if r == 0 || a_r / b_r >= x[r - 1] {
-            break;
-        }
-    }
+    let [a, b, ..] = sums2(x, lower, lower);
+    let delta = |i: usize| upper[i] - lower[i];
+    let l = eiasc_scan(n, (a, b), |s| (x[s], delta(s)), |y, next| y <= next);
+    let from_right = |s: usize| (x[n - 1 - s], delta(n - 1 - s));
+    let r = n - eiasc_scan(n, (a, b), from_right, |y, next| y >= next);
     finish(x, lower, upper, (l, r), None)
+}
+
+/// One EIASC scan from the sums `(a, b)` of the lower weights: step `s` moves point
+/// `point(s) = (x, upper - lower)` to its upper weight, and the scan stops after the first
+/// step whose running centroid `stops` before the next point. Returns the steps taken.
+/// Four steps are summed at a time (their partial sums first, so the running sums are one
+/// addition apart per four points); the association differs from a step-by-step scan only in
+/// rounding, and [`finish`] settles any switch point rounding leaves in doubt.
+#[inline(always)]
+fn eiasc_scan(
+    n: usize,
+    (mut a, mut b): (f64, f64),
+    point: impl Fn(usize) -> (f64, f64),
+    stops: impl Fn(f64, f64) -> bool,
+) -> usize {
+    let mut s = 0;
+    // A zero denominator gives NaN, which never stops the scan.
+    while s + 4 < n {
+        let p = [0, 1, 2, 3].map(|i| point(s + i));
+        let next = [1, 2, 3, 4].map(|i| point(s + i).0);
+        let moment = [0, 1, 2, 3].map(|i| p[i].0 * p[i].1);
+        let partial = |v: [f64; 4]| {
+            [
+                v[0],
+                v[0] + v[1],
+                (v[0] + v[1]) + v[2],
+                ((v[0] + v[1]) + v[2]) + v[3],
+            ]
+        };
+        let (da, db) = (partial(moment), partial(p.map(|(_, d)| d)));
+        let stopped = [0, 1, 2, 3].map(|i| stops((a + da[i]) / (b + db[i]), next[i]));
+        if let Some(i) = stopped.iter().position(|&stop| stop) {
+            return s + i + 1;
+        }
+        (a, b, s) = (a + da[3], b + db[3], s + 4);
+    }
+    while s < n {
+        let (xs, d) = point(s);
+        (a, b, s) = (a + xs * d, b + d, s + 1);
+        if s == n || stops(a / b, point(s).0) {
+            break;
+        }
+    }
+    s
 }
 
 /// Nie-Tan: the type-1 centroid of the vertical midpoints of the footprint.
