@@ -216,11 +216,13 @@ pub struct Disturbance {
     poses: FaultState<Pose>,
 }
 
-/// One output's data-fault state: the last sample sent and the delayed ones.
+/// One output's data-fault state: the last sample sent, the delayed ones, and the samples
+/// to send at the current tick.
 #[derive(Debug, Clone, Default)]
 struct FaultState<T> {
     last: Option<(u64, T)>,
     delayed: Vec<(u64, u64, T)>,
+    out: Vec<(u64, T)>,
 }
 
 /// A sample's values all set to one number.
@@ -247,7 +249,7 @@ impl Fill for Pose {
 impl<T: Fill> FaultState<T> {
     /// The samples to send at `tick` for `value` under `fault`: this tick's, if any, then
     /// delayed ones now due (so they always arrive after a later tick's).
-    fn emit(&mut self, tick: u64, value: T, fault: Option<&DataFault>) -> Vec<(u64, T)> {
+    fn emit(&mut self, tick: u64, value: T, fault: Option<&DataFault>) -> &[(u64, T)] {
         let now = match fault.map(|f| f.kind) {
             None => Some((tick, value)),
             Some(DataFaultKind::Drop) => None,
@@ -261,17 +263,15 @@ impl<T: Fill> FaultState<T> {
             Some(DataFaultKind::Infinite) => Some((tick, T::filled(f64::INFINITY))),
             Some(DataFaultKind::OutOfRange) => Some((tick, T::filled(1e6))),
         };
-        let mut out = Vec::new();
+        self.out.clear();
         if let Some(sample) = now {
             self.last = Some(sample);
-            out.push(sample);
+            self.out.push(sample);
         }
-        let (due, waiting) = std::mem::take(&mut self.delayed)
-            .into_iter()
-            .partition(|(at, _, _)| *at <= tick);
-        self.delayed = waiting;
-        out.extend(due.into_iter().map(|(_, k, v): (u64, u64, T)| (k, v)));
-        out
+        let due = self.delayed.iter().filter(|(at, _, _)| *at <= tick);
+        self.out.extend(due.map(|&(_, k, v)| (k, v)));
+        self.delayed.retain(|(at, _, _)| *at > tick);
+        &self.out
     }
 }
 
@@ -302,18 +302,14 @@ impl Disturbance {
     }
 
     /// The wheel samples, `(tick, command)`, to send for the controller's command of `tick`.
-    pub fn command_samples(
-        &mut self,
-        tick: u64,
-        command: WheelCommand,
-    ) -> Vec<(u64, WheelCommand)> {
+    pub fn command_samples(&mut self, tick: u64, command: WheelCommand) -> &[(u64, WheelCommand)] {
         let disturbed = self.disturb_command(tick, command);
         let fault = self.fault(FaultSignal::Wheels, tick);
         self.wheels.emit(tick, disturbed, fault.as_ref())
     }
 
     /// The measured-pose samples, `(tick, pose)`, to send for the true pose of `tick`.
-    pub fn pose_samples(&mut self, tick: u64, pose: Pose) -> Vec<(u64, Pose)> {
+    pub fn pose_samples(&mut self, tick: u64, pose: Pose) -> &[(u64, Pose)] {
         let measured = self.measure(tick, pose);
         let fault = self.fault(FaultSignal::Pose, tick);
         self.poses.emit(tick, measured, fault.as_ref())
@@ -452,8 +448,8 @@ mod tests {
                     };
                     let out: Vec<(u64, f64)> = d
                         .command_samples(k, c)
-                        .into_iter()
-                        .map(|(t, w)| (t, w.right))
+                        .iter()
+                        .map(|&(t, w)| (t, w.right))
                         .collect();
                     out
                 })

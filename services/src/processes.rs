@@ -255,7 +255,7 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
                 counts.rejected += 1;
                 continue;
             }
-            for (tick, pose) in injector.pose_samples(p.tick, p.pose) {
+            for &(tick, pose) in injector.pose_samples(p.tick, p.pose) {
                 measured.send(PoseMsg { tick, pose, ..p })?;
             }
         }
@@ -264,7 +264,7 @@ fn disturbance(rt: &Runtime, plan: &Plan) -> Result<(), String> {
                 counts.rejected += 1;
                 continue;
             }
-            for (tick, command) in injector.command_samples(c.tick, c.command) {
+            for &(tick, command) in injector.command_samples(c.tick, c.command) {
                 wheels.send(WheelMsg {
                     episode: c.episode,
                     tick,

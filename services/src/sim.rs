@@ -62,9 +62,14 @@ impl Receiver {
         Receiver { sequence }
     }
 
-    fn take<T>(&mut self, tick: u64, samples: Vec<(u64, T)>, ok: impl Fn(&T) -> bool) -> Option<T> {
+    fn take<T: Copy>(
+        &mut self,
+        tick: u64,
+        samples: &[(u64, T)],
+        ok: impl Fn(&T) -> bool,
+    ) -> Option<T> {
         let mut fresh = None;
-        for (stamp, value) in samples {
+        for &(stamp, value) in samples {
             let admit = self.sequence.admit("sim", "", 0, stamp);
             if matches!(admit, Ok(Admit::Current { .. })) && stamp == tick && ok(&value) {
                 fresh = Some(value);
