@@ -483,8 +483,7 @@ fn eiasc_scan(
     let mut s = 0;
     // A zero denominator gives NaN, which never stops the scan.
     while s + 4 < n {
-        let p = [0, 1, 2, 3].map(|i| point(s + i));
-        let next = [1, 2, 3, 4].map(|i| point(s + i).0);
+        let p = [0, 1, 2, 3, 4].map(|i| point(s + i));
         let moment = [0, 1, 2, 3].map(|i| p[i].0 * p[i].1);
         let partial = |v: [f64; 4]| {
             [
@@ -494,8 +493,8 @@ fn eiasc_scan(
                 ((v[0] + v[1]) + v[2]) + v[3],
             ]
         };
-        let (da, db) = (partial(moment), partial(p.map(|(_, d)| d)));
-        let stopped = [0, 1, 2, 3].map(|i| stops((a + da[i]) / (b + db[i]), next[i]));
+        let (da, db) = (partial(moment), partial([0, 1, 2, 3].map(|i| p[i].1)));
+        let stopped = [0, 1, 2, 3].map(|i| stops((a + da[i]) / (b + db[i]), p[i + 1].0));
         if let Some(i) = stopped.iter().position(|&stop| stop) {
             return s + i + 1;
         }
