@@ -5,12 +5,12 @@ use crate::pipeline::{FaultRecord, Launch, Pipeline};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use iceoryx2::prelude::*;
+use it2track_services::config::scenario::{ControllerSpec, Scenario};
+use it2track_services::config::supervision::{FaultAction, ProcessFault, ServiceSpec};
 use it2track_services::fuzzy::{FisConfig, TypeReducer};
 use it2track_services::ipc::ORCHESTRATOR_PID_VAR;
 use it2track_services::ipc::{wait_loop, Input, Output, Runtime};
 use it2track_services::processes::SERVICES;
-use it2track_services::scenario::{ControllerSpec, Scenario};
-use it2track_services::scenario::{FaultAction, ProcessFault, ServiceSpec};
 use it2track_services::sim::simulate;
 use it2track_types::messages::{open_topic, tick_kind, EpisodeReset, Tick};
 use serde_json::{json, Value};
@@ -310,23 +310,37 @@ fn summary(mut samples: Vec<f64>) -> Value {
     })
 }
 
-/// The cross-check script, which also times PyIT2FLS on the same block.
-const PYIT2FLS_SCRIPT: &str = include_str!("../../tests/pyit2fls/crosscheck.py");
+/// The peer library on the same block (also the test suite's cross-check), with a timing mode.
+const PYIT2FLS_SCRIPT: &str = include_str!("../assets/pyit2fls_block.py");
+
+/// The Python that runs peer scripts: `IT2TRACK_PYTHON`, else the project's `.venv` in the
+/// working directory, else `python3` on `PATH`.
+pub fn python() -> std::path::PathBuf {
+    if let Some(p) = std::env::var_os("IT2TRACK_PYTHON") {
+        return p.into();
+    }
+    let venv = Path::new(".venv/bin/python3");
+    if venv.is_file() {
+        return venv.to_path_buf();
+    }
+    "python3".into()
+}
 
 /// PyIT2FLS's KM on the same block, in seconds per evaluation (the peer library); an
-/// explanation instead where python3 or pyit2fls is missing.
+/// explanation instead where Python or pyit2fls is missing.
 fn pyit2fls_block(repeats: usize) -> Value {
     let run = || -> Result<f64> {
-        let mut child = Command::new("python3")
+        let python = python();
+        let mut child = Command::new(&python)
             .args(["-", "--seed", "1", "--count", "45", "--time"])
             .arg(repeats.to_string())
             .stdin(std::process::Stdio::piped())
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
-            .context("cannot start python3")?;
+            .with_context(|| format!("cannot start {}", python.display()))?;
         std::io::Write::write_all(
-            child.stdin.as_mut().context("python3 stdin")?,
+            child.stdin.as_mut().context("the Python process's stdin")?,
             PYIT2FLS_SCRIPT.as_bytes(),
         )?;
         drop(child.stdin.take());
@@ -359,7 +373,7 @@ fn leftovers() -> (usize, usize) {
                 .is_ok_and(|env| env.split(|b| *b == 0).any(|v| v == marker.as_bytes()))
         })
         .count();
-    let prefix = crate::pipeline::prefix_for(pid);
+    let prefix = crate::isolation::prefix_for(pid);
     let files = std::fs::read_dir("/dev/shm")
         .into_iter()
         .flatten()

@@ -2,6 +2,7 @@
 
 mod bench;
 mod fault;
+mod isolation;
 mod mcap_log;
 mod pipeline;
 mod plot;
@@ -14,12 +15,13 @@ mod tune;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
+use it2track_services::config::scenario::Scenario;
+use it2track_services::config::source::DEFAULT_SCENARIO;
+use it2track_services::config::tuner::Tuning;
 use it2track_services::fuzzy::FisConfig;
-use it2track_services::log::{EpisodeSource, LogHeader};
 use it2track_services::processes::Plan;
-use it2track_services::scenario::{gain_file, keyed_error, Scenario, DEFAULT_SCENARIO};
+use it2track_services::record::{EpisodeSource, LogEnd, LogHeader};
 use it2track_services::sim::simulate;
-use it2track_services::tuning::Tuning;
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -99,12 +101,22 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Remove the shared memory and run directories that runs whose orchestrator died left
+    /// behind (`ps` lists them).
+    Clean {
+        #[arg(long)]
+        json: bool,
+    },
     /// Re-run a recorded episode (RUN_DIR/ticks.bin) through every service's step function
     /// and check that the log comes out bit for bit.
     Replay {
         dir: PathBuf,
         #[arg(long)]
         json: bool,
+        /// Check the ticks of an incomplete log (one without its end entry) instead of
+        /// refusing it.
+        #[arg(long)]
+        prefix: bool,
     },
     /// One self-contained HTML page: the paper's experiments run now beside its tables, the
     /// baselines, every figure, the studies, and the configs, machine and version.
@@ -184,12 +196,7 @@ fn parse_pair(s: &str) -> Result<(f64, f64), String> {
 pub fn load_scenario(config: &str, gains: Option<&PathBuf>) -> Result<Scenario> {
     let scenario = Scenario::load(config)?;
     let scenario = match gains {
-        Some(path) => {
-            let file = gain_file(&path.display().to_string())?;
-            scenario
-                .with_gain_file(&file)
-                .map_err(|e| keyed_error(&path.display().to_string(), &e))?
-        }
+        Some(path) => scenario.with_gains_arg(&path.display().to_string())?,
         None => scenario,
     };
     if let Some(warning) = scenario.reducer_warning() {
@@ -232,7 +239,12 @@ pub fn sim_to_dir(
     let mut records = Vec::with_capacity(scenario.steps as usize);
     let result = simulate(scenario, |r| records.push(*r)).map_err(anyhow::Error::msg)?;
     let header = LogHeader::new(0, &scenario.name, scenario.period, source);
-    it2track_services::log::write_log(dir, &header, &records).map_err(anyhow::Error::msg)?;
+    let end = LogEnd {
+        ticks: result.metrics.steps,
+        lost_ticks: result.lost_ticks,
+        diverged: result.diverged,
+    };
+    it2track_services::record::write_log(dir, &header, &records, end)?;
     mcap_log::write(dir)?;
     Ok(result)
 }
@@ -246,6 +258,9 @@ fn run_sim(a: EpisodeArgs) -> Result<()> {
         no_plots,
     } = a;
     let scenario = load_scenario(&config, gains.as_ref())?;
+    if let Some(warning) = scenario.pipeline_only_warning() {
+        eprintln!("{warning}");
+    }
     let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("sim-{}", scenario.name)));
     let source = EpisodeSource {
         config: Some(pipeline::absolute_arg(&config)),
@@ -286,7 +301,7 @@ fn fis_config(config: Option<&str>) -> Result<FisConfig> {
         return Ok(FisConfig::default());
     };
     match Scenario::load(config)?.controller {
-        it2track_services::scenario::ControllerSpec::It2Pid { fis, .. } => Ok(fis),
+        it2track_services::config::scenario::ControllerSpec::It2Pid { fis, .. } => Ok(fis),
         _ => bail!("{config}: controller: not an it2-pid controller, it has no fuzzy blocks"),
     }
 }
@@ -381,8 +396,9 @@ fn main() {
                 .map_err(|e| anyhow::anyhow!("service {name}: {e}"))
         }),
         Command::Tune(args) => tune::run(args),
-        Command::Replay { dir, json } => replay::run(&dir, json),
+        Command::Replay { dir, json, prefix } => replay::run(&dir, json, prefix),
         Command::Ps { json } => ps::run(json),
+        Command::Clean { json } => ps::clean(json),
         Command::Study(StudyCommand::MonteCarlo(args)) => {
             study::monte_carlo::run(&args).map(|o| o.print(args.output.json))
         }

@@ -1,11 +1,14 @@
 //! `it2track run`: the orchestrator. It isolates the run in its own iceoryx2 prefix,
 //! starts the five service processes, drives the clock and collects the result.
 
+use crate::isolation::Isolation;
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
+use it2track_services::config::supervision::{
+    FaultAction, ProcessFault, RestartPolicy, ServiceSpec,
+};
 use it2track_services::ipc::{Input, Output, Payload, Runtime, ORCHESTRATOR_PID_VAR};
 use it2track_services::processes::SERVICES;
-use it2track_services::scenario::{FaultAction, ProcessFault, RestartPolicy, ServiceSpec};
 use it2track_services::sim::EpisodeResult;
 use it2track_types::messages::{
     open_topic, tick_kind, topics, ControlMsg, EpisodeReset, EpisodeResultMsg, Heartbeat, PoseMsg,
@@ -34,35 +37,8 @@ const MAX_CONSECUTIVE_LOST: u64 = 100;
 /// completion before they are: the delay until a crash is seen.
 const SUPERVISION_SLICE: Duration = Duration::from_millis(5);
 
-/// The run's status for `it2track ps`, beside its iceoryx2 resources.
-pub const STATUS_FILE: &str = "status.json";
 /// How often a running pipeline rewrites its status.
 const STATUS_INTERVAL: Duration = Duration::from_millis(200);
-
-/// The root under which this user's runs keep their iceoryx2 resources, one directory per
-/// orchestrator pid.
-pub fn runs_root() -> PathBuf {
-    std::env::temp_dir().join(format!("it2track-iox-{}", nix::unistd::getuid()))
-}
-
-/// Creates `dir` and its missing parents for this user alone (mode 0700).
-fn create_private_dir(dir: &Path) -> Result<()> {
-    use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
-    std::fs::DirBuilder::new()
-        .recursive(true)
-        .mode(0o700)
-        .create(dir)
-        .with_context(|| format!("cannot create {}", dir.display()))?;
-    let mode = std::fs::metadata(dir)?.permissions().mode();
-    if mode & 0o077 != 0 {
-        bail!(
-            "{} is open to other users (mode {:o}): remove it or restrict it to its owner",
-            dir.display(),
-            mode & 0o777
-        );
-    }
-    Ok(())
-}
 
 /// What `it2track ps` reads.
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -146,11 +122,6 @@ fn epoch_s() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-/// Prefix of every iceoryx2 resource of a run of this orchestrator process.
-pub fn prefix_for(pid: u32) -> String {
-    format!("it2t{pid}_")
-}
-
 pub struct RunOptions {
     pub config: String,
     pub gains: Option<PathBuf>,
@@ -161,94 +132,6 @@ pub struct RunOptions {
     pub tick_ms: Option<u64>,
 }
 
-/// Removes the leftovers of runs whose orchestrator no longer exists.
-fn clean_stale_runs() {
-    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let name = entry.file_name().to_string_lossy().to_string();
-        let Some(pid) = name
-            .strip_prefix("it2t")
-            .and_then(|rest| rest.split('_').next())
-            .and_then(|p| p.parse::<u32>().ok())
-        else {
-            continue;
-        };
-        if !Path::new(&format!("/proc/{pid}")).exists() {
-            let _ = std::fs::remove_file(entry.path());
-        }
-    }
-    if let Ok(roots) = std::fs::read_dir(runs_root()) {
-        for root in roots.flatten() {
-            let pid = root.file_name().to_string_lossy().parse::<u32>().ok();
-            if pid.is_some_and(|p| !Path::new(&format!("/proc/{p}")).exists()) {
-                let _ = std::fs::remove_dir_all(root.path());
-            }
-        }
-    }
-}
-
-/// The run's iceoryx2 resources: a prefix and a root path nobody else uses.
-pub struct Isolation {
-    prefix: String,
-    root: PathBuf,
-    pub config_file: PathBuf,
-}
-
-impl Isolation {
-    pub fn create(run_dir: &Path) -> Result<Isolation> {
-        let pid = std::process::id();
-        let prefix = prefix_for(pid);
-        create_private_dir(&runs_root())?;
-        let root = runs_root().join(pid.to_string());
-        create_private_dir(&root)?;
-        let config_file = run_dir.join("iceoryx2.toml");
-        std::fs::write(
-            &config_file,
-            format!(
-                "[global]\nprefix = \"{prefix}\"\nroot-path = \"{}/\"\n",
-                root.display()
-            ),
-        )?;
-        Ok(Isolation {
-            prefix,
-            root,
-            config_file,
-        })
-    }
-
-    /// Where `it2track ps` finds the run's status.
-    pub fn status_file(&self) -> PathBuf {
-        self.root.join(STATUS_FILE)
-    }
-
-    /// Makes every shared-memory file of the run owner-only. iceoryx2 creates its management
-    /// segment (a node counter) open to all users; everything else is owner-only already.
-    pub fn restrict(&self) -> Result<()> {
-        use std::os::unix::fs::PermissionsExt;
-        for e in std::fs::read_dir("/dev/shm")?.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&self.prefix) {
-                std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600))
-                    .with_context(|| format!("cannot restrict {}", e.path().display()))?;
-            }
-        }
-        Ok(())
-    }
-
-    /// Deletes every shared-memory file and the root directory of the run.
-    pub fn remove(&self) {
-        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-            for e in entries.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&self.prefix) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
-        let _ = std::fs::remove_dir_all(&self.root);
-    }
-}
-
 /// What the services run, and how each is provided.
 pub struct Launch {
     /// The plan every `it2track service` gets: `--config F [--gains G]` or `--tuning T`.
@@ -257,6 +140,8 @@ pub struct Launch {
     pub config: Option<String>,
     /// Services started from another command, or external.
     pub services: BTreeMap<String, ServiceSpec>,
+    /// The config the services come from, for errors.
+    pub source: String,
 }
 
 impl Launch {
@@ -265,6 +150,7 @@ impl Launch {
             plan_args,
             config: None,
             services: BTreeMap::new(),
+            source: String::new(),
         }
     }
 
@@ -339,7 +225,10 @@ impl Services {
         for (name, spec) in &launch.services {
             if let Some(program) = spec.command.as_ref().map(|c| &c[0]) {
                 if find_program(program).is_none() {
-                    bail!("cannot start service {name} ({program}): no such program");
+                    bail!(
+                        "{}: services.{name}.command: cannot start {program:?}: no such program (not a file, and not on PATH)",
+                        launch.source
+                    );
                 }
             }
         }
@@ -619,6 +508,7 @@ pub fn run(options: RunOptions) -> Result<()> {
         plan_args,
         config: Some(config),
         services: scenario.services.clone(),
+        source: scenario.source.clone(),
     };
     let mut pipeline = Pipeline::start(&launch, &run_dir)?;
     pipeline.tick_deadline = Duration::from_millis(scenario.tick_deadline_ms);
@@ -772,7 +662,7 @@ struct Scheduled<'a> {
 
 impl Pipeline {
     pub fn start(launch: &Launch, run_dir: &Path) -> Result<Pipeline> {
-        clean_stale_runs();
+        crate::isolation::clean_dead_runs();
         std::fs::create_dir_all(run_dir)
             .with_context(|| format!("cannot create {}", run_dir.display()))?;
         let run_dir = run_dir.canonicalize()?;
@@ -1103,8 +993,8 @@ impl Pipeline {
     fn keep_attempt_log(&self, episode: u64) -> Result<Option<String>> {
         let mut kept = None;
         for file in [
-            it2track_services::log::CSV_FILE,
-            it2track_services::log::BINARY_FILE,
+            it2track_services::record::CSV_FILE,
+            it2track_services::record::BINARY_FILE,
         ] {
             let from = self.run_dir.join(file);
             if !from.exists() {
@@ -1115,7 +1005,7 @@ impl Pipeline {
                     .join(file.replacen("ticks.", &format!("ticks.attempt-{episode}."), 1));
             std::fs::rename(&from, &to)
                 .with_context(|| format!("cannot keep {}", from.display()))?;
-            if file == it2track_services::log::CSV_FILE {
+            if file == it2track_services::record::CSV_FILE {
                 kept = Some(to.display().to_string());
             }
         }

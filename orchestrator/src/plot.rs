@@ -3,6 +3,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use it2track_services::fuzzy::FisConfig;
+use it2track_services::record::{read_csv, TickRecord};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Deserialize;
@@ -225,33 +226,11 @@ pub fn save(figure: &Figure, dir: &Path) -> Result<[PathBuf; 2]> {
     Ok([svg, png])
 }
 
-/// The `ticks.csv` columns the figures use.
-#[derive(Deserialize)]
-struct Row {
-    time: f64,
-    ref_x: f64,
-    ref_y: f64,
-    ref_theta: f64,
-    x: f64,
-    y: f64,
-    theta: f64,
-    error_x: f64,
-    error_y: f64,
-    error_theta: f64,
-    command_right: f64,
-    command_left: f64,
-    applied_right: f64,
-    applied_left: f64,
-}
+/// A run's ticks from its `ticks.csv`: each row's time and record.
+type Row = (f64, TickRecord);
 
 fn read_rows(path: &Path) -> Result<Vec<Row>> {
-    let mut reader =
-        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let rows = reader
-        .deserialize()
-        .enumerate()
-        .map(|(i, r)| r.with_context(|| format!("{}: row {}", path.display(), i + 2)))
-        .collect::<Result<Vec<Row>>>()?;
+    let rows = read_csv(path)?;
     if rows.is_empty() {
         bail!("{}: no ticks to plot", path.display());
     }
@@ -260,12 +239,12 @@ fn read_rows(path: &Path) -> Result<Vec<Row>> {
 
 /// The paper's episode figures from a run's rows.
 fn episode_figures(rows: &[Row], name: &str) -> Vec<Figure> {
-    let series = |f: &dyn Fn(&Row) -> f64| rows.iter().map(|r| (r.time, f(r))).collect();
+    let series = |f: &dyn Fn(&TickRecord) -> f64| rows.iter().map(|(t, r)| (*t, f(r))).collect();
     let t = "time (s)";
     let mut sums = [0.0; 3];
     let mut mse: [Vec<(f64, f64)>; 4] = Default::default();
-    for (k, r) in rows.iter().enumerate() {
-        for (s, e) in sums.iter_mut().zip([r.error_x, r.error_y, r.error_theta]) {
+    for (k, (time, r)) in rows.iter().enumerate() {
+        for (s, e) in sums.iter_mut().zip(r.error.as_array()) {
             *s += e * e;
         }
         let n = (k + 1) as f64;
@@ -275,7 +254,7 @@ fn episode_figures(rows: &[Row], name: &str) -> Vec<Figure> {
             } else {
                 sums[axis] / n
             };
-            curve.push((r.time, value));
+            curve.push((*time, value));
         }
     }
     let [mse_x, mse_y, mse_theta, mse_path] = mse;
@@ -290,9 +269,15 @@ fn episode_figures(rows: &[Row], name: &str) -> Vec<Figure> {
                     dashed(
                         "reference",
                         BLACK_,
-                        rows.iter().map(|r| (r.ref_x, r.ref_y)).collect(),
+                        rows.iter()
+                            .map(|(_, r)| (r.reference.pose.x, r.reference.pose.y))
+                            .collect(),
                     ),
-                    line("robot", BLUE_, rows.iter().map(|r| (r.x, r.y)).collect()),
+                    line(
+                        "robot",
+                        BLUE_,
+                        rows.iter().map(|(_, r)| (r.pose.x, r.pose.y)).collect(),
+                    ),
                 ],
             )],
         },
@@ -304,24 +289,24 @@ fn episode_figures(rows: &[Row], name: &str) -> Vec<Figure> {
                     t,
                     "x (m)",
                     vec![
-                        dashed("x_r", BLACK_, series(&|r| r.ref_x)),
-                        line("x", BLUE_, series(&|r| r.x)),
+                        dashed("x_r", BLACK_, series(&|r| r.reference.pose.x)),
+                        line("x", BLUE_, series(&|r| r.pose.x)),
                     ],
                 ),
                 panel(
                     t,
                     "y (m)",
                     vec![
-                        dashed("y_r", BLACK_, series(&|r| r.ref_y)),
-                        line("y", BLUE_, series(&|r| r.y)),
+                        dashed("y_r", BLACK_, series(&|r| r.reference.pose.y)),
+                        line("y", BLUE_, series(&|r| r.pose.y)),
                     ],
                 ),
                 panel(
                     t,
                     "theta (rad)",
                     vec![
-                        dashed("theta_r", BLACK_, series(&|r| r.ref_theta)),
-                        line("theta", BLUE_, series(&|r| r.theta)),
+                        dashed("theta_r", BLACK_, series(&|r| r.reference.pose.theta)),
+                        line("theta", BLUE_, series(&|r| r.pose.theta)),
                     ],
                 ),
             ],
@@ -334,16 +319,16 @@ fn episode_figures(rows: &[Row], name: &str) -> Vec<Figure> {
                     t,
                     "v_R (m/s)",
                     vec![
-                        line("commanded", BLUE_, series(&|r| r.command_right)),
-                        dashed("applied", RED_, series(&|r| r.applied_right)),
+                        line("commanded", BLUE_, series(&|r| r.controller.command.right)),
+                        dashed("applied", RED_, series(&|r| r.applied.right)),
                     ],
                 ),
                 panel(
                     t,
                     "v_L (m/s)",
                     vec![
-                        line("commanded", BLUE_, series(&|r| r.command_left)),
-                        dashed("applied", RED_, series(&|r| r.applied_left)),
+                        line("commanded", BLUE_, series(&|r| r.controller.command.left)),
+                        dashed("applied", RED_, series(&|r| r.applied.left)),
                     ],
                 ),
             ],
@@ -355,17 +340,17 @@ fn episode_figures(rows: &[Row], name: &str) -> Vec<Figure> {
                 panel(
                     t,
                     "e_x (m)",
-                    vec![line("e_x", BLUE_, series(&|r| r.error_x))],
+                    vec![line("e_x", BLUE_, series(&|r| r.error.x))],
                 ),
                 panel(
                     t,
                     "e_y (m)",
-                    vec![line("e_y", RED_, series(&|r| r.error_y))],
+                    vec![line("e_y", RED_, series(&|r| r.error.y))],
                 ),
                 panel(
                     t,
                     "e_theta (rad)",
-                    vec![line("e_theta", GREEN_, series(&|r| r.error_theta))],
+                    vec![line("e_theta", GREEN_, series(&|r| r.error.theta))],
                 ),
             ],
         },

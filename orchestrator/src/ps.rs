@@ -1,7 +1,8 @@
 //! `it2track ps`: the services of every running pipeline on this machine, from each run's
 //! status file, the processes' states and the run's iceoryx2 node list.
 
-use crate::pipeline::{runs_root, RunStatus, STATUS_FILE};
+use crate::isolation::{runs_root, STATUS_FILE};
+use crate::pipeline::RunStatus;
 use anyhow::Result;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
@@ -73,6 +74,32 @@ pub fn runs() -> Vec<RunStatus> {
     runs
 }
 
+/// `it2track clean`: removes what dead runs left behind.
+pub fn clean(json_output: bool) -> Result<()> {
+    let removed = crate::isolation::clean_dead_runs();
+    if json_output {
+        let runs: Vec<Value> = removed
+            .iter()
+            .map(|(pid, l)| json!({"run": pid, "shared_memory_files": l.shared_memory.len(), "root": l.root}))
+            .collect();
+        println!("{}", Value::Array(runs));
+        return Ok(());
+    }
+    if removed.is_empty() {
+        println!("nothing to clean: no run of this user left resources behind");
+    }
+    for (pid, l) in &removed {
+        println!(
+            "removed dead run {pid}: {} shared-memory files{}",
+            l.shared_memory.len(),
+            l.root
+                .as_ref()
+                .map_or(String::new(), |r| format!(" and {}", r.display()))
+        );
+    }
+    Ok(())
+}
+
 pub fn run(json_output: bool) -> Result<()> {
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -107,9 +134,26 @@ pub fn run(json_output: bool) -> Result<()> {
             }));
         }
     }
+    let dead: Vec<Value> = crate::isolation::dead_runs()
+        .into_iter()
+        .map(|(pid, l)| {
+            json!({"run": pid, "shared_memory_files": l.shared_memory.len(),
+                   "root": l.root.map(|r| r.display().to_string())})
+        })
+        .collect();
     if json_output {
-        println!("{}", Value::Array(rows));
+        println!("{}", json!({"services": rows, "dead_runs": dead}));
         return Ok(());
+    }
+    for d in &dead {
+        println!(
+            "dead run {}: its orchestrator is gone, {} shared-memory files{} remain; remove them with `it2track clean`",
+            d["run"],
+            d["shared_memory_files"],
+            d["root"]
+                .as_str()
+                .map_or(String::new(), |r| format!(" and {r}"))
+        );
     }
     if rows.is_empty() {
         println!("no running it2track pipelines");

@@ -2,13 +2,12 @@
 //! step function and checks that its logged outputs come out bit for bit.
 
 use anyhow::{anyhow, bail, Context, Result};
+use it2track_services::config::tuner::Tuning;
 use it2track_services::controller::tracking_error;
 use it2track_services::disturbance::Disturbance;
-use it2track_services::log::{read_binary, LogRow, BINARY_FILE};
 use it2track_services::processes::Plan;
-use it2track_services::tuning::Tuning;
+use it2track_services::record::{read_binary, TickRecord, BINARY_FILE};
 use it2track_types::messages::{EpisodeReset, MAX_PARAMETERS};
-use it2track_types::{Pose, WheelCommand};
 use serde_json::{json, Value};
 use std::path::Path;
 
@@ -41,15 +40,7 @@ impl Check {
     }
 }
 
-fn pose(p: [f64; 3]) -> Pose {
-    Pose {
-        x: p[0],
-        y: p[1],
-        theta: p[2],
-    }
-}
-
-fn plan_of(source: &it2track_services::log::EpisodeSource) -> Result<Plan> {
+fn plan_of(source: &it2track_services::record::EpisodeSource) -> Result<Plan> {
     Ok(match (&source.config, &source.tuning) {
         (Some(config), _) => {
             let gains = source.gains.as_ref().map(std::path::PathBuf::from);
@@ -60,9 +51,25 @@ fn plan_of(source: &it2track_services::log::EpisodeSource) -> Result<Plan> {
     })
 }
 
-pub fn run(dir: &Path, json_output: bool) -> Result<()> {
+pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
     let path = dir.join(BINARY_FILE);
-    let (header, rows) = read_binary(&path).map_err(|e| anyhow!(e))?;
+    let log = read_binary(&path)?;
+    let (header, rows) = (&log.header, &log.records);
+    match log.end {
+        None if !prefix => bail!(
+            "{}: incomplete: {} ticks and no end entry (the episode was cut short, or the log \
+             is still being written); replay --prefix checks the ticks it has",
+            path.display(),
+            rows.len()
+        ),
+        Some(end) if end.ticks != rows.len() as u64 => bail!(
+            "{}: inconsistent: its end entry counts {} ticks, but it holds {}",
+            path.display(),
+            end.ticks,
+            rows.len()
+        ),
+        _ => {}
+    }
     if let Some((i, row)) = rows.iter().enumerate().find(|(i, r)| r.tick != *i as u64) {
         bail!(
             "{}: tick {i} is not in the log (the next logged tick is {}); an episode with lost \
@@ -91,56 +98,58 @@ pub fn run(dir: &Path, json_output: bool) -> Result<()> {
     let mut disturbance = Disturbance::new(scenario.disturbance.clone(), scenario.period);
     let [mut reference_check, mut plant_check, mut disturbance_check, mut controller_check, mut logger_check] =
         <[Check; 5]>::default();
-    let mut previous: Option<&LogRow> = None;
-    for row in &rows {
+    let mut previous: Option<&TickRecord> = None;
+    let pose = |p: &it2track_types::Pose| [p.x, p.y, p.theta];
+    for row in rows {
         let k = row.tick;
         let r = reference.sample(k as usize);
+        let logged = &row.reference;
         reference_check.compare(
             k,
             "reference",
             &[r.pose.x, r.pose.y, r.pose.theta, r.v, r.omega],
-            &row.reference,
+            &[
+                logged.pose.x,
+                logged.pose.y,
+                logged.pose.theta,
+                logged.v,
+                logged.omega,
+            ],
         );
         let expected_pose = match previous {
             None => scenario.initial_pose,
-            Some(p) => scenario.plant.step(
-                pose(p.pose),
-                WheelCommand {
-                    right: p.applied[0],
-                    left: p.applied[1],
-                },
-                scenario.period,
-            ),
+            Some(p) => scenario.plant.step(p.pose, p.applied, scenario.period),
         };
-        plant_check.compare(
+        plant_check.compare(k, "pose", &pose(&expected_pose), &pose(&row.pose));
+        let measured = disturbance.measure(k, row.pose);
+        disturbance_check.compare(k, "measured pose", &pose(&measured), &pose(&row.measured));
+        let out = controller.step(&row.reference, &row.measured);
+        let flat = |o: &it2track_services::controller::ControllerOutput| {
+            let mut v = vec![o.command.right, o.command.left];
+            v.extend(o.error.as_array());
+            v.extend(o.signals);
+            v
+        };
+        controller_check.compare(
             k,
-            "pose",
-            &[expected_pose.x, expected_pose.y, expected_pose.theta],
-            &row.pose,
+            "command, error seen and signals",
+            &flat(&out),
+            &flat(&row.controller),
         );
-        let measured = disturbance.measure(k, pose(row.pose));
-        disturbance_check.compare(
-            k,
-            "measured pose",
-            &[measured.x, measured.y, measured.theta],
-            &row.measured,
-        );
-        let logged = row.record();
-        let out = controller.step(&logged.reference, &logged.measured);
-        let mut replayed = vec![out.command.right, out.command.left];
-        replayed.extend(out.signals);
-        let mut expected = row.command.to_vec();
-        expected.extend(row.signals);
-        controller_check.compare(k, "command and signals", &replayed, &expected);
-        let applied = disturbance.disturb_command(k, logged.controller.command);
+        let applied = disturbance.disturb_command(k, row.controller.command);
         disturbance_check.compare(
             k,
             "applied command",
             &[applied.right, applied.left],
-            &row.applied,
+            &[row.applied.right, row.applied.left],
         );
-        let error = tracking_error(&logged.reference.pose, &logged.pose);
-        logger_check.compare(k, "tracking error", &error.as_array(), &row.error);
+        let error = tracking_error(&row.reference.pose, &row.pose);
+        logger_check.compare(
+            k,
+            "tracking error",
+            &error.as_array(),
+            &row.error.as_array(),
+        );
         previous = Some(row);
     }
     let checks = [
@@ -159,16 +168,21 @@ pub fn run(dir: &Path, json_output: bool) -> Result<()> {
         println!(
             "{}",
             json!({"log": path.display().to_string(), "scenario": header.scenario,
-                   "episode": header.episode, "ticks": rows.len(), "reproduced": reproduced,
-                   "services": services})
+                   "episode": header.episode, "ticks": rows.len(), "complete": log.end.is_some(),
+                   "reproduced": reproduced, "services": services})
         );
     } else {
         println!(
-            "{}: episode {} of {}, {} ticks",
+            "{}: episode {} of {}, {} ticks{}",
             path.display(),
             header.episode,
             header.scenario,
-            rows.len()
+            rows.len(),
+            if log.end.is_some() {
+                ""
+            } else {
+                " (incomplete: checked as a prefix)"
+            }
         );
         for (name, c) in checks {
             println!(

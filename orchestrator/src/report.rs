@@ -1,7 +1,7 @@
 //! The MSE table and JSON that `sim` and `run` print, and the per-tick CSV.
 
+use it2track_services::config::scenario::{ControllerSpec, Scenario};
 use it2track_services::metrics::Mse;
-use it2track_services::scenario::{ControllerSpec, Scenario};
 use it2track_services::sim::EpisodeResult;
 use serde_json::{json, Value};
 

@@ -3,10 +3,11 @@
 use crate::report::controller_label;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use it2track_services::gains::GainFile;
+use it2track_services::config::gain_file::GainFile;
+use it2track_services::config::tuner::Tuning;
 use it2track_services::ipc::stop_flag;
 use it2track_services::optimize::{GenerationSummary, Optimizer};
-use it2track_services::tuning::{Evaluation, Objective, Tuning};
+use it2track_services::tuning::{Evaluation, Objective};
 use it2track_types::messages::{EpisodeReset, MAX_PARAMETERS};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -422,7 +423,7 @@ impl Report<'_> {
             "controller",
             controller_label(&self.tuning.objective.terms[0].0).into(),
         );
-        if let it2track_services::scenario::ControllerSpec::It2Pid { fis, .. } =
+        if let it2track_services::config::scenario::ControllerSpec::It2Pid { fis, .. } =
             &self.tuning.objective.terms[0].0.controller
         {
             put("reducer", fis.reducer.name().into());

@@ -1,7 +1,7 @@
 //! Tracking controllers: the paper's IT2 fuzzy "like PID" and Kanayama's (1990) baseline.
 
 use crate::fuzzy::{FisConfig, It2Fis, WarmStart};
-use crate::gains::Gains;
+use crate::gains::{Gains, KanayamaGains};
 use it2track_types::{Pose, ReferenceSample, TrackingError, WheelCommand};
 use nalgebra::{Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
@@ -23,27 +23,6 @@ pub fn tracking_error(reference: &Pose, pose: &Pose) -> TrackingError {
 pub enum DerivativeStart {
     Zero,
     Error,
-}
-
-/// Kanayama's gains and the wheelbase it mixes with.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct KanayamaGains {
-    pub k_x: f64,
-    pub k_y: f64,
-    pub k_theta: f64,
-    pub half_wheelbase: f64,
-}
-
-impl Default for KanayamaGains {
-    fn default() -> Self {
-        KanayamaGains {
-            k_x: 2.0,
-            k_y: 20.0,
-            k_theta: 6.0,
-            half_wheelbase: 0.1,
-        }
-    }
 }
 
 /// What a controller reports beside its command.

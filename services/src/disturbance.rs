@@ -85,20 +85,48 @@ pub struct DataFault {
     pub from_tick: u64,
     #[serde(default = "one_tick")]
     pub ticks: u64,
-    /// For `delay`: how many ticks late.
-    #[serde(default = "two_ticks")]
-    pub delay_ticks: u64,
+    /// For `delay` only: how many ticks late ([`DEFAULT_DELAY_TICKS`] if not given).
+    pub delay_ticks: Option<u64>,
 }
 
 fn one_tick() -> u64 {
     1
 }
 
-fn two_ticks() -> u64 {
-    2
+/// Ticks a data fault may last.
+pub const DATA_FAULT_TICKS: std::ops::RangeInclusive<u64> = 1..=1_000_000;
+/// Ticks a delayed sample may be late.
+pub const DELAY_TICKS: std::ops::RangeInclusive<u64> = 1..=1000;
+pub const DEFAULT_DELAY_TICKS: u64 = 2;
+
+impl FaultSignal {
+    pub fn name(self) -> &'static str {
+        match self {
+            FaultSignal::Wheels => "wheels",
+            FaultSignal::Pose => "pose",
+        }
+    }
+}
+
+impl DataFaultKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            DataFaultKind::Drop => "drop",
+            DataFaultKind::Delay => "delay",
+            DataFaultKind::Stuck => "stuck",
+            DataFaultKind::Nan => "nan",
+            DataFaultKind::Infinite => "infinite",
+            DataFaultKind::OutOfRange => "out-of-range",
+        }
+    }
 }
 
 impl DataFault {
+    /// How many ticks late a delayed sample is sent.
+    pub fn delay(&self) -> u64 {
+        self.delay_ticks.unwrap_or(DEFAULT_DELAY_TICKS)
+    }
+
     fn covers(&self, signal: FaultSignal, tick: u64) -> bool {
         self.signal == signal && (self.from_tick..self.from_tick + self.ticks).contains(&tick)
     }
@@ -122,82 +150,109 @@ pub struct DisturbanceConfig {
 }
 
 impl DisturbanceConfig {
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    /// Checks the values (the key and the problem); data faults must start within the
+    /// episode's `steps`.
+    pub fn validate(&self, steps: u64) -> Result<(), (String, String)> {
+        let fail = |key: &str, problem: String| Err((key.to_string(), problem));
         let all_finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         if let Some(s) = &self.wheel_sine {
             if !all_finite(&[s.amplitude, s.angular_frequency, s.phase]) {
-                return Err(("wheel_sine", format!("values must be finite (got {s:?})")));
+                return fail("wheel_sine", format!("values must be finite (got {s:?})"));
             }
         }
         if !(self.wheel_noise_std >= 0.0 && self.wheel_noise_std.is_finite()) {
-            return Err((
+            return fail(
                 "wheel_noise_std",
                 format!("must be non-negative (got {})", self.wheel_noise_std),
-            ));
+            );
         }
         if !self
             .pose_noise_std
             .iter()
             .all(|s| *s >= 0.0 && s.is_finite())
         {
-            return Err((
+            return fail(
                 "pose_noise_std",
                 format!(
                     "entries must be non-negative (got {:?})",
                     self.pose_noise_std
                 ),
-            ));
+            );
         }
         if !all_finite(&self.wheel_bias) {
-            return Err(("wheel_bias", "entries must be finite".into()));
+            return fail("wheel_bias", "entries must be finite".into());
         }
         if !all_finite(&self.pose_bias) {
-            return Err(("pose_bias", "entries must be finite".into()));
+            return fail("pose_bias", "entries must be finite".into());
         }
         if self.wheel_step.is_some_and(|s| !all_finite(&s.value)) {
-            return Err(("wheel_step", "values must be finite".into()));
+            return fail("wheel_step", "values must be finite".into());
         }
         if self.pose_step.is_some_and(|s| !all_finite(&s.value)) {
-            return Err(("pose_step", "values must be finite".into()));
+            return fail("pose_step", "values must be finite".into());
+        }
+        for (i, f) in self.data_faults.iter().enumerate() {
+            let key = |field: &str| format!("data_faults[{i}].{field}");
+            if f.from_tick >= steps {
+                return fail(
+                    &key("from_tick"),
+                    format!(
+                        "must be a tick of the episode, 0 to {} (got {})",
+                        steps - 1,
+                        f.from_tick
+                    ),
+                );
+            }
+            if !DATA_FAULT_TICKS.contains(&f.ticks) {
+                return fail(
+                    &key("ticks"),
+                    format!(
+                        "must be a whole number from 1 to {} (got {})",
+                        DATA_FAULT_TICKS.end(),
+                        f.ticks
+                    ),
+                );
+            }
+            match (f.kind, f.delay_ticks) {
+                (DataFaultKind::Delay, Some(d)) if !DELAY_TICKS.contains(&d) => {
+                    return fail(
+                        &key("delay_ticks"),
+                        format!(
+                            "must be a whole number from 1 to {} (got {d})",
+                            DELAY_TICKS.end()
+                        ),
+                    )
+                }
+                (DataFaultKind::Delay, _) | (_, None) => {}
+                (kind, Some(_)) => {
+                    return fail(
+                        &key("delay_ticks"),
+                        format!("only a delay fault takes it, not a {} fault", kind.name()),
+                    )
+                }
+            }
         }
         // A fault's span: its ticks, and for a delay the ticks until the last sample is out.
         let span = |f: &DataFault| {
             let extra = if f.kind == DataFaultKind::Delay {
-                f.delay_ticks
+                f.delay()
             } else {
                 0
             };
             f.from_tick..f.from_tick + f.ticks + extra
         };
         for (i, a) in self.data_faults.iter().enumerate() {
-            for b in &self.data_faults[i + 1..] {
+            for (j, b) in self.data_faults.iter().enumerate().skip(i + 1) {
                 let (x, y) = (span(a), span(b));
                 if a.signal == b.signal && x.start < y.end && y.start < x.end {
-                    return Err((
-                        "data_faults",
+                    return fail(
+                        &format!("data_faults[{j}]"),
                         format!(
-                            "faults on {:?} over ticks {x:?} and {y:?} overlap (a delay spans until its samples are out)",
-                            a.signal
+                            "overlaps data_faults[{i}] on {}: ticks {x:?} and {y:?} (a delay spans until its samples are out)",
+                            a.signal.name()
                         ),
-                    ));
+                    );
                 }
-            }
-        }
-        for f in &self.data_faults {
-            if !(1..=1_000_000).contains(&f.ticks) {
-                return Err((
-                    "data_faults",
-                    format!("ticks must be between 1 and 1000000 (got {})", f.ticks),
-                ));
-            }
-            if f.kind == DataFaultKind::Delay && !(1..=1000).contains(&f.delay_ticks) {
-                return Err((
-                    "data_faults",
-                    format!(
-                        "delay_ticks must be between 1 and 1000 (got {})",
-                        f.delay_ticks
-                    ),
-                ));
             }
         }
         Ok(())
@@ -254,7 +309,7 @@ impl<T: Fill> FaultState<T> {
             None => Some((tick, value)),
             Some(DataFaultKind::Drop) => None,
             Some(DataFaultKind::Delay) => {
-                let delay = fault.map_or(0, |f| f.delay_ticks);
+                let delay = fault.map_or(0, DataFault::delay);
                 self.delayed.push((tick + delay, tick, value));
                 None
             }
@@ -434,7 +489,7 @@ mod tests {
                 kind,
                 from_tick: 2,
                 ticks: 1,
-                delay_ticks: 2,
+                delay_ticks: None,
             }],
             ..Default::default()
         };

@@ -1,8 +1,6 @@
-//! The controller's 24 gains (Table II order) and gain-set files.
+//! The controllers' gains: the IT2 PID's 24 (Table II order) and Kanayama's.
 
-use crate::controller::KanayamaGains;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 
 /// Names in Table II order: per axis x, y, theta the PI-block input gains, the integral
 /// gain, the PD-block input gains and the PD output gain; then the wheel-mixing weights.
@@ -81,70 +79,23 @@ impl Gains {
     }
 }
 
-/// A gain-set file: the gains by name, and where they came from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GainFile {
-    /// Free-form record of origin: source, command, seed, algorithm, reducer, MSEs.
-    #[serde(default)]
-    pub provenance: toml::Table,
-    pub gains: BTreeMap<String, f64>,
+/// Kanayama's gains and the wheelbase it mixes with.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KanayamaGains {
+    pub k_x: f64,
+    pub k_y: f64,
+    pub k_theta: f64,
+    pub half_wheelbase: f64,
 }
 
-impl GainFile {
-    /// A file of `values` under `names`.
-    pub fn new(names: &[&str], values: &[f64], provenance: toml::Table) -> Self {
-        GainFile {
-            provenance,
-            gains: names
-                .iter()
-                .zip(values)
-                .map(|(n, v)| (n.to_string(), *v))
-                .collect(),
+impl Default for KanayamaGains {
+    fn default() -> Self {
+        KanayamaGains {
+            k_x: 2.0,
+            k_y: 20.0,
+            k_theta: 6.0,
+            half_wheelbase: 0.1,
         }
-    }
-
-    /// The gains named `names`, in that order; every name must be present and finite, and
-    /// no other name may appear.
-    fn values<const N: usize>(&self, names: &[&str; N]) -> Result<[f64; N], String> {
-        if let Some(unknown) = self.gains.keys().find(|k| !names.contains(&k.as_str())) {
-            return Err(format!(
-                "gains.{unknown}: unknown gain (expected one of {})",
-                names.join(", ")
-            ));
-        }
-        let mut values = [0.0; N];
-        for (slot, name) in values.iter_mut().zip(names) {
-            let v = *self
-                .gains
-                .get(*name)
-                .ok_or_else(|| format!("gains.{name}: missing"))?;
-            if !v.is_finite() {
-                return Err(format!("gains.{name}: must be finite (got {v})"));
-            }
-            *slot = v;
-        }
-        Ok(values)
-    }
-
-    /// The 24 gains.
-    pub fn gains(&self) -> Result<Gains, String> {
-        self.values(&GAIN_NAMES).map(Gains)
-    }
-
-    /// Kanayama's `k_x`, `k_y`, `k_theta`, over `base`.
-    pub fn kanayama(&self, base: KanayamaGains) -> Result<KanayamaGains, String> {
-        let [k_x, k_y, k_theta] = self.values(&KANAYAMA_GAIN_NAMES)?;
-        Ok(KanayamaGains {
-            k_x,
-            k_y,
-            k_theta,
-            ..base
-        })
-    }
-
-    /// The type reducer the gains were tuned under, if recorded.
-    pub fn reducer(&self) -> Option<&str> {
-        self.provenance.get("reducer").and_then(|v| v.as_str())
     }
 }

@@ -186,6 +186,12 @@ impl Firefly {
 }
 
 impl Algorithm {
+    /// Differential evolution with its usual settings.
+    pub const DE_DEFAULT: Algorithm = Algorithm::DifferentialEvolution {
+        weight: 0.5,
+        crossover: 0.9,
+    };
+
     pub fn name(&self) -> String {
         match self {
             Algorithm::Firefly { schedule, .. } => match schedule {

@@ -1,13 +1,13 @@
 //! The five service processes: each wires its step function to its topics.
 
+use crate::config::scenario::Scenario;
 use crate::controller::Controller;
 use crate::disturbance::Disturbance;
 use crate::ipc::{serve, Admit, ClockEvent, Input, Output, Payload, Runtime, Sequence};
-use crate::log::{EpisodeSource, LogHeader, TickLog};
 use crate::metrics::MetricsAccumulator;
 use crate::plant::Watchdog;
-use crate::scenario::Scenario;
-use crate::sim::{EpisodeResult, TickRecord};
+use crate::record::{EpisodeSource, LogEnd, LogHeader, TickLog, TickRecord};
+use crate::sim::EpisodeResult;
 use crate::tuning::Objective;
 use crate::validate::Rejections;
 use it2track_types::messages::{
@@ -508,7 +508,7 @@ fn logger(rt: &Runtime, plan: &Plan, source: &EpisodeSource, run_dir: &Path) -> 
                     let _ = std::fs::remove_file(run_dir.join(GAPS_FILE));
                     current = Some(LoggerEpisode {
                         episode: r.episode,
-                        log: TickLog::create(run_dir, &header)?,
+                        log: TickLog::create(run_dir, &header).map_err(|e| e.to_string())?,
                         scenario,
                         metrics: MetricsAccumulator::default(),
                         parts: BTreeMap::new(),
@@ -649,6 +649,13 @@ fn record_complete_ticks(
                     final_pose: pose.pose,
                     lost_ticks: e.lost_ticks,
                 };
+                e.log
+                    .finish(LogEnd {
+                        ticks: result.metrics.steps,
+                        lost_ticks: e.lost_ticks,
+                        diverged,
+                    })
+                    .map_err(|e| e.to_string())?;
                 let text = serde_json::to_string_pretty(&result).map_err(|e| e.to_string())?;
                 std::fs::write(run_dir.join(RESULT_FILE), text)
                     .map_err(|err| format!("{}: {err}", run_dir.display()))?;
@@ -696,7 +703,7 @@ fn record_complete_ticks(
             },
             applied: w.command,
         };
-        e.log.append(&record)?;
+        e.log.append(&record).map_err(|e| e.to_string())?;
         // A tick is acknowledged once it is written: a crash of the logger never loses one.
         done.send(TickDone {
             episode: e.episode,

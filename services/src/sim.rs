@@ -1,32 +1,16 @@
 //! The in-process simulator: the same step functions the service processes run,
 //! composed in one loop.
 
-use crate::controller::{tracking_error, Controller, ControllerOutput};
+use crate::config::scenario::Scenario;
+use crate::controller::{tracking_error, Controller};
 use crate::disturbance::Disturbance;
 use crate::ipc::{Admit, Sequence};
 use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
 use crate::plant::Watchdog;
-use crate::scenario::Scenario;
+use crate::record::TickRecord;
 use crate::trajectory::Reference;
-use it2track_types::{Pose, ReferenceSample, TrackingError, WheelCommand};
+use it2track_types::Pose;
 use serde::{Deserialize, Serialize};
-
-/// Everything that happened at one tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct TickRecord {
-    pub tick: u64,
-    pub reference: ReferenceSample,
-    /// True pose at the tick.
-    pub pose: Pose,
-    /// Pose the controller saw.
-    pub measured: Pose,
-    /// Tracking error of the true pose, robot frame.
-    pub error: TrackingError,
-    /// What the controller computed from the measured pose.
-    pub controller: ControllerOutput,
-    /// Command after the disturbance, as the plant received it.
-    pub applied: WheelCommand,
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeResult {

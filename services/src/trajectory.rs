@@ -1,34 +1,50 @@
 //! Reference trajectories and the reference-generator step function.
 
 use it2track_types::{Pose, ReferenceSample};
-use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use std::path::Path;
 
+/// Paper eqs. 43-44: `x = cx + ax sin(2 pi t / period)`, `y = ay sin(4 pi t / period)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Infinity {
+    pub centre_x: f64,
+    pub amplitude_x: f64,
+    pub amplitude_y: f64,
+    pub period: f64,
+}
+
+impl Infinity {
+    /// The paper's: one lap of 100 s.
+    pub const PAPER: Infinity = Infinity {
+        centre_x: 0.75,
+        amplitude_x: 0.75,
+        amplitude_y: 1.0,
+        period: 100.0,
+    };
+}
+
+/// Paper eqs. 46-47: `x = -a sin(2 pi t / period_x)`, `y = a sin(2 pi t / period_y)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Star {
+    pub amplitude: f64,
+    pub period_x: f64,
+    pub period_y: f64,
+}
+
+impl Star {
+    /// The paper's: one closed lap of 60 s.
+    pub const PAPER: Star = Star {
+        amplitude: 2.5,
+        period_x: 30.0,
+        period_y: 20.0,
+    };
+}
+
 /// A reference path as a function of time.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Trajectory {
-    /// Paper eqs. 43-44: `x = cx + ax sin(2 pi t / period)`, `y = ay sin(4 pi t / period)`.
-    Infinity {
-        #[serde(default = "defaults::infinity_centre_x")]
-        centre_x: f64,
-        #[serde(default = "defaults::infinity_amplitude_x")]
-        amplitude_x: f64,
-        #[serde(default = "defaults::one")]
-        amplitude_y: f64,
-        #[serde(default = "defaults::infinity_period")]
-        period: f64,
-    },
-    /// Paper eqs. 46-47: `x = -a sin(2 pi t / period_x)`, `y = a sin(2 pi t / period_y)`.
-    Star {
-        #[serde(default = "defaults::star_amplitude")]
-        amplitude: f64,
-        #[serde(default = "defaults::star_period_x")]
-        period_x: f64,
-        #[serde(default = "defaults::star_period_y")]
-        period_y: f64,
-    },
+    Infinity(Infinity),
+    Star(Star),
     /// Counter-clockwise circle starting at angle 0.
     Circle {
         centre: [f64; 2],
@@ -42,57 +58,29 @@ pub enum Trajectory {
         speed: f64,
     },
     /// Piecewise-linear through `[t, x, y]` points with increasing `t`; held after the last.
-    /// The points are given inline, or as a CSV `file` with columns `t,x,y` (read when the
-    /// scenario loads, relative to the scenario file).
     Waypoints {
-        #[serde(default)]
         points: Vec<[f64; 3]>,
-        file: Option<String>,
     },
-}
-
-mod defaults {
-    pub fn infinity_centre_x() -> f64 {
-        0.75
-    }
-    pub fn infinity_amplitude_x() -> f64 {
-        0.75
-    }
-    pub fn one() -> f64 {
-        1.0
-    }
-    pub fn infinity_period() -> f64 {
-        100.0
-    }
-    pub fn star_amplitude() -> f64 {
-        2.5
-    }
-    pub fn star_period_x() -> f64 {
-        30.0
-    }
-    pub fn star_period_y() -> f64 {
-        20.0
-    }
 }
 
 impl Trajectory {
     /// Position at time `t` (seconds).
     pub fn position(&self, t: f64) -> [f64; 2] {
         match self {
-            Trajectory::Infinity {
+            Trajectory::Infinity(Infinity {
                 centre_x,
                 amplitude_x,
                 amplitude_y,
                 period,
-            } => [
+            }) => [
                 centre_x + amplitude_x * (2.0 * PI * t / period).sin(),
                 amplitude_y * (4.0 * PI * t / period).sin(),
             ],
-            Trajectory::Star {
+            Trajectory::Star(Star {
                 amplitude,
                 period_x,
                 period_y,
-            } => [
+            }) => [
                 -amplitude * (2.0 * PI * t / period_x).sin(),
                 amplitude * (2.0 * PI * t / period_y).sin(),
             ],
@@ -112,7 +100,7 @@ impl Trajectory {
                 start[0] + speed * t * heading.cos(),
                 start[1] + speed * t * heading.sin(),
             ],
-            Trajectory::Waypoints { points, .. } => {
+            Trajectory::Waypoints { points } => {
                 let first = points[0];
                 if t <= first[0] {
                     return [first[1], first[2]];
@@ -151,22 +139,22 @@ impl Trajectory {
             }
         };
         match self {
-            Trajectory::Infinity {
+            Trajectory::Infinity(Infinity {
                 centre_x,
                 amplitude_x,
                 amplitude_y,
                 period,
-            } => {
+            }) => {
                 finite("centre_x", *centre_x)?;
                 finite("amplitude_x", *amplitude_x)?;
                 finite("amplitude_y", *amplitude_y)?;
                 positive("period", *period)
             }
-            Trajectory::Star {
+            Trajectory::Star(Star {
                 amplitude,
                 period_x,
                 period_y,
-            } => {
+            }) => {
                 finite("amplitude", *amplitude)?;
                 positive("period_x", *period_x)?;
                 positive("period_y", *period_y)
@@ -192,7 +180,7 @@ impl Trajectory {
                 finite("heading", *heading)?;
                 finite("speed", *speed)
             }
-            Trajectory::Waypoints { points, .. } => {
+            Trajectory::Waypoints { points } => {
                 if points.len() < 2 {
                     return Err(format!(
                         "points needs at least 2 entries (got {})",
@@ -301,11 +289,7 @@ mod tests {
     use super::*;
 
     fn star() -> Trajectory {
-        Trajectory::Star {
-            amplitude: 2.5,
-            period_x: 30.0,
-            period_y: 20.0,
-        }
+        Trajectory::Star(Star::PAPER)
     }
 
     #[test]
@@ -344,7 +328,6 @@ mod tests {
     fn waypoints_interpolate_and_hold() {
         let t = Trajectory::Waypoints {
             points: vec![[0.0, 0.0, 0.0], [1.0, 1.0, 2.0], [3.0, 1.0, 0.0]],
-            file: None,
         };
         assert_eq!(t.position(0.5), [0.5, 1.0]);
         assert_eq!(t.position(2.0), [1.0, 1.0]);
@@ -357,7 +340,6 @@ mod tests {
     fn waypoints_must_increase_in_time() {
         let t = Trajectory::Waypoints {
             points: vec![[0.0, 0.0, 0.0], [0.0, 1.0, 2.0]],
-            file: None,
         };
         assert!(t.validate().unwrap_err().contains("points[1]"));
     }

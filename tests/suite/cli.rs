@@ -11,6 +11,18 @@ pub fn it2track(args: &[&str]) -> Output {
         .expect("it2track runs")
 }
 
+/// The Python of the project's virtual environment, which `tests/run` makes from
+/// `tests/requirements.txt`.
+pub fn python() -> PathBuf {
+    let venv = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.venv/bin/python3"));
+    assert!(
+        venv.is_file(),
+        "{} is missing: run the test suite with tests/run, which makes the virtual environment",
+        venv.display()
+    );
+    venv
+}
+
 pub fn scratch_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("it2track-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -163,7 +175,12 @@ fn bad_input_gives_a_clear_error_and_no_panic() {
 
 #[test]
 fn bench_reports_the_maths_and_the_pipeline_beside_the_raw_ring() {
-    let json = stdout_json(&it2track(&["bench", "--repeats", "3"]));
+    let output = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .args(["bench", "--repeats", "3"])
+        .env("IT2TRACK_PYTHON", python())
+        .output()
+        .expect("it2track runs");
+    let json = stdout_json(&output);
     for inputs in [
         "block_evaluation_101_points",
         "block_evaluation_101_points_first_visit",

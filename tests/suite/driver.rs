@@ -54,8 +54,9 @@ fn the_python_plant_gives_the_rust_plants_mse_in_a_paced_run() {
     let config = scenario(
         &dir,
         &format!(
-            "[services.plant]\ncommand = [\"python3\", \"{}\"]",
-            driver().display()
+            "[services.plant]\ncommand = [{:?}, {:?}]",
+            crate::cli::python(),
+            driver()
         ),
     );
     let out = dir.join("run");
@@ -115,7 +116,7 @@ fn start_external(dir: &Path) -> (Child, Child, PathBuf) {
         );
         std::thread::sleep(Duration::from_millis(10));
     }
-    let plant = Command::new("python3")
+    let plant = Command::new(crate::cli::python())
         .arg(driver())
         .env("IT2TRACK_SERVICE", "plant")
         .env("IT2TRACK_IOX_CONFIG", &iox)

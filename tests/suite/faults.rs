@@ -131,7 +131,11 @@ fn every_service_killed_at_a_random_tick_is_restarted_in_both_clock_modes() {
                 // Three periods on the held command, then standing still. (A pose the logger's
                 // full buffer overwrote while nothing completed is listed empty.)
                 let still: Vec<&&str> = poses.iter().skip(3).filter(|p| **p != ",,").collect();
-                assert!(!still.is_empty(), "{what}: no pose while stopped");
+                assert!(
+                    !still.is_empty(),
+                    "{what}: no pose while stopped; {}",
+                    gaps
+                );
                 for pose in &still {
                     assert_eq!(pose, &still[0], "{what}: the wheels are stopped");
                 }
@@ -246,7 +250,7 @@ fn the_fault_command_kills_a_service_of_a_running_pipeline() {
     let start = Instant::now();
     loop {
         let ps = stdout_json(&it2track(&["ps", "--json"]));
-        let ours = ps
+        let ours = ps["services"]
             .as_array()
             .unwrap()
             .iter()

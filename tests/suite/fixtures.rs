@@ -1,7 +1,7 @@
 //! The reconstruction's numeric fixtures (shared/paper/RECONSTRUCTION.md).
 
+use it2track_services::config::scenario::Scenario;
 use it2track_services::fuzzy::FisConfig;
-use it2track_services::scenario::Scenario;
 use it2track_services::sim::simulate;
 
 /// `(E, DE, crisp, c_l, c_r)` of one IT2 block under the default options.
@@ -77,11 +77,9 @@ fn simulation_is_deterministic_with_noise() {
 
 /// The MSE_path of an embedded scenario under a committed gain set.
 fn mse_with(scenario: &str, gains: &str) -> f64 {
-    let text = std::fs::read_to_string(format!("../configs/gains/{gains}.toml")).unwrap();
-    let file: it2track_services::gains::GainFile = toml::from_str(&text).unwrap();
     let scenario = Scenario::load(scenario)
         .unwrap()
-        .with_gain_file(&file)
+        .with_gains_arg(&format!("../configs/gains/{gains}.toml"))
         .unwrap();
     let result = simulate(&scenario, |_| {}).unwrap();
     assert!(!result.diverged);

@@ -2,7 +2,7 @@
 //! message matches the binary log.
 
 use crate::cli::{episode_into, scratch_dir};
-use it2track_services::log::{read_binary, BINARY_FILE};
+use it2track_services::record::{read_binary, BINARY_FILE};
 use std::collections::BTreeMap;
 
 #[test]
@@ -11,7 +11,7 @@ fn the_mcap_log_has_every_channel_and_every_tick_of_the_log() {
     for (command, config) in [("sim", "paper/star-robust"), ("run", "paper/star")] {
         let out = dir.join(command);
         episode_into(command, config, &out);
-        let (_, rows) = read_binary(&out.join(BINARY_FILE)).unwrap();
+        let rows = read_binary(&out.join(BINARY_FILE)).unwrap().records;
         let bytes = std::fs::read(out.join("ticks.mcap")).unwrap();
         let mut counts: BTreeMap<String, usize> = BTreeMap::new();
         for message in mcap::MessageStream::new(&bytes).unwrap() {
@@ -26,11 +26,11 @@ fn the_mcap_log_has_every_channel_and_every_tick_of_the_log() {
             let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
             let row = &rows[value["tick"].as_u64().unwrap() as usize];
             if message.channel.topic == "/wheels" {
-                assert_eq!(value["right"].as_f64().unwrap(), row.applied[0]);
-                assert_eq!(value["left"].as_f64().unwrap(), row.applied[1]);
+                assert_eq!(value["right"].as_f64().unwrap(), row.applied.right);
+                assert_eq!(value["left"].as_f64().unwrap(), row.applied.left);
             }
             if message.channel.topic == "/pose" {
-                assert_eq!(value["theta"].as_f64().unwrap(), row.pose[2]);
+                assert_eq!(value["theta"].as_f64().unwrap(), row.pose.theta);
             }
             *counts.entry(message.channel.topic.clone()).or_default() += 1;
         }
@@ -39,6 +39,7 @@ fn the_mcap_log_has_every_channel_and_every_tick_of_the_log() {
             topics,
             [
                 "/control",
+                "/controller_error",
                 "/error",
                 "/measured_pose",
                 "/pose",

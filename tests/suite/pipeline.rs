@@ -1,6 +1,6 @@
 //! The multi-process pipeline end to end: real processes through the orchestrator.
 
-use crate::cli::{it2track, scratch_dir};
+use crate::cli::{it2track, scratch_dir, stdout_json};
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -279,8 +279,9 @@ fn ps_rows(pid: u32) -> Vec<Value> {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    let rows: Vec<Value> = serde_json::from_slice(&output.stdout).unwrap();
-    rows.into_iter().filter(|r| r["run"] == pid).collect()
+    let ps: Value = serde_json::from_slice(&output.stdout).unwrap();
+    let rows = ps["services"].as_array().unwrap();
+    rows.iter().filter(|r| r["run"] == pid).cloned().collect()
 }
 
 #[test]
@@ -345,5 +346,49 @@ fn ps_lists_a_running_pipeline_and_sees_a_stopped_service() {
     assert!(interrupt.unwrap().success());
     child.wait().unwrap();
     assert_eq!(shm_leftovers(pid), Vec::<String>::new());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_killed_orchestrators_leftovers_are_listed_and_cleaned() {
+    let dir = scratch_dir("dead-run");
+    let mut child = start_slow_run(&dir.join("run"));
+    let pid = child.id();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while ps_rows(pid).len() < 5 {
+        assert!(Instant::now() < deadline, "the run never got going");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        !shm_leftovers(pid).is_empty(),
+        "a SIGKILL leaves shared memory"
+    );
+    let ps = stdout_json(&it2track(&["ps", "--json"]));
+    let dead = ps["dead_runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["run"] == pid)
+        .cloned()
+        .unwrap_or_else(|| panic!("ps does not list dead run {pid}: {ps}"));
+    assert!(dead["shared_memory_files"].as_u64().unwrap() > 0, "{dead}");
+    let text = String::from_utf8(it2track(&["ps"]).stdout).unwrap();
+    assert!(
+        text.contains(&format!("dead run {pid}")) && text.contains("it2track clean"),
+        "{text}"
+    );
+    let cleaned = stdout_json(&it2track(&["clean", "--json"]));
+    assert!(
+        cleaned.as_array().unwrap().iter().any(|c| c["run"] == pid),
+        "{cleaned}"
+    );
+    assert_eq!(shm_leftovers(pid), Vec::<String>::new());
+    let root = dead["root"].as_str().map(std::path::PathBuf::from);
+    assert!(
+        root.is_none_or(|r| !r.exists()),
+        "the run's root is removed"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }

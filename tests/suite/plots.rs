@@ -90,11 +90,28 @@ fn plot_names_what_it_cannot_read() {
     let out = it2track(&["plot", dir.to_str().unwrap()]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("nothing to plot"));
-    std::fs::write(dir.join("ticks.csv"), "tick,time\n0,zero\n").unwrap();
+    std::fs::write(dir.join("ticks.csv"), "tick,time\n0,0.0\n").unwrap();
     let out = it2track(&["plot", dir.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(stderr.contains("ticks.csv: row 2"), "{stderr}");
+    assert!(
+        stderr.contains("ticks.csv: no column \"ref_x\""),
+        "{stderr}"
+    );
+    let sim = dir.join("sim");
+    assert!(
+        it2track(&["sim", "--no-plots", "--out", sim.to_str().unwrap()])
+            .status
+            .success()
+    );
+    let csv = std::fs::read_to_string(sim.join("ticks.csv")).unwrap();
+    let mut lines: Vec<String> = csv.lines().map(str::to_string).collect();
+    lines[2] = lines[2].replacen(",", ",zero,", 1);
+    std::fs::write(sim.join("ticks.csv"), lines.join("\n")).unwrap();
+    let out = it2track(&["plot", sim.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("ticks.csv: row 3"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -148,6 +165,7 @@ fn the_monte_carlo_study_compares_gain_sets_on_the_same_draws() {
         "--runs",
         "2",
     ]);
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("no embedded gain set of that name"));
+    assert!(String::from_utf8_lossy(&bad.stderr)
+        .contains("no-such-gains: --gains: no such file, and no embedded gain set of that name"));
     std::fs::remove_dir_all(dir).unwrap();
 }

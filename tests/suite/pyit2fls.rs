@@ -7,17 +7,14 @@ use std::process::Command;
 
 #[test]
 fn pyit2fls_agrees_at_seeded_random_inputs() {
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../tests/pyit2fls/crosscheck.py"
-    );
-    let output = Command::new("python3")
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/pyit2fls_block.py");
+    let output = Command::new(crate::cli::python())
         .args([script, "--seed", "2024", "--count", "300"])
         .output()
-        .expect("python3 runs");
+        .expect("python runs");
     assert!(
         output.status.success(),
-        "crosscheck.py failed (CI installs pyit2fls==0.9.0):\n{}",
+        "pyit2fls_block.py failed (tests/run installs pyit2fls into .venv):\n{}",
         String::from_utf8_lossy(&output.stderr)
     );
     let mut km = FisConfig::default().build().unwrap();

@@ -2,7 +2,7 @@
 //! that does not is named.
 
 use crate::cli::{episode_into, it2track, scratch_dir, stdout_json};
-use it2track_services::log::{read_binary, write_log, BINARY_FILE};
+use it2track_services::record::{read_binary, write_log, BINARY_FILE};
 use std::path::Path;
 
 fn replay(dir: &Path) -> std::process::Output {
@@ -26,8 +26,11 @@ fn sim_and_pipeline_logs_are_reproduced_bit_for_bit() {
                 "{service}"
             );
         }
-        let (header, rows) = read_binary(&out.join(BINARY_FILE)).unwrap();
+        let log = read_binary(&out.join(BINARY_FILE)).unwrap();
+        let (header, rows) = (log.header, log.records);
         assert_eq!(json["ticks"], rows.len());
+        assert_eq!(json["complete"], true);
+        assert_eq!(log.end.map(|e| e.ticks), Some(rows.len() as u64));
         assert_eq!(header.scenario, config.trim_start_matches("paper/"));
         // The binary log holds exactly what the CSV holds.
         let csv = std::fs::read_to_string(out.join("ticks.csv")).unwrap();
@@ -51,14 +54,15 @@ fn a_changed_or_broken_log_is_named() {
     .status
     .success());
     let path = out.join(BINARY_FILE);
-    let (header, rows) = read_binary(&path).unwrap();
+    let log = read_binary(&path).unwrap();
+    let (header, rows, end) = (log.header, log.records, log.end.unwrap());
 
     // One command changed in its last bit: the controller's check fails at that tick.
-    let mut records: Vec<_> = rows.iter().map(|r| r.record()).collect();
+    let mut records = rows.clone();
     let c = &mut records[42].controller.command.right;
     *c = f64::from_bits(c.to_bits() ^ 1);
     let tampered = dir.join("tampered");
-    write_log(&tampered, &header, &records).unwrap();
+    write_log(&tampered, &header, &records, end).unwrap();
     let output = replay(&tampered);
     assert!(!output.status.success());
     let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
@@ -70,19 +74,59 @@ fn a_changed_or_broken_log_is_named() {
         .starts_with("tick 42:"));
     assert!(String::from_utf8_lossy(&output.stderr).contains("not reproduced"));
 
-    // A crash mid-record loses that record only.
-    let bytes = std::fs::read(&path).unwrap();
-    std::fs::write(&path, &bytes[..bytes.len() - 5]).unwrap();
-    let json = stdout_json(&replay(&out));
-    assert_eq!(json["ticks"], rows.len() - 1);
-    assert_eq!(json["reproduced"], true);
+    // A controller that saw another error than its measured pose gives is caught too.
+    let mut records = rows.clone();
+    records[10].controller.error.y += 1e-3;
+    let seen = dir.join("seen");
+    write_log(&seen, &header, &records, end).unwrap();
+    let json: serde_json::Value = serde_json::from_slice(&replay(&seen).stdout).unwrap();
+    assert_eq!(json["services"]["controller"]["mismatches"], 1);
 
-    // Not a log at all.
-    std::fs::write(&path, b"hello").unwrap();
-    let output = replay(&out);
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success());
-    assert!(stderr.contains("not an it2track binary log"), "{stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
+    // A log cut short (a crash, half a file): incomplete, refused unless --prefix is given.
+    let bytes = std::fs::read(&path).unwrap();
+    for (cut, ticks_kept) in [
+        (bytes.len() - 2, rows.len()),
+        (bytes.len() / 2, rows.len() / 2),
+        (100, 0),
+    ] {
+        std::fs::write(&path, &bytes[..cut]).unwrap();
+        let output = replay(&out);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "cut at {cut}");
+        assert!(
+            stderr.contains("incomplete:") && stderr.contains("--prefix"),
+            "{stderr}"
+        );
+        let output = it2track(&["replay", out.to_str().unwrap(), "--json", "--prefix"]);
+        let json = stdout_json(&output);
+        assert_eq!(json["complete"], false);
+        assert_eq!(json["reproduced"], true);
+        let ticks = json["ticks"].as_u64().unwrap() as usize;
+        assert!(
+            ticks.abs_diff(ticks_kept) <= 2,
+            "cut at {cut}: {ticks} ticks"
+        );
+    }
+
+    // Not a log at all, and garbage after a valid start.
+    for garbage in [&b"hello"[..], &[0xff; 64][..]] {
+        std::fs::write(&path, garbage).unwrap();
+        let output = replay(&out);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success());
+        assert!(stderr.contains("not an it2track binary log"), "{stderr}");
+        assert!(
+            !stderr.contains("panicked") && !stderr.contains("Utf8"),
+            "{stderr}"
+        );
+    }
+    // The end entry of 600 ticks takes 6 bytes (variant, varint 600, 0 lost, not diverged);
+    // an unknown variant in its place is damage, not a cut.
+    let mut damaged = bytes.clone();
+    let end_at = damaged.len() - 6;
+    damaged[end_at] = 7;
+    std::fs::write(&path, &damaged).unwrap();
+    let stderr = String::from_utf8_lossy(&replay(&out).stderr).to_string();
+    assert!(stderr.contains("the file is damaged"), "{stderr}");
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -405,17 +405,41 @@ fn the_pipeline_backend_equals_the_in_process_one() {
 fn bad_tuner_configs_are_rejected_clearly() {
     let dir = scratch_dir("tune-bad");
     let base = read(small_config(&dir, "base", YANG, 2));
-    let cases: [(&str, &str, &str); 8] = [
+    let cases: [(&str, &str, &str); 12] = [
         (
             "population = 6",
             "population = 2",
-            "tuner.population: must be between 4 and 10000",
+            "tuner.population: must be a whole number from 4 to 10,000 (got 2)",
         ),
-        ("seed = 3", "seed = 3\ncolour = 1", "unknown field `colour`"),
+        (
+            "population = 6",
+            "population = \"six\"",
+            "tuner.population: expected a whole number from 4 to 10,000, got the string \"six\"",
+        ),
+        (
+            "seed = 3",
+            "seed = 3\ncolour = 1",
+            "tuner.colour: unknown key",
+        ),
         (
             "schedule = \"yang\"",
             "schedule = \"lazy\"",
-            "unknown variant `lazy`",
+            "algorithm.schedule: unknown value \"lazy\" (choices: yang, paper)",
+        ),
+        (
+            "schedule = \"yang\"",
+            "schedule = \"yang\"\nweight = 0.5",
+            "algorithm.weight: not a key of the firefly algorithm",
+        ),
+        (
+            "[[objective.scenario]]\nconfig = \"short-star.toml\"",
+            "",
+            "objective.scenario: missing (required)",
+        ),
+        (
+            "start = [\"table2\"]",
+            "start = [\"nosuch\"]",
+            "search.start[0]: no file",
         ),
         (
             "[search]",
@@ -440,7 +464,7 @@ fn bad_tuner_configs_are_rejected_clearly() {
         (
             "[[objective.scenario]]",
             "[algorithm.extra]\n[[objective.scenario]]",
-            "unknown field `extra`",
+            "algorithm.extra: unknown key",
         ),
     ];
     for (from, to, expected) in cases {
@@ -470,13 +494,13 @@ fn bad_tuner_configs_are_rejected_clearly() {
 fn the_objective_can_replace_every_scenarios_fuzzy_options() {
     let text = "[tuner]\nname = \"t1\"\n[objective]\nfis = { centre_spread = 0.0 }\n\
                 [[objective.scenario]]\nconfig = \"paper/star\"\n";
-    let tuning = it2track_services::tuning::Tuning::parse(text, "t1.toml", None).unwrap();
+    let tuning = it2track_services::config::tuner::Tuning::from_toml(text, "t1.toml").unwrap();
     let table2 = it2track_services::gains::TABLE_II.to_vec();
     let cost = tuning.objective.evaluate(&table2).unwrap().cost;
-    let type1 = it2track_services::scenario::Scenario::load("type1/star").unwrap();
+    let type1 = it2track_services::config::scenario::Scenario::load("type1/star").unwrap();
     let expected = it2track_services::sim::simulate(&type1, |_| {}).unwrap();
     assert_eq!(cost, expected.metrics.mse.path);
     let bad = text.replace("centre_spread = 0.0", "grid_points = 1");
-    let e = it2track_services::tuning::Tuning::parse(&bad, "t1.toml", None).unwrap_err();
+    let e = it2track_services::config::tuner::Tuning::from_toml(&bad, "t1.toml").unwrap_err();
     assert!(e.to_string().contains("objective.fis"), "{e}");
 }

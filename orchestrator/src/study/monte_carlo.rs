@@ -5,7 +5,7 @@ use super::StudyOutput;
 use crate::plot::{self, Panel};
 use crate::report::{StudyOutcome, Table};
 use anyhow::{bail, Result};
-use it2track_services::scenario::{gain_file, Scenario};
+use it2track_services::config::scenario::Scenario;
 use it2track_services::sim::simulate;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -65,11 +65,7 @@ pub fn run(args: &MonteCarloArgs) -> Result<StudyOutcome> {
     let base = Scenario::load(&args.config)?;
     let mut sets = Vec::new();
     for name in &args.gains {
-        let file = gain_file(name)?;
-        let scenario = base
-            .clone()
-            .with_gain_file(&file)
-            .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        let scenario = base.clone().with_gains_arg(name)?;
         sets.push((name.clone(), scenario));
     }
     if sets.is_empty() {

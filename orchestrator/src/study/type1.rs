@@ -6,7 +6,7 @@ use super::StudyOutput;
 use crate::plot::{self, Panel};
 use crate::report::{StudyOutcome, Table};
 use anyhow::{bail, Result};
-use it2track_services::scenario::{gain_file, Scenario};
+use it2track_services::config::scenario::Scenario;
 use it2track_services::sim::simulate;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -125,9 +125,7 @@ fn median(values: &[(f64, bool)]) -> f64 {
 pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
     let mut bases = Vec::new();
     for c in &CONTENDERS {
-        let scenario = Scenario::load(c.config)?
-            .with_gain_file(&gain_file(c.gains)?)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", c.gains))?;
+        let scenario = Scenario::load(c.config)?.with_gains_arg(c.gains)?;
         bases.push(scenario);
     }
     let dir = args.output.dir("study-it2-vs-type1")?;

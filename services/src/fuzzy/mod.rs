@@ -32,6 +32,9 @@ pub enum RuleBase {
     TableI,
 }
 
+/// Points the output universe may be cut into.
+pub const GRID_POINTS: std::ops::RangeInclusive<u64> = 2..=100_000;
+
 /// Options of the controller's fuzzy blocks; the defaults are the reconstruction's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -134,9 +137,11 @@ impl FisConfig {
                 self.trapezoid_plateau
             ));
         }
-        if self.grid_points > 100_000 {
+        if !GRID_POINTS.contains(&(self.grid_points as u64)) {
             return Err(format!(
-                "grid_points must be at most 100000 (got {})",
+                "grid_points must be a whole number from {} to {} (got {})",
+                GRID_POINTS.start(),
+                GRID_POINTS.end(),
                 self.grid_points
             ));
         }

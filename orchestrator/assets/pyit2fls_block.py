@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Evaluate the 7-rule diagonal IT2 Mamdani block with PyIT2FLS 0.9.0.
 
-Usage: python3 crosscheck.py --seed S --count N [--time REPEATS]
+Usage: python3 pyit2fls_block.py --seed S --count N [--time REPEATS]
 
 Prints one JSON object per line,
     {"e", "de", "km_crisp", "km_cl", "km_cr", "nt_crisp"},
@@ -34,10 +34,10 @@ try:
                           max_s_norm, min_t_norm)
     installed = version("pyit2fls")
 except ImportError as exc:
-    sys.exit(f"crosscheck.py: pyit2fls {REQUIRED} is not installed or not importable ({exc}).\n"
+    sys.exit(f"pyit2fls_block.py: pyit2fls {REQUIRED} is not installed or not importable ({exc}).\n"
              f"Install it with: python3 -m pip install pyit2fls=={REQUIRED}")
 if installed != REQUIRED:
-    sys.exit(f"crosscheck.py: pyit2fls {installed} is installed but {REQUIRED} is required.\n"
+    sys.exit(f"pyit2fls_block.py: pyit2fls {installed} is installed but {REQUIRED} is required.\n"
              f"Install it with: python3 -m pip install pyit2fls=={REQUIRED}")
 
 SIGMA = 0.1415
