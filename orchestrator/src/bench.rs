@@ -1,18 +1,20 @@
 //! `it2track bench`: timings of the maths and of the pipeline beside a raw iceoryx2 ring,
 //! printed as JSON.
 
-use crate::pipeline::{FaultRecord, Launch, Pipeline};
+use crate::supervisor::faults::FaultRecord;
+use crate::supervisor::services::Launch;
+use crate::supervisor::{Pipeline, START_TIMEOUT};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use iceoryx2::prelude::*;
+use it2track_iceoryx2::{open_topic, wait_loop, Input, Output, Runtime, ORCHESTRATOR_PID_VAR};
 use it2track_services::config::scenario::{ControllerSpec, Scenario};
 use it2track_services::config::supervision::{FaultAction, ProcessFault, ServiceSpec};
-use it2track_services::fuzzy::{FisConfig, TypeReducer};
-use it2track_services::ipc::ORCHESTRATOR_PID_VAR;
-use it2track_services::ipc::{wait_loop, Input, Output, Runtime};
-use it2track_services::processes::SERVICES;
+use it2track_services::model::fuzzy::{FisConfig, TypeReducer};
+use it2track_services::node::host::POLL;
 use it2track_services::sim::simulate;
-use it2track_types::messages::{open_topic, tick_kind, EpisodeReset, Tick};
+use it2track_types::graph::Service;
+use it2track_types::messages::{EpisodeReset, Tick, TickKind};
 use serde_json::{json, Value};
 use std::hint::black_box;
 use std::path::Path;
@@ -119,11 +121,11 @@ pub(crate) fn episode(reducer: TypeReducer) -> Result<Workload> {
         fis.reducer = reducer;
     }
     // The same episode runs every time: once it succeeds, it always does.
-    simulate(&scenario, |_| {}).map_err(anyhow::Error::msg)?;
+    simulate(&scenario)?;
     Ok(Workload {
         per: 1.0,
         run: Box::new(move || {
-            black_box(simulate(&scenario, |_| {}).is_ok());
+            black_box(simulate(&scenario).is_ok());
         }),
     })
 }
@@ -140,18 +142,18 @@ const RING_PROCESSES: usize = 5;
 
 /// One process of the raw ring: forwards every sample of hop `index - 1` to hop `index`.
 pub fn ring_hop(index: usize, iox_config: &Path) -> Result<()> {
-    let rt = Runtime::start(iox_config, &format!("ring{index}")).map_err(|e| anyhow!(e))?;
-    let input = Input::<Tick>::open(&rt, &ring_topic(index - 1)).map_err(|e| anyhow!(e))?;
-    let output = Output::<Tick>::open(&rt, &ring_topic(index)).map_err(|e| anyhow!(e))?;
-    wait_loop(&rt, &[&input], || {
+    let rt = Runtime::start(iox_config, &format!("ring{index}"))?;
+    let input = Input::<Tick>::open(&rt, &ring_topic(index - 1))?;
+    let output = Output::<Tick>::open(&rt, &ring_topic(index))?;
+    wait_loop(&rt, &[&input], POLL, || {
         let mut more = true;
         for t in input.drain()? {
             output.send(t)?;
-            more &= t.kind != tick_kind::SHUTDOWN;
+            more &= t.kind != TickKind::Shutdown as u32;
         }
         Ok(more)
-    })
-    .map_err(|e| anyhow!(e))
+    })?;
+    Ok(())
 }
 
 /// A ring of plain iceoryx2 publish-subscribe + event hops, built from the same ports and
@@ -167,9 +169,9 @@ struct RawRing {
 
 impl RawRing {
     fn start(iox_config: &Path) -> Result<RawRing> {
-        let rt = Runtime::start(iox_config, "bench").map_err(|e| anyhow!(e))?;
-        let first = Output::<Tick>::open(&rt, &ring_topic(0)).map_err(|e| anyhow!(e))?;
-        let last = Input::<Tick>::open(&rt, &ring_topic(RING_PROCESSES)).map_err(|e| anyhow!(e))?;
+        let rt = Runtime::start(iox_config, "bench")?;
+        let first = Output::<Tick>::open(&rt, &ring_topic(0))?;
+        let last = Input::<Tick>::open(&rt, &ring_topic(RING_PROCESSES))?;
         let mut children = Vec::new();
         let connected = (|| -> Result<()> {
             let exe = std::env::current_exe()?;
@@ -181,8 +183,10 @@ impl RawRing {
                     .context("cannot start a ring process")?;
                 children.push(child);
             }
-            let topic = |i| open_topic::<Tick>(&rt.node, &ring_topic(i)).map_err(|e| anyhow!(e));
-            let topics = (0..RING_PROCESSES).map(topic).collect::<Result<Vec<_>>>()?;
+            let topic = |i| open_topic::<Tick>(&rt.node, &ring_topic(i));
+            let topics = (0..RING_PROCESSES)
+                .map(topic)
+                .collect::<Result<Vec<_>, _>>()?;
             let start = Instant::now();
             while topics
                 .iter()
@@ -216,22 +220,12 @@ impl RawRing {
     fn cycles(&mut self, cycles: u64) -> Result<()> {
         for _ in 0..cycles {
             let tick = self.sent;
-            self.first
-                .send(Tick {
-                    tick,
-                    ..Tick::default()
-                })
-                .map_err(|e| anyhow!(e))?;
-            while !self
-                .last
-                .drain()
-                .map_err(|e| anyhow!(e))?
-                .iter()
-                .any(|t| t.tick == tick)
-            {
-                self.last
-                    .wait(Duration::from_secs(1))
-                    .map_err(|e| anyhow!(e))?;
+            self.first.send(Tick {
+                tick,
+                ..Tick::default()
+            })?;
+            while !self.last.drain()?.iter().any(|t| t.tick == tick) {
+                self.last.wait(Duration::from_secs(1))?;
             }
             self.sent += 1;
         }
@@ -241,10 +235,7 @@ impl RawRing {
 
 impl Drop for RawRing {
     fn drop(&mut self) {
-        let _ = self.first.send(Tick {
-            kind: tick_kind::SHUTDOWN,
-            ..Tick::default()
-        });
+        let _ = self.first.send(Tick::SHUTDOWN);
         for child in &mut self.children {
             let _ = child.wait();
         }
@@ -263,6 +254,7 @@ fn pipeline_beside_ring(repeats: usize) -> Result<Value> {
     let mut pipeline = Pipeline::start(
         &Launch::plan(vec!["--config".into(), "paper/infinity-aligned".into()]),
         &dir,
+        START_TIMEOUT,
     )?;
     let mut ring = RawRing::start(pipeline.iox_config())?;
     let (mut ring_s, mut pipeline_s, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
@@ -373,7 +365,7 @@ fn leftovers() -> (usize, usize) {
                 .is_ok_and(|env| env.split(|b| *b == 0).any(|v| v == marker.as_bytes()))
         })
         .count();
-    let prefix = crate::isolation::prefix_for(pid);
+    let prefix = crate::supervisor::isolation::prefix_for(pid);
     let files = std::fs::read_dir("/dev/shm")
         .into_iter()
         .flatten()
@@ -400,17 +392,17 @@ fn soak(cycles: u64) -> Result<Value> {
         ..ServiceSpec::default()
     };
     let launch = Launch {
-        services: SERVICES
+        services: Service::names()
             .iter()
             .map(|s| (s.to_string(), spec.clone()))
             .collect(),
         ..Launch::plan(vec!["--config".into(), "paper/star".into()])
     };
     let start = Instant::now();
-    let mut pipeline = Pipeline::start(&launch, &dir)?;
+    let mut pipeline = Pipeline::start(&launch, &dir, START_TIMEOUT)?;
     for i in 0..cycles {
         let fault = ProcessFault {
-            service: SERVICES[(i % 5) as usize].to_string(),
+            service: Service::ALL[(i % 5) as usize].name().to_string(),
             action: FaultAction::Kill,
             tick: STEPS / 2,
         };

@@ -1,14 +1,14 @@
 //! `it2track tune`: searches the controller's gains, checkpointing every generation.
 
-use crate::report::controller_label;
+use crate::output::report::controller_label;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use it2track_iceoryx2::stop_flag;
 use it2track_services::config::gain_file::GainFile;
-use it2track_services::config::tuner::Tuning;
-use it2track_services::ipc::stop_flag;
-use it2track_services::optimize::{GenerationSummary, Optimizer};
-use it2track_services::tuning::{Evaluation, Objective};
-use it2track_types::messages::{EpisodeReset, MAX_PARAMETERS};
+use it2track_services::tune::config::Tuning;
+use it2track_services::tune::objective::{Evaluation, Objective};
+use it2track_services::tune::optimize::{GenerationSummary, Optimizer};
+use it2track_types::messages::EpisodeReset;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -99,39 +99,30 @@ struct Inproc {
 impl Evaluator for Inproc {
     fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
         let objective = &self.objective;
-        self.pool
-            .install(|| {
-                batch
-                    .par_iter()
-                    .map(|x| objective.evaluate(x))
-                    .collect::<Result<Vec<_>, _>>()
-            })
-            .map_err(anyhow::Error::msg)
+        Ok(self.pool.install(|| {
+            batch
+                .par_iter()
+                .map(|x| objective.evaluate(x))
+                .collect::<Result<Vec<_>, _>>()
+        })?)
     }
 }
 
 /// The live pipeline: each candidate's episodes are resets of the running services.
 struct ThroughPipeline {
-    pipeline: crate::pipeline::Pipeline,
+    pipeline: crate::supervisor::Pipeline,
     objective: Objective,
-    next_episode: u64,
 }
 
 impl Evaluator for ThroughPipeline {
     fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
         let mut evaluations = Vec::with_capacity(batch.len());
         for candidate in batch {
-            let mut parameters = [0.0; MAX_PARAMETERS];
-            parameters[..candidate.len()].copy_from_slice(candidate);
             let mut episodes = Vec::with_capacity(self.objective.terms.len());
             for (index, (scenario, _)) in self.objective.terms.iter().enumerate() {
-                let reset = EpisodeReset {
-                    episode: self.next_episode,
-                    scenario: index as u32,
-                    parameter_count: candidate.len() as u32,
-                    parameters,
-                };
-                self.next_episode += 1;
+                // The pipeline numbers the episodes.
+                let reset = EpisodeReset::with_parameters(0, index as u32, candidate)
+                    .context("more parameters than an episode reset carries")?;
                 episodes.push(
                     self.pipeline
                         .complete_episode(reset, scenario.steps, None)?
@@ -197,7 +188,7 @@ fn start(args: &TuneArgs) -> Result<(Tuning, Checkpoint, PathBuf)> {
     }
     let tuning = Tuning::load(&args.config)?;
     let seed = args.seed.unwrap_or(tuning.file.tuner.seed);
-    let optimizer = tuning.optimizer(seed).map_err(anyhow::Error::msg)?;
+    let optimizer = tuning.optimizer(seed)?;
     let dir = args.out.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("tune-{}-s{seed}", tuning.file.tuner.name))
     });
@@ -235,15 +226,15 @@ pub fn run(args: TuneArgs) -> Result<()> {
     );
     let mut evaluator: Box<dyn Evaluator> = match args.backend {
         Backend::Pipeline => Box::new(ThroughPipeline {
-            pipeline: crate::pipeline::Pipeline::start(
-                &crate::pipeline::Launch::plan(vec![
+            pipeline: crate::supervisor::Pipeline::start(
+                &crate::supervisor::services::Launch::plan(vec![
                     "--tuning".to_string(),
-                    crate::pipeline::absolute_arg(&state.config_source),
+                    crate::cli::run::absolute_arg(&state.config_source),
                 ]),
                 &dir.join("pipeline"),
+                crate::supervisor::START_TIMEOUT,
             )?,
             objective: tuning.objective.clone(),
-            next_episode: 0,
         }),
         Backend::Inproc => Box::new(Inproc {
             pool: rayon::ThreadPoolBuilder::new()
@@ -253,7 +244,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
             objective: tuning.objective.clone(),
         }),
     };
-    let stop = stop_flag().map_err(anyhow::Error::msg)?;
+    let stop = stop_flag()?;
     let bar = progress_bar(&state.optimizer);
     let started = Instant::now();
     let elapsed_before = state.elapsed_s;
@@ -279,7 +270,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         };
         let costs: Vec<f64> = evaluations.iter().map(|e| e.cost).collect();
         let best_before = state.optimizer.best().map(|b| b.1);
-        let summary = state.optimizer.tell(&costs).map_err(anyhow::Error::msg)?;
+        let summary = state.optimizer.tell(&costs)?;
         if state.optimizer.best().map(|b| b.1) != best_before {
             let (best, _) = state.optimizer.best().expect("a best after a tell");
             best_episodes = batch
@@ -308,10 +299,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
     let best = best.to_vec();
     let evaluation = match best_episodes {
         Some(e) => e,
-        None => tuning
-            .objective
-            .evaluate(&best)
-            .map_err(anyhow::Error::msg)?,
+        None => tuning.objective.evaluate(&best)?,
     };
     let report = Report {
         tuning: &tuning,

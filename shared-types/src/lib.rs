@@ -3,15 +3,22 @@
 //! Units: metres, radians, seconds, metres per second. Frames: `x`, `y`, `theta` are in the
 //! global (inertial) frame; `theta` is unwrapped (continuous, not folded into (-pi, pi]).
 
+pub mod graph;
 pub mod messages;
 
+use bytemuck::{Pod, Zeroable};
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// Robot pose in the global frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::Pose")
+)]
 #[repr(C)]
-#[type_name("it2track::Pose")]
 pub struct Pose {
     pub x: f64,
     pub y: f64,
@@ -26,9 +33,13 @@ impl Pose {
 
 /// One sample of the reference trajectory with the feed-forward velocities that carry
 /// the reference from this tick to the next.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::ReferenceSample")
+)]
 #[repr(C)]
-#[type_name("it2track::ReferenceSample")]
 pub struct ReferenceSample {
     pub pose: Pose,
     /// Linear velocity, m/s.
@@ -38,9 +49,13 @@ pub struct ReferenceSample {
 }
 
 /// Linear wheel velocities, m/s.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::WheelCommand")
+)]
 #[repr(C)]
-#[type_name("it2track::WheelCommand")]
 pub struct WheelCommand {
     pub right: f64,
     pub left: f64,
@@ -58,9 +73,13 @@ impl WheelCommand {
 }
 
 /// Tracking error in the robot (Kanayama) frame: along-track, cross-track, heading.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::TrackingError")
+)]
 #[repr(C)]
-#[type_name("it2track::TrackingError")]
 pub struct TrackingError {
     pub x: f64,
     pub y: f64,

@@ -1,38 +1,57 @@
-//! The samples the processes exchange over iceoryx2, the services that carry them, and
-//! the one function that opens a service, so that every process agrees on its QoS.
-//! `docs/interfaces.md` documents the layout of each payload.
+//! The samples the services exchange: fixed `repr(C)` layouts, little-endian, without padding,
+//! so that every transport carries the same bytes. `docs/interfaces.md` documents each one.
 
-use crate::{Pose, ReferenceSample, TrackingError, WheelCommand};
-use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event, publish_subscribe};
+use crate::{Pose, TrackingError, WheelCommand};
+use bytemuck::{Pod, Zeroable};
+#[cfg(feature = "iceoryx2")]
+use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the interface in `docs/interfaces.md`.
 pub const INTERFACE_VERSION: u32 = 3;
 
-/// What a tick asks of the services.
-pub mod tick_kind {
+/// What a tick asks of the services (`Tick::kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum TickKind {
     /// Run one control step.
-    pub const STEP: u32 = 0;
+    Step = 0,
     /// Publish the final state of the episode; no control step is recorded.
-    pub const FINAL: u32 = 1;
+    Final = 1,
     /// Leave the loop and exit.
-    pub const SHUTDOWN: u32 = 2;
-    /// Start episode `episode` (tick 0 follows); its [`super::EpisodeReset`] is already
-    /// on [`super::topics::EPISODE`].
-    pub const RESET: u32 = 3;
-    /// A restarted service joins the running episode `episode` at tick `tick` (which
-    /// follows); its [`super::EpisodeReset`] is on [`super::topics::EPISODE`] again. A service
-    /// already in that episode ignores it.
-    pub const JOIN: u32 = 4;
+    Shutdown = 2,
+    /// Start episode `episode` (tick 0 follows); its [`EpisodeReset`] is already out.
+    Reset = 3,
+    /// A restarted service joins the running episode `episode` at tick `tick` (which follows);
+    /// its [`EpisodeReset`] is out again. A service already in that episode ignores it.
+    Join = 4,
+}
+
+impl TryFrom<u32> for TickKind {
+    type Error = u32;
+
+    fn try_from(kind: u32) -> Result<Self, u32> {
+        Ok(match kind {
+            0 => TickKind::Step,
+            1 => TickKind::Final,
+            2 => TickKind::Shutdown,
+            3 => TickKind::Reset,
+            4 => TickKind::Join,
+            other => return Err(other),
+        })
+    }
 }
 
 /// Most parameters an episode reset carries (the IT2 PID's 24 gains).
 pub const MAX_PARAMETERS: usize = 24;
 
 /// Episode control, sent by the orchestrator before each episode's reset tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::EpisodeReset")
+)]
 #[repr(C)]
-#[type_name("it2track::EpisodeReset")]
 pub struct EpisodeReset {
     pub episode: u64,
     /// Which of the run's scenarios (0 for a single-scenario run).
@@ -43,10 +62,37 @@ pub struct EpisodeReset {
     pub parameters: [f64; MAX_PARAMETERS],
 }
 
+impl EpisodeReset {
+    /// The reset of `episode` of scenario `scenario` with the controller's `parameters`
+    /// (none: the scenario's own gains); `None` if there are too many of them.
+    pub fn with_parameters(episode: u64, scenario: u32, parameters: &[f64]) -> Option<Self> {
+        let mut reset = EpisodeReset {
+            episode,
+            scenario,
+            parameter_count: u32::try_from(parameters.len()).ok()?,
+            ..EpisodeReset::default()
+        };
+        reset
+            .parameters
+            .get_mut(..parameters.len())?
+            .copy_from_slice(parameters);
+        Some(reset)
+    }
+
+    /// The parameters set (at most [`MAX_PARAMETERS`]).
+    pub fn parameters(&self) -> &[f64] {
+        &self.parameters[..(self.parameter_count as usize).min(MAX_PARAMETERS)]
+    }
+}
+
 /// The logger's summary of a finished episode.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::EpisodeResultMsg")
+)]
 #[repr(C)]
-#[type_name("it2track::EpisodeResultMsg")]
 pub struct EpisodeResultMsg {
     pub episode: u64,
     /// Ticks recorded.
@@ -65,30 +111,61 @@ pub struct EpisodeResultMsg {
 }
 
 /// The clock: sent by the orchestrator, one per tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::Tick")
+)]
 #[repr(C)]
-#[type_name("it2track::Tick")]
 pub struct Tick {
     pub episode: u64,
     pub tick: u64,
-    /// One of [`tick_kind`].
+    /// One of [`TickKind`].
     pub kind: u32,
     pub reserved: u32,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+impl Tick {
+    pub fn new(episode: u64, tick: u64, kind: TickKind) -> Self {
+        Tick {
+            episode,
+            tick,
+            kind: kind as u32,
+            reserved: 0,
+        }
+    }
+
+    /// The tick that asks every service to exit.
+    pub const SHUTDOWN: Tick = Tick {
+        episode: u64::MAX,
+        tick: u64::MAX,
+        kind: TickKind::Shutdown as u32,
+        reserved: 0,
+    };
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::ReferenceMsg")
+)]
 #[repr(C)]
-#[type_name("it2track::ReferenceMsg")]
 pub struct ReferenceMsg {
     pub episode: u64,
     pub tick: u64,
-    pub reference: ReferenceSample,
+    pub reference: crate::ReferenceSample,
 }
 
 /// A pose: the plant's true pose, or the pose the controller measures.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::PoseMsg")
+)]
 #[repr(C)]
-#[type_name("it2track::PoseMsg")]
 pub struct PoseMsg {
     pub episode: u64,
     pub tick: u64,
@@ -96,9 +173,13 @@ pub struct PoseMsg {
 }
 
 /// The controller's output with its diagnostics.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::ControlMsg")
+)]
 #[repr(C)]
-#[type_name("it2track::ControlMsg")]
 pub struct ControlMsg {
     pub episode: u64,
     pub tick: u64,
@@ -110,9 +191,13 @@ pub struct ControlMsg {
 }
 
 /// Wheel speeds as the plant must apply them (after the disturbance injector).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::WheelMsg")
+)]
 #[repr(C)]
-#[type_name("it2track::WheelMsg")]
 pub struct WheelMsg {
     pub episode: u64,
     pub tick: u64,
@@ -120,9 +205,13 @@ pub struct WheelMsg {
 }
 
 /// The logger's acknowledgement that a tick is recorded: the end of a lockstep tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::TickDone")
+)]
 #[repr(C)]
-#[type_name("it2track::TickDone")]
 pub struct TickDone {
     pub episode: u64,
     pub tick: u64,
@@ -132,17 +221,18 @@ pub struct TickDone {
     pub diverged: u32,
 }
 
-/// The service processes, in the order of [`Heartbeat::service`].
-pub const SERVICE_NAMES: [&str; 5] = ["reference", "plant", "disturbance", "controller", "logger"];
-
 /// A service's sign of life: sent at least every [`HEARTBEAT_INTERVAL_MS`] while it
 /// runs, and whenever its counts change. The orchestrator counts a service whose
 /// heartbeats stop for its deadline as hung.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("it2track::Heartbeat")
+)]
 #[repr(C)]
-#[type_name("it2track::Heartbeat")]
 pub struct Heartbeat {
-    /// Index into [`SERVICE_NAMES`].
+    /// The service, by its index in [`crate::graph::Service::ALL`].
     pub service: u32,
     pub pid: u32,
     /// The episode the service is in (`u64::MAX` before the first reset).
@@ -172,66 +262,3 @@ const _: () = {
     assert!(size_of::<EpisodeResultMsg>() == 152);
     assert!(size_of::<Heartbeat>() == 40);
 };
-
-/// The services of one run, by topic: each is a publish-subscribe service and an event
-/// service of the same name (the event wakes the subscribers).
-pub mod topics {
-    pub const TICK: &str = "it2track/tick";
-    pub const REFERENCE: &str = "it2track/reference";
-    pub const POSE: &str = "it2track/plant/pose";
-    pub const MEASURED_POSE: &str = "it2track/disturbance/measured_pose";
-    pub const CONTROL: &str = "it2track/controller/command";
-    pub const WHEELS: &str = "it2track/disturbance/wheels";
-    pub const TICK_DONE: &str = "it2track/logger/tick_done";
-    pub const EPISODE: &str = "it2track/episode";
-    pub const EPISODE_RESULT: &str = "it2track/logger/episode_result";
-    pub const HEARTBEAT: &str = "it2track/heartbeat";
-}
-
-/// Publishers a topic admits: one per topic, plus room for a restarted process before its
-/// dead predecessor is cleaned; every service publishes heartbeats.
-pub fn max_publishers(topic: &str) -> usize {
-    if topic == topics::HEARTBEAT {
-        16
-    } else {
-        4
-    }
-}
-
-/// Samples a subscriber can hold before the oldest is overwritten; lockstep needs one
-/// per tick, the slack absorbs real-time jitter.
-pub const SUBSCRIBER_BUFFER: usize = 16;
-
-/// A topic's two halves.
-pub struct Topic<T: std::fmt::Debug + ZeroCopySend + 'static> {
-    pub data: publish_subscribe::PortFactory<ipc::Service, T, ()>,
-    pub event: event::PortFactory<ipc::Service>,
-}
-
-/// Opens (or creates) a topic with the QoS every process uses.
-pub fn open_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(
-    node: &Node<ipc::Service>,
-    name: &str,
-) -> Result<Topic<T>, String> {
-    let service_name = ServiceName::new(name).map_err(|e| format!("{name}: {e:?}"))?;
-    let data = node
-        .service_builder(&service_name)
-        .publish_subscribe::<T>()
-        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .history_size(0)
-        .max_publishers(max_publishers(name))
-        .max_subscribers(8)
-        .max_nodes(16)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| format!("{name}: cannot open publish-subscribe service: {e:?}"))?;
-    let event = node
-        .service_builder(&service_name)
-        .event()
-        .max_notifiers(8)
-        .max_listeners(8)
-        .max_nodes(16)
-        .open_or_create()
-        .map_err(|e| format!("{name}: cannot open event service: {e:?}"))?;
-    Ok(Topic { data, event })
-}

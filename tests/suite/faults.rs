@@ -131,11 +131,7 @@ fn every_service_killed_at_a_random_tick_is_restarted_in_both_clock_modes() {
                 // Three periods on the held command, then standing still. (A pose the logger's
                 // full buffer overwrote while nothing completed is listed empty.)
                 let still: Vec<&&str> = poses.iter().skip(3).filter(|p| **p != ",,").collect();
-                assert!(
-                    !still.is_empty(),
-                    "{what}: no pose while stopped; {}",
-                    gaps
-                );
+                assert!(!still.is_empty(), "{what}: no pose while stopped; {}", gaps);
                 for pose in &still {
                     assert_eq!(pose, &still[0], "{what}: the wheels are stopped");
                 }
@@ -273,11 +269,36 @@ fn the_fault_command_kills_a_service_of_a_running_pipeline() {
         "{}",
         String::from_utf8_lossy(&kill.stderr)
     );
+    // A plain SIGKILL from outside, once the controller is back.
+    std::thread::sleep(Duration::from_millis(500));
+    let ps = stdout_json(&it2track(&["ps", "--json"]));
+    let disturbance = ps["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["run"].as_u64() == Some(child.id().into()) && r["name"] == "disturbance")
+        .map(|r| r["pid"].to_string())
+        .unwrap();
+    assert!(Command::new("kill")
+        .args(["-KILL", &disturbance])
+        .status()
+        .unwrap()
+        .success());
     let run: Value = serde_json::from_slice(&child.wait_with_output().unwrap().stdout).unwrap();
     assert_eq!(run["completed"], true);
     assert_eq!(service(&run, "controller")["restarts"], 1);
+    // `it2track fault` notes what it sends, so the fault is known and timed.
     let fault = &run["supervision"]["faults"][0];
-    assert_eq!(fault["injected"], Value::Null, "signalled from outside");
+    assert_eq!(fault["injected"], "kill", "{fault}");
+    assert_eq!(fault["injected_by"], "it2track fault", "{fault}");
+    let detect = fault["detect_s"].as_f64().unwrap();
+    assert!((0.0..1.0).contains(&detect), "{fault}");
+    // A signal's kind shows in the exit status; when it was sent does not.
+    let signalled = &run["supervision"]["faults"][1];
+    assert_eq!(signalled["service"], "disturbance", "{signalled}");
+    assert_eq!(signalled["injected"], "kill", "{signalled}");
+    assert_eq!(signalled["injected_by"], "signal", "{signalled}");
+    assert_eq!(signalled["detect_s"], Value::Null, "{signalled}");
     let lost = it2track(&["fault", "kill", "controller", "--run", &run_pid]);
     assert!(String::from_utf8_lossy(&lost.stderr).contains("no running pipeline"));
     std::fs::remove_dir_all(dir).unwrap();

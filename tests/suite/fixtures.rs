@@ -1,7 +1,7 @@
 //! The reconstruction's numeric fixtures (shared/paper/RECONSTRUCTION.md).
 
 use it2track_services::config::scenario::Scenario;
-use it2track_services::fuzzy::FisConfig;
+use it2track_services::model::fuzzy::FisConfig;
 use it2track_services::sim::simulate;
 
 /// `(E, DE, crisp, c_l, c_r)` of one IT2 block under the default options.
@@ -27,7 +27,7 @@ fn one_block_matches_the_fixture_table() {
 
 fn path_mse(name: &str) -> (f64, f64) {
     let scenario = Scenario::load(name).unwrap();
-    let result = simulate(&scenario, |_| {}).unwrap();
+    let result = simulate(&scenario).unwrap();
     assert!(!result.diverged, "{name} diverged");
     (result.metrics.mse.path, scenario.paper.unwrap().mse.path)
 }
@@ -67,11 +67,11 @@ fn simulation_is_deterministic_with_noise() {
         "[disturbance]\nseed = 9\nwheel_noise_std = 0.02\npose_noise_std = [0.001, 0.001, 0.002]",
     );
     let scenario = Scenario::from_toml(&text, "noisy-star").unwrap();
-    let a = simulate(&scenario, |_| {}).unwrap();
-    let b = simulate(&scenario, |_| {}).unwrap();
+    let a = simulate(&scenario).unwrap();
+    let b = simulate(&scenario).unwrap();
     assert_eq!(a.metrics.mse.path.to_bits(), b.metrics.mse.path.to_bits());
     assert_eq!(a.final_pose, b.final_pose);
-    let clean = simulate(&Scenario::load("paper/star-robust").unwrap(), |_| {}).unwrap();
+    let clean = simulate(&Scenario::load("paper/star-robust").unwrap()).unwrap();
     assert_ne!(a.metrics.mse.path, clean.metrics.mse.path);
 }
 
@@ -81,7 +81,7 @@ fn mse_with(scenario: &str, gains: &str) -> f64 {
         .unwrap()
         .with_gains_arg(&format!("../configs/gains/{gains}.toml"))
         .unwrap();
-    let result = simulate(&scenario, |_| {}).unwrap();
+    let result = simulate(&scenario).unwrap();
     assert!(!result.diverged);
     result.metrics.mse.path
 }

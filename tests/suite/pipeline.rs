@@ -42,7 +42,13 @@ fn processes_mentioning(needle: &str) -> Vec<u32> {
 
 /// Starts a 20 s paced run and returns once it has logged a few ticks.
 fn start_slow_run(out: &Path) -> std::process::Child {
+    start_slow_run_in(out, &std::env::temp_dir())
+}
+
+/// [`start_slow_run`] with its runs root under `tmp` (`TMPDIR`).
+fn start_slow_run_in(out: &Path, tmp: &Path) -> std::process::Child {
     let child = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .env("TMPDIR", tmp)
         .args([
             "run",
             "--config",
@@ -352,7 +358,22 @@ fn ps_lists_a_running_pipeline_and_sees_a_stopped_service() {
 #[test]
 fn a_killed_orchestrators_leftovers_are_listed_and_cleaned() {
     let dir = scratch_dir("dead-run");
-    let mut child = start_slow_run(&dir.join("run"));
+    // Its own runs root: other tests' runs clean the dead runs of theirs at start.
+    let tmp = dir.join("tmp");
+    std::fs::create_dir_all(&tmp).unwrap();
+    let it2track = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_it2track"))
+            .env("TMPDIR", &tmp)
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let ps_rows = |pid: u32| -> Vec<Value> {
+        let ps = stdout_json(&it2track(&["ps", "--json"]));
+        let rows = ps["services"].as_array().unwrap();
+        rows.iter().filter(|r| r["run"] == pid).cloned().collect()
+    };
+    let mut child = start_slow_run_in(&dir.join("run"), &tmp);
     let pid = child.id();
     let deadline = Instant::now() + Duration::from_secs(10);
     while ps_rows(pid).len() < 5 {

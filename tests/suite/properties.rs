@@ -1,7 +1,7 @@
 //! Properties of the fuzzy systems that hold for every input.
 
-use it2track_services::fuzzy::reduce::{self, wu_mendel_bounds, Reduced};
-use it2track_services::fuzzy::{FisConfig, RuleBase, SetShape, TNorm, TypeReducer};
+use it2track_services::model::fuzzy::reduce::{self, wu_mendel_bounds, Reduced};
+use it2track_services::model::fuzzy::{FisConfig, RuleBase, SetShape, TNorm, TypeReducer};
 use proptest::prelude::*;
 
 fn any_input() -> impl Strategy<Value = f64> {

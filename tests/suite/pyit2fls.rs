@@ -1,7 +1,7 @@
 //! Cross-check against PyIT2FLS 0.9 (PyPI `pyit2fls`), an independent implementation,
 //! configured identically. CI installs it; without it this test fails, it does not skip.
 
-use it2track_services::fuzzy::{FisConfig, TypeReducer};
+use it2track_services::model::fuzzy::{FisConfig, TypeReducer};
 use serde_json::Value;
 use std::process::Command;
 

@@ -95,7 +95,9 @@ fn the_report_equals_the_runs_and_renders_in_chromium() {
     let values = data_values(&html);
 
     for (i, config) in PAPER_CONFIGS.iter().enumerate() {
-        let run = sim_json(&dir, config, None);
+        let mut run = sim_json(&dir, config, None);
+        // The per-service counts are the run's, not the report's.
+        assert!(run.as_object_mut().unwrap().remove("services").is_some());
         assert_eq!(data["experiments"][i]["run"], run, "{config}");
         let name = run["scenario"].as_str().unwrap();
         for axis in ["x", "y", "theta", "path"] {

@@ -2,7 +2,9 @@
 //! resumes, interruption, and bad configs.
 
 use crate::cli::{it2track, scratch_dir, stdout_json};
-use it2track_services::optimize::{Algorithm, Boundary, Optimizer, Schedule, SearchBox, Settings};
+use it2track_services::tune::optimize::{
+    Algorithm, Boundary, Optimizer, Schedule, SearchBox, Settings,
+};
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -158,7 +160,7 @@ fn a_wrong_number_of_costs_is_refused() {
     )
     .unwrap();
     let batch = opt.ask().unwrap();
-    assert!(opt.tell(&[1.0]).unwrap_err().contains("expected 4 costs"));
+    assert!(opt.tell(&[1.0]).unwrap_err().0.contains("expected 4 costs"));
     opt.tell(&vec![1.0; batch.len()]).unwrap();
 }
 
@@ -494,13 +496,13 @@ fn bad_tuner_configs_are_rejected_clearly() {
 fn the_objective_can_replace_every_scenarios_fuzzy_options() {
     let text = "[tuner]\nname = \"t1\"\n[objective]\nfis = { centre_spread = 0.0 }\n\
                 [[objective.scenario]]\nconfig = \"paper/star\"\n";
-    let tuning = it2track_services::config::tuner::Tuning::from_toml(text, "t1.toml").unwrap();
-    let table2 = it2track_services::gains::TABLE_II.to_vec();
+    let tuning = it2track_services::tune::config::Tuning::from_toml(text, "t1.toml").unwrap();
+    let table2 = it2track_services::model::gains::TABLE_II.to_vec();
     let cost = tuning.objective.evaluate(&table2).unwrap().cost;
     let type1 = it2track_services::config::scenario::Scenario::load("type1/star").unwrap();
-    let expected = it2track_services::sim::simulate(&type1, |_| {}).unwrap();
+    let expected = it2track_services::sim::simulate(&type1).unwrap();
     assert_eq!(cost, expected.metrics.mse.path);
     let bad = text.replace("centre_spread = 0.0", "grid_points = 1");
-    let e = it2track_services::config::tuner::Tuning::from_toml(&bad, "t1.toml").unwrap_err();
+    let e = it2track_services::tune::config::Tuning::from_toml(&bad, "t1.toml").unwrap_err();
     assert!(e.to_string().contains("objective.fis"), "{e}");
 }

@@ -2,8 +2,8 @@
 //! poses and disturbance phases, instead of the paper's one perturbed start.
 
 use super::StudyOutput;
-use crate::plot::{self, Panel};
-use crate::report::{StudyOutcome, Table};
+use crate::output::plot::{self, Panel};
+use crate::output::report::{StudyOutcome, Table};
 use anyhow::{bail, Result};
 use it2track_services::config::scenario::Scenario;
 use it2track_services::sim::simulate;
@@ -81,10 +81,9 @@ pub fn run(args: &MonteCarloArgs) -> Result<StudyOutcome> {
             .into_par_iter()
             .map(|i| {
                 let s = draw(scenario, args, i);
-                simulate(&s, |_| {}).map(|r| (s.initial_pose, r))
+                simulate(&s).map(|r| (s.initial_pose, r))
             })
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(anyhow::Error::msg)?;
+            .collect::<Result<Vec<_>, _>>()?;
         for (i, (p, r)) in results.iter().enumerate() {
             writeln!(
                 csv,

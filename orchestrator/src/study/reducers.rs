@@ -3,10 +3,10 @@
 
 use super::StudyOutput;
 use crate::bench;
-use crate::report::{StudyOutcome, Table};
+use crate::output::report::{StudyOutcome, Table};
 use anyhow::Result;
 use it2track_services::config::scenario::{ControllerSpec, Scenario};
-use it2track_services::fuzzy::{reduce, FisConfig, Reduced, TypeReducer};
+use it2track_services::model::fuzzy::{reduce, FisConfig, Reduced, TypeReducer};
 use it2track_services::sim::simulate;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -31,8 +31,8 @@ fn accuracy(reducer: TypeReducer, inputs: &[(f64, f64)]) -> Result<[f64; 4]> {
         reducer,
         ..FisConfig::default()
     };
-    let mut fis = config.build().map_err(anyhow::Error::msg)?;
-    let mut exact_fis = config.build().map_err(anyhow::Error::msg)?;
+    let mut fis = config.build()?;
+    let mut exact_fis = config.build()?;
     let mut worst = [0.0f64; 3];
     let mut crisp_sum = 0.0;
     for &(e, de) in inputs {
@@ -57,7 +57,7 @@ fn closed_loop(config: &str, reducer: TypeReducer) -> Result<f64> {
     if let ControllerSpec::It2Pid { fis, .. } = &mut scenario.controller {
         fis.reducer = reducer;
     }
-    let result = simulate(&scenario, |_| {}).map_err(anyhow::Error::msg)?;
+    let result = simulate(&scenario)?;
     Ok(result.metrics.mse.path)
 }
 

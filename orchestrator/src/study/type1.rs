@@ -3,8 +3,8 @@
 //! noise, wheel-radius and wheelbase mismatch and the paper's disturbance.
 
 use super::StudyOutput;
-use crate::plot::{self, Panel};
-use crate::report::{StudyOutcome, Table};
+use crate::output::plot::{self, Panel};
+use crate::output::report::{StudyOutcome, Table};
 use anyhow::{bail, Result};
 use it2track_services::config::scenario::Scenario;
 use it2track_services::sim::simulate;
@@ -137,12 +137,11 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
             .map(|base| {
                 (0..args.runs)
                     .into_par_iter()
-                    .map(|i| simulate(&draw(base, condition, args.output.seed, c, i), |_| {}))
+                    .map(|i| simulate(&draw(base, condition, args.output.seed, c, i)))
                     .map(|r| r.map(|r| (r.metrics.mse.path, r.diverged)))
-                    .collect::<Result<Vec<(f64, bool)>, String>>()
+                    .collect::<Result<Vec<(f64, bool)>, _>>()
             })
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(anyhow::Error::msg)?;
+            .collect::<Result<Vec<_>, _>>()?;
         mse.push(per_contender);
     }
     let mut csv = String::from("condition,controller,draw,mse_path,diverged\n");

@@ -2,7 +2,7 @@
 
 use super::error::{parse, ConfigError, KeyProblem};
 use super::source::{Located, GAINS};
-use crate::gains::{Gains, KanayamaGains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
+use crate::model::gains::{Gains, KanayamaGains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;

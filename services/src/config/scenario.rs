@@ -4,15 +4,16 @@ use super::error::{only_keys, parse, ConfigError, KeyProblem, RangeTable, Whole}
 use super::gain_file::GainFile;
 use super::source::{Located, Origin, SCENARIOS};
 use super::supervision::{ProcessFault, ServiceSpec, MAX_RESTARTS, RESTART_DELAY_MS};
-use crate::controller::{Controller, DerivativeStart, It2Pid};
-use crate::disturbance::{DisturbanceConfig, DATA_FAULT_TICKS, DELAY_TICKS};
-use crate::fuzzy::{FisConfig, GRID_POINTS};
-use crate::gains::{Gains, KanayamaGains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
-use crate::metrics::Mse;
-use crate::plant::PlantConfig;
-use crate::trajectory::{Infinity, Reference, Star, Trajectory};
-use crate::validate::Limits;
-use it2track_types::messages::SERVICE_NAMES;
+use crate::model::controller::{Controller, DerivativeStart, It2Pid};
+use crate::model::disturbance::{DisturbanceConfig, DATA_FAULT_TICKS, DELAY_TICKS};
+use crate::model::fuzzy::{FisConfig, GRID_POINTS};
+use crate::model::gains::{Gains, KanayamaGains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
+use crate::model::limits::Limits;
+use crate::model::metrics::Mse;
+use crate::model::plant::PlantConfig;
+use crate::model::trajectory::{Infinity, Reference, Star, Trajectory};
+use crate::model::Invalid;
+use it2track_types::graph::Service;
 use it2track_types::Pose;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -20,6 +21,7 @@ use std::path::Path;
 
 pub const STEPS: Whole = Whole::new(1, 10_000_000);
 pub const TICK_DEADLINE_MS: Whole = Whole::new(10, 60_000);
+pub const START_TIMEOUT_S: Whole = Whole::new(1, 86_400);
 /// How long the orchestrator waits for a tick before it takes the tick as lost.
 pub const DEFAULT_TICK_DEADLINE_MS: u64 = 1000;
 
@@ -27,6 +29,7 @@ pub const DEFAULT_TICK_DEADLINE_MS: u64 = 1000;
 const RANGES: RangeTable = &[
     ("scenario.steps", STEPS),
     ("scenario.tick_deadline_ms", TICK_DEADLINE_MS),
+    ("scenario.start_timeout_s", START_TIMEOUT_S),
     ("controller.fis.grid_points", Whole::of(GRID_POINTS)),
     (
         "disturbance.data_faults[*].ticks",
@@ -53,6 +56,12 @@ struct ScenarioSection {
     divergence_limit: f64,
     #[serde(default = "default_tick_deadline_ms")]
     tick_deadline_ms: u64,
+    #[serde(default = "default_start_timeout_s")]
+    start_timeout_s: u64,
+}
+
+fn default_start_timeout_s() -> u64 {
+    300
 }
 
 fn default_tick_deadline_ms() -> u64 {
@@ -161,8 +170,10 @@ impl TrajectorySection {
                         ))
                     }
                     (Some(points), None) => points,
-                    (None, Some(csv)) => crate::trajectory::read_waypoints(&origin.dir().join(csv))
-                        .map_err(|p| KeyProblem::new("trajectory.file", p))?,
+                    (None, Some(csv)) => {
+                        crate::model::trajectory::read_waypoints(&origin.dir().join(csv))
+                            .map_err(|p| KeyProblem::new("trajectory.file", p))?
+                    }
                     (None, None) => {
                         return Err(KeyProblem::new(
                             "trajectory.points",
@@ -265,6 +276,8 @@ pub struct Scenario {
     pub initial_pose: Pose,
     pub divergence_limit: f64,
     pub tick_deadline_ms: u64,
+    /// How long the orchestrator waits for external services to connect (s).
+    pub start_timeout_s: u64,
     pub trajectory: Trajectory,
     pub plant: PlantConfig,
     pub controller: ControllerSpec,
@@ -415,6 +428,9 @@ impl Scenario {
         TICK_DEADLINE_MS
             .check(s.tick_deadline_ms)
             .map_err(|p| fail("scenario.tick_deadline_ms", p))?;
+        START_TIMEOUT_S
+            .check(s.start_timeout_s)
+            .map_err(|p| fail("scenario.start_timeout_s", p))?;
         let trajectory = file.trajectory.build(&origin).map_err(at)?;
         file.plant
             .validate()
@@ -426,10 +442,10 @@ impl Scenario {
             .validate()
             .map_err(|(k, p)| fail(&format!("limits.{k}"), p))?;
         let (controller, gains_reducer) = file.controller.build(&origin, &file.plant)?;
-        let services = SERVICE_NAMES.join(", ");
+        let services = Service::names().join(", ");
         for (name, spec) in &file.services {
             let key = format!("services.{name}");
-            if !SERVICE_NAMES.contains(&name.as_str()) {
+            if Service::from_name(name).is_none() {
                 return Err(fail(
                     &key,
                     format!("unknown service (services: {services})"),
@@ -440,7 +456,7 @@ impl Scenario {
         }
         let fault_ticks = Whole::new(1, s.steps);
         for (i, fault) in file.faults.iter().enumerate() {
-            if !SERVICE_NAMES.contains(&fault.service.as_str()) {
+            if Service::from_name(&fault.service).is_none() {
                 return Err(fail(
                     &format!("faults[{i}].service"),
                     format!("unknown service {:?} (services: {services})", fault.service),
@@ -472,6 +488,7 @@ impl Scenario {
             initial_pose: Pose { x, y, theta },
             divergence_limit: s.divergence_limit,
             tick_deadline_ms: s.tick_deadline_ms,
+            start_timeout_s: s.start_timeout_s,
             trajectory,
             plant: file.plant,
             controller,
@@ -598,7 +615,7 @@ impl Scenario {
         )
     }
 
-    pub fn controller(&self) -> Result<Controller, String> {
+    pub fn controller(&self) -> Result<Controller, Invalid> {
         Ok(match &self.controller {
             ControllerSpec::It2Pid {
                 gains,

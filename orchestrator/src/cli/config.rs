@@ -1,0 +1,42 @@
+//! `it2track config`: the configs compiled into the binary, so that a driver in another
+//! language (or a person) can read the scenario an embedded name stands for.
+
+use anyhow::{bail, Result};
+use it2track_services::config::source::{Catalogue, GAINS, SCENARIOS, TUNERS};
+
+#[derive(clap::Subcommand)]
+pub enum ConfigCommand {
+    /// Print the TOML of an embedded scenario, gain set or tuner config.
+    Show { name: String },
+    /// List the embedded configs by kind.
+    List,
+}
+
+const CATALOGUES: [&Catalogue; 3] = [&SCENARIOS, &GAINS, &TUNERS];
+
+pub fn run(command: &ConfigCommand) -> Result<()> {
+    match command {
+        ConfigCommand::Show { name } => {
+            let found: Vec<(&str, &str)> = CATALOGUES
+                .iter()
+                .filter_map(|c| c.embedded(name).map(|(_, text)| (c.what, text)))
+                .collect();
+            match found.as_slice() {
+                [(_, text)] => print!("{text}"),
+                [] => bail!(
+                    "{name}: no embedded config of that name (list them with `it2track config list`)"
+                ),
+                many => bail!(
+                    "{name}: names more than one embedded config ({})",
+                    many.iter().map(|(w, _)| *w).collect::<Vec<_>>().join(", ")
+                ),
+            }
+        }
+        ConfigCommand::List => {
+            for c in CATALOGUES {
+                println!("{}s: {}", c.what, c.names().join(", "));
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,200 @@
+//! One attempt at an episode: the reset, the ticks in lockstep or on an absolute schedule,
+//! the scheduled faults, and the watch over the services while each tick runs.
+
+use super::faults::{FaultRecord, Scheduled};
+use super::link::{Interruption, Supervisor};
+use super::rejoin::Rejoin;
+use super::status::STATUS_INTERVAL;
+use anyhow::anyhow;
+use it2track_services::record::EpisodeResult;
+use it2track_services::sim::MAX_CONSECUTIVE_LOST;
+use it2track_types::graph::{Sample, Topic};
+use it2track_types::messages::{EpisodeReset, Tick, TickDone, TickKind};
+use serde_json::json;
+use std::time::{Duration, Instant};
+
+/// The longest a tick (and the final tick) may take in all, whatever happens meanwhile.
+const TICK_TIMEOUT: Duration = Duration::from_secs(10);
+/// How often the services are checked while ticks run, and the longest wait for a tick's
+/// completion before they are: the delay until a crash is seen.
+const SUPERVISION_SLICE: Duration = Duration::from_millis(5);
+
+/// Per-tick timing of a real-time run.
+fn jitter_summary(lateness: &mut [f64], overruns: u64, period: f64) -> serde_json::Value {
+    lateness.sort_by(f64::total_cmp);
+    let pick = |q: f64| {
+        lateness
+            .get(((lateness.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    json!({"period_s": period, "overruns": overruns, "lateness_s": {"p50": pick(0.5), "p99": pick(0.99), "max": pick(1.0)}})
+}
+
+impl Supervisor {
+    /// One attempt at an episode. A failure of a service that can rejoin (paced only), or of
+    /// an external one that may come back, lets the episode go on without it meanwhile.
+    pub fn attempt(
+        &mut self,
+        reset: EpisodeReset,
+        steps: u64,
+        pacing: Option<f64>,
+        tick_deadline: Duration,
+        scheduled: &mut [Scheduled],
+        faults: &mut Vec<FaultRecord>,
+    ) -> Result<(EpisodeResult, serde_json::Value), Interruption> {
+        let episode = reset.episode;
+        self.ports.send(&Sample::Episode(Box::new(reset)))?;
+        let mut rejoin: Option<Rejoin> = None;
+        self.ports
+            .send(&Sample::Tick(Tick::new(episode, 0, TickKind::Reset)))?;
+        let start = Instant::now();
+        let (mut lateness, mut overruns) = (Vec::new(), 0u64);
+        let (mut over, mut late_ticks) = (false, 0u64);
+        for k in 0..=steps {
+            if let Some(period) = pacing {
+                let due = start + Duration::from_secs_f64(period * k as f64);
+                let now = Instant::now();
+                if now < due {
+                    std::thread::sleep(due - now);
+                } else if k > 0 {
+                    overruns += 1;
+                }
+                lateness.push(Instant::now().saturating_duration_since(due).as_secs_f64());
+            }
+            if let Some(r) = rejoin.take() {
+                rejoin = self.advance_rejoin(r, reset, k, faults)?;
+            }
+            for s in scheduled.iter_mut() {
+                if s.fault.tick == k && !s.fired {
+                    self.inject(s.fault)?;
+                    s.fired = true;
+                    s.injected_s = Some(super::status::epoch_s());
+                }
+            }
+            let kind = if k == steps {
+                TickKind::Final
+            } else {
+                TickKind::Step
+            };
+            self.ports
+                .send(&Sample::Tick(Tick::new(episode, k, kind)))?;
+            // While a service is away, the clock keeps its schedule and those ticks are lost;
+            // a clock already behind it still gives each tick one period, so an overloaded
+            // machine does not run out the episode before the service is back.
+            let deadline = match (pacing, &rejoin) {
+                (Some(period), Some(_)) => {
+                    let due = start + Duration::from_secs_f64(period * (k + 1) as f64);
+                    due.max(Instant::now() + Duration::from_secs_f64(period))
+                }
+                _ => Instant::now() + tick_deadline,
+            };
+            let away = rejoin.as_ref().map(|r| r.slot);
+            let done = match self.wait_done(episode, k, deadline, away) {
+                Err(Interruption::Failure(f, at))
+                    if pacing.is_some()
+                        && rejoin.is_none()
+                        && (f.external_hang || self.can_rejoin(&f)) =>
+                {
+                    let injection = self.injection_of(&f, scheduled);
+                    rejoin = Some(self.begin_rejoin(f, at, injection));
+                    continue;
+                }
+                other => other?,
+            };
+            self.status.episode = episode;
+            self.status.tick = Some(k);
+            if self.status_written.elapsed() >= STATUS_INTERVAL {
+                self.write_status()?;
+            }
+            match done {
+                Some(d) if d.episode_over == 1 => {
+                    over = true;
+                    break;
+                }
+                Some(_) => late_ticks = 0,
+                None if rejoin.is_some() => {}
+                None => {
+                    late_ticks += 1;
+                    if late_ticks >= MAX_CONSECUTIVE_LOST {
+                        return Err(anyhow!(
+                            "no tick completed from tick {} to {k}: every sample is being lost",
+                            k + 1 - late_ticks
+                        )
+                        .into());
+                    }
+                }
+            }
+        }
+        // A service that is not back by the end: the episode runs again.
+        if let Some(r) = rejoin {
+            return Err(Interruption::Failure(r.unfinished(), steps));
+        }
+        // The final tick may complete after its deadline: wait for the end of the episode.
+        if !over
+            && self
+                .wait_done(episode, steps, Instant::now() + TICK_TIMEOUT, None)?
+                .is_none()
+        {
+            return Err(anyhow!("episode {episode} did not end within {TICK_TIMEOUT:?}").into());
+        }
+        self.receive()?;
+        let position = self
+            .results
+            .iter()
+            .position(|r| r.episode == episode)
+            .ok_or_else(|| anyhow!("episode {episode} ended without the logger's result"))?;
+        let result = self.results.swap_remove(position);
+        self.results.retain(|r| r.episode > episode);
+        let timing = match pacing {
+            Some(period) => {
+                json!({"mode": "realtime", "timing": jitter_summary(&mut lateness, overruns, period)})
+            }
+            None => json!({"mode": "lockstep", "elapsed_s": start.elapsed().as_secs_f64()}),
+        };
+        Ok((EpisodeResult::from(&result), timing))
+    }
+
+    /// Waits until the logger completes `tick` (or ends the episode), watching the services
+    /// (but `away`, which is being handled) meanwhile; `None` if `deadline` passes first.
+    fn wait_done(
+        &mut self,
+        episode: u64,
+        tick: u64,
+        deadline: Instant,
+        away: Option<usize>,
+    ) -> Result<Option<TickDone>, Interruption> {
+        let start = Instant::now();
+        loop {
+            for d in self.receive()? {
+                if d.episode == episode && (d.tick == tick || d.episode_over == 1) {
+                    return Ok(Some(d));
+                }
+            }
+            if Instant::now() >= deadline {
+                return Ok(None);
+            }
+            if self.supervised.elapsed() >= SUPERVISION_SLICE {
+                self.supervised = Instant::now();
+                let config = self.ports.runtime().config.clone();
+                if let Some(f) = self.services.failure(&config, away)? {
+                    return Err(Interruption::Failure(f, tick));
+                }
+            }
+            if start.elapsed() > TICK_TIMEOUT {
+                return Err(
+                    anyhow!("tick {tick} was not completed within {TICK_TIMEOUT:?}").into(),
+                );
+            }
+            if self.status_written.elapsed() >= STATUS_INTERVAL {
+                self.write_status()?;
+            }
+            // A signal interrupts the wait itself; the stop flag tells it apart from a failure.
+            let waited = self.ports.wait_for(Topic::TickDone, SUPERVISION_SLICE);
+            if self.ports.runtime().should_stop() {
+                return Err(anyhow!("interrupted at tick {tick}").into());
+            }
+            waited?;
+        }
+    }
+}

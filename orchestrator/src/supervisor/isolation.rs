@@ -1,0 +1,162 @@
+//! A run's isolation: its own iceoryx2 prefix and root path, owner-only, removed at the
+//! end; and the leftovers of runs whose orchestrator died, which `ps` lists and `clean`
+//! removes.
+
+use anyhow::{bail, Context, Result};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The run's status for `it2track ps`, beside its iceoryx2 resources.
+pub const STATUS_FILE: &str = "status.json";
+
+/// The root under which this user's runs keep their iceoryx2 resources, one directory per
+/// orchestrator pid.
+pub fn runs_root() -> PathBuf {
+    std::env::temp_dir().join(format!("it2track-iox-{}", nix::unistd::getuid()))
+}
+
+/// Creates `dir` and its missing parents for this user alone (mode 0700).
+fn create_private_dir(dir: &Path) -> Result<()> {
+    use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(dir)
+        .with_context(|| format!("cannot create {}", dir.display()))?;
+    let mode = std::fs::metadata(dir)?.permissions().mode();
+    if mode & 0o077 != 0 {
+        bail!(
+            "{} is open to other users (mode {:o}): remove it or restrict it to its owner",
+            dir.display(),
+            mode & 0o777
+        );
+    }
+    Ok(())
+}
+
+/// Prefix of every iceoryx2 resource of a run of this orchestrator process.
+pub fn prefix_for(pid: u32) -> String {
+    format!("it2t{pid}_")
+}
+
+/// What a run left in shared memory and under its root, by orchestrator pid.
+#[derive(Debug, Default, Clone, serde::Serialize)]
+pub struct Leftovers {
+    /// `/dev/shm` files of the run.
+    pub shared_memory: Vec<PathBuf>,
+    /// The run's root directory, if it is still there.
+    pub root: Option<PathBuf>,
+}
+
+fn is_alive(pid: u32) -> bool {
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// The resources of every run under this user's runs root whose orchestrator no longer
+/// exists: its root and its shared memory.
+pub fn dead_runs() -> BTreeMap<u32, Leftovers> {
+    let mut runs: BTreeMap<u32, Leftovers> = BTreeMap::new();
+    if let Ok(roots) = std::fs::read_dir(runs_root()) {
+        for root in roots.flatten() {
+            let pid = root.file_name().to_string_lossy().parse::<u32>().ok();
+            if let Some(pid) = pid.filter(|p| !is_alive(*p)) {
+                runs.entry(pid).or_default().root = Some(root.path());
+            }
+        }
+    }
+    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().to_string();
+            let pid = name
+                .strip_prefix("it2t")
+                .and_then(|rest| rest.split('_').next())
+                .and_then(|p| p.parse::<u32>().ok());
+            if let Some(leftovers) = pid.and_then(|p| runs.get_mut(&p)) {
+                leftovers.shared_memory.push(entry.path());
+            }
+        }
+    }
+    for leftovers in runs.values_mut() {
+        leftovers.shared_memory.sort();
+    }
+    runs
+}
+
+/// Removes the leftovers of runs whose orchestrator no longer exists; returns what it found.
+pub fn clean_dead_runs() -> BTreeMap<u32, Leftovers> {
+    let runs = dead_runs();
+    for leftovers in runs.values() {
+        for file in &leftovers.shared_memory {
+            let _ = std::fs::remove_file(file);
+        }
+        if let Some(root) = &leftovers.root {
+            let _ = std::fs::remove_dir_all(root);
+        }
+    }
+    runs
+}
+
+/// The run's iceoryx2 resources: a prefix and a root path nobody else uses.
+pub struct Isolation {
+    prefix: String,
+    root: PathBuf,
+    pub config_file: PathBuf,
+}
+
+impl Isolation {
+    pub fn create(run_dir: &Path) -> Result<Isolation> {
+        let pid = std::process::id();
+        let prefix = prefix_for(pid);
+        create_private_dir(&runs_root())?;
+        let root = runs_root().join(pid.to_string());
+        create_private_dir(&root)?;
+        let config_file = run_dir.join("iceoryx2.toml");
+        std::fs::write(
+            &config_file,
+            format!(
+                "[global]\nprefix = \"{prefix}\"\nroot-path = \"{}/\"\n",
+                root.display()
+            ),
+        )?;
+        Ok(Isolation {
+            prefix,
+            root,
+            config_file,
+        })
+    }
+
+    /// The run's root directory: its iceoryx2 root path, status and fault notes.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Where `it2track ps` finds the run's status.
+    pub fn status_file(&self) -> PathBuf {
+        self.root.join(STATUS_FILE)
+    }
+
+    /// Makes every shared-memory file of the run owner-only. iceoryx2 creates its management
+    /// segment (a node counter) open to all users; everything else is owner-only already.
+    pub fn restrict(&self) -> Result<()> {
+        use std::os::unix::fs::PermissionsExt;
+        for e in std::fs::read_dir("/dev/shm")?.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&self.prefix) {
+                std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600))
+                    .with_context(|| format!("cannot restrict {}", e.path().display()))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Deletes every shared-memory file and the root directory of the run.
+    pub fn remove(&self) {
+        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&self.prefix) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+        let _ = std::fs::remove_dir_all(&self.root);
+    }
+}

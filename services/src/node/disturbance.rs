@@ -1,0 +1,81 @@
+//! The disturbance injector: it turns the true pose into the measured one and the controller's
+//! command into the applied one, with noise, biases, steps and data faults.
+
+use super::inbox::Inbox;
+use super::plan::Plan;
+use super::{unexpected, Io, Node, NodeError, Outbox, Wake};
+use crate::model::disturbance::Disturbance;
+use crate::model::limits::Limits;
+use it2track_types::graph::{Sample, Service, Topic};
+use it2track_types::messages::{ControlMsg, EpisodeReset, PoseMsg, WheelMsg};
+use std::sync::Arc;
+
+pub struct DisturbanceNode {
+    plan: Arc<Plan>,
+    state: Option<(Disturbance, Limits)>,
+    poses: Inbox<PoseMsg>,
+    commands: Inbox<ControlMsg>,
+}
+
+impl DisturbanceNode {
+    pub fn new(plan: Arc<Plan>) -> Self {
+        DisturbanceNode {
+            plan,
+            state: None,
+            poses: Inbox::new(Self::SERVICE, Topic::Pose),
+            commands: Inbox::new(Self::SERVICE, Topic::Control),
+        }
+    }
+}
+
+impl Node for DisturbanceNode {
+    const SERVICE: Service = Service::Disturbance;
+
+    fn reset(&mut self, reset: &EpisodeReset, from: u64) -> Result<(), NodeError> {
+        let scenario = self.plan.scenario(reset)?;
+        self.state = Some((
+            Disturbance::new(scenario.disturbance, scenario.period),
+            scenario.limits,
+        ));
+        self.poses.reset(reset.episode, from)?;
+        self.commands.reset(reset.episode, from)
+    }
+
+    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError> {
+        match sample {
+            Sample::Pose(p) => self.poses.push(*p),
+            Sample::Control(c) => self.commands.push(*c),
+            other => Err(unexpected(Self::SERVICE, other)),
+        }
+    }
+
+    fn wake<O: Outbox>(&mut self, io: &mut Io<O>) -> Result<Wake, NodeError> {
+        let Some((injector, limits)) = self.state.as_mut() else {
+            return Ok(Wake::Done);
+        };
+        for &p in self.poses.take(io.counts)? {
+            if !limits.pose_ok(&p.pose) {
+                io.counts.rejected += 1;
+                continue;
+            }
+            for &(tick, pose) in injector.pose_samples(p.tick, p.pose) {
+                io.out
+                    .send(Sample::MeasuredPose(PoseMsg { tick, pose, ..p }))?;
+            }
+        }
+        for &c in self.commands.take(io.counts)? {
+            if !limits.wheels_ok(&c.command) {
+                io.counts.rejected += 1;
+                continue;
+            }
+            for &(tick, command) in injector.command_samples(c.tick, c.command) {
+                io.out.send(Sample::Wheels(WheelMsg {
+                    episode: c.episode,
+                    tick,
+                    command,
+                }))?;
+            }
+        }
+        Ok(Wake::Done)
+    }
+}

@@ -1,0 +1,182 @@
+//! A node's input streams: samples kept until their episode starts, then handed out in
+//! order, with stale, repeated and late samples refused and skipped ticks counted.
+
+use super::{Counts, NodeError};
+use it2track_types::graph::{Service, Topic};
+use it2track_types::messages::{ControlMsg, PoseMsg, ReferenceMsg, WheelMsg};
+
+/// Where a stream of samples stands: the current episode and the tick expected next.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Sequence {
+    episode: Option<u64>,
+    next: u64,
+}
+
+/// What to do with a sample, by its episode and tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Admit {
+    /// A sample of the current episode, later than the last one; `missing` ticks were skipped.
+    Current { missing: u64 },
+    /// From an earlier episode: drop it.
+    Stale,
+    /// A repeat, or older than one already taken: refuse it.
+    OutOfOrder,
+}
+
+impl Sequence {
+    /// Enters `episode` at tick `next` (0, or later for a service joining a running episode);
+    /// it must be later than the current one.
+    pub fn reset_from(
+        &mut self,
+        service: Service,
+        episode: u64,
+        next: u64,
+    ) -> Result<(), NodeError> {
+        if let Some(current) = self.episode.filter(|e| episode <= *e) {
+            return Err(NodeError::Protocol(format!(
+                "{}: reset to episode {episode}, which is not after episode {current}",
+                service.name()
+            )));
+        }
+        *self = Sequence {
+            episode: Some(episode),
+            next,
+        };
+        Ok(())
+    }
+
+    pub fn episode(&self) -> Option<u64> {
+        self.episode
+    }
+
+    /// Places a sample of `episode` and `tick` in the stream. A sample of a later episode
+    /// than the current one is an error naming it: its reset has not come.
+    #[inline]
+    pub fn admit(
+        &mut self,
+        service: Service,
+        topic: Topic,
+        episode: u64,
+        tick: u64,
+    ) -> Result<Admit, NodeError> {
+        match self.episode {
+            Some(current) if episode < current => Ok(Admit::Stale),
+            Some(current) if episode == current && tick >= self.next => {
+                let missing = tick - self.next;
+                self.next = tick + 1;
+                Ok(Admit::Current { missing })
+            }
+            Some(current) if episode == current => Ok(Admit::OutOfOrder),
+            _ => Err(self.unexpected(service, topic, episode, tick)),
+        }
+    }
+
+    #[cold]
+    fn unexpected(&self, service: Service, topic: Topic, episode: u64, tick: u64) -> NodeError {
+        NodeError::Protocol(format!(
+            "{}: {}: expected episode {} tick {}, got episode {episode} tick {tick}",
+            service.name(),
+            topic.name(),
+            self.episode
+                .map_or("(none yet: no reset)".to_string(), |e| e.to_string()),
+            self.next
+        ))
+    }
+}
+
+/// A sample of an input stream, with its episode and tick.
+pub trait Stamped: Copy {
+    fn stamp(&self) -> (u64, u64);
+}
+
+macro_rules! stamped {
+    ($($t:ty),*) => {$(impl Stamped for $t {
+        fn stamp(&self) -> (u64, u64) {
+            (self.episode, self.tick)
+        }
+    })*};
+}
+stamped!(ReferenceMsg, PoseMsg, ControlMsg, WheelMsg);
+
+/// Samples of one input received but not yet handled: those of the current episode are
+/// placed in the stream as they come (stale, repeated and late ones refused and counted,
+/// skipped ticks counted), later episodes' kept until their reset.
+#[derive(Debug, Clone)]
+pub struct Inbox<T> {
+    service: Service,
+    topic: Topic,
+    /// Samples of an episode that has not started here yet.
+    later: Vec<T>,
+    /// Samples admitted, not yet taken.
+    ready: Vec<T>,
+    /// What the last [`Inbox::take`] handed out, kept to reuse its allocation.
+    taken: Vec<T>,
+    /// The counts of the samples placed since the last take.
+    pending: Counts,
+    sequence: Sequence,
+}
+
+impl<T: Stamped> Inbox<T> {
+    pub fn new(service: Service, topic: Topic) -> Self {
+        Inbox {
+            service,
+            topic,
+            later: Vec::new(),
+            ready: Vec::new(),
+            taken: Vec::new(),
+            pending: Counts::default(),
+            sequence: Sequence::default(),
+        }
+    }
+
+    /// Enters `episode` at tick `from`: samples of earlier episodes and ticks are dropped,
+    /// and those of this episode that came early are placed.
+    pub fn reset(&mut self, episode: u64, from: u64) -> Result<(), NodeError> {
+        self.sequence.reset_from(self.service, episode, from)?;
+        self.ready.clear();
+        self.pending = Counts::default();
+        let mut later = std::mem::take(&mut self.later);
+        later.retain(|s| s.stamp() >= (episode, from));
+        for s in later.drain(..) {
+            self.push(s)?;
+        }
+        self.later = later;
+        Ok(())
+    }
+
+    /// Takes in one received sample.
+    #[inline]
+    pub fn push(&mut self, sample: T) -> Result<(), NodeError> {
+        let (episode, tick) = sample.stamp();
+        match self.sequence.episode() {
+            Some(current) if episode <= current => {}
+            _ => {
+                self.later.push(sample);
+                return Ok(());
+            }
+        }
+        match self
+            .sequence
+            .admit(self.service, self.topic, episode, tick)?
+        {
+            Admit::Current { missing } => {
+                self.pending.missing += missing;
+                self.ready.push(sample);
+            }
+            Admit::Stale | Admit::OutOfOrder => self.pending.rejected += 1,
+        }
+        Ok(())
+    }
+
+    /// The samples of the current episode placed since the last take, in order; the counts
+    /// of what was refused and skipped meanwhile are added to `counts`.
+    #[inline]
+    pub fn take(&mut self, counts: &mut Counts) -> Result<&[T], NodeError> {
+        counts.rejected += self.pending.rejected;
+        counts.missing += self.pending.missing;
+        self.pending = Counts::default();
+        std::mem::swap(&mut self.ready, &mut self.taken);
+        self.ready.clear();
+        Ok(&self.taken)
+    }
+}

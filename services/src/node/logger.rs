@@ -1,0 +1,300 @@
+//! The logger: it assembles each tick from every service's sample, records complete ticks
+//! in order, lists the ticks it could not record, computes the episode's metrics and
+//! acknowledges each recorded tick.
+
+use super::inbox::Inbox;
+use super::plan::Plan;
+use super::{unexpected, Io, Node, NodeError, Outbox, Wake};
+use crate::config::scenario::Scenario;
+use crate::model::controller::{tracking_error, ControllerOutput};
+use crate::model::metrics::MetricsAccumulator;
+use crate::record::{EpisodeResult, EpisodeSource, LogEnd, LogHeader, RecordSink, TickRecord};
+use it2track_types::graph::{Sample, Service, Topic};
+use it2track_types::messages::{
+    ControlMsg, EpisodeReset, PoseMsg, ReferenceMsg, Tick, TickDone, TickKind, WheelMsg,
+};
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+/// Everything the logger needs for one tick.
+#[derive(Default, Clone, Copy)]
+struct TickParts {
+    kind: Option<u32>,
+    reference: Option<ReferenceMsg>,
+    pose: Option<PoseMsg>,
+    measured: Option<PoseMsg>,
+    control: Option<ControlMsg>,
+    wheels: Option<WheelMsg>,
+}
+
+impl TickParts {
+    /// Whether the tick can be recorded, or ends the episode (a final tick needs only the
+    /// reference and the pose).
+    fn complete(&self) -> bool {
+        let ends = self.kind == Some(TickKind::Final as u32);
+        self.kind.is_some()
+            && self.reference.is_some()
+            && self.pose.is_some()
+            && (ends
+                || (self.measured.is_some() && self.control.is_some() && self.wheels.is_some()))
+    }
+
+    /// The samples still missing, by name.
+    fn missing(&self) -> String {
+        [
+            ("clock", self.kind.is_none()),
+            ("reference", self.reference.is_none()),
+            ("pose", self.pose.is_none()),
+            ("measured_pose", self.measured.is_none()),
+            ("control", self.control.is_none()),
+            ("wheels", self.wheels.is_none()),
+        ]
+        .iter()
+        .filter(|(_, missing)| *missing)
+        .map(|(name, _)| *name)
+        .collect::<Vec<_>>()
+        .join(" ")
+    }
+}
+
+/// The logger's state within one episode.
+struct LoggerEpisode {
+    episode: u64,
+    scenario: Scenario,
+    metrics: MetricsAccumulator,
+    /// The parts of tick `next + i` at `i`.
+    parts: VecDeque<TickParts>,
+    next: u64,
+    over: bool,
+    lost_ticks: u64,
+}
+
+impl LoggerEpisode {
+    /// The parts of `tick`, unless it is already recorded or lost.
+    fn part(&mut self, tick: u64) -> Option<&mut TickParts> {
+        let at = usize::try_from(tick.checked_sub(self.next)?).ok()?;
+        if at >= self.parts.len() {
+            self.parts.resize(at + 1, TickParts::default());
+        }
+        self.parts.get_mut(at)
+    }
+}
+
+pub struct LoggerNode<S: RecordSink> {
+    plan: Arc<Plan>,
+    sink: S,
+    /// What the run's episodes come from, recorded in each log's header.
+    source: EpisodeSource,
+    current: Option<LoggerEpisode>,
+    references: Inbox<ReferenceMsg>,
+    poses: Inbox<PoseMsg>,
+    measured: Inbox<PoseMsg>,
+    controls: Inbox<ControlMsg>,
+    wheels: Inbox<WheelMsg>,
+}
+
+impl<S: RecordSink> LoggerNode<S> {
+    pub fn new(plan: Arc<Plan>, sink: S, source: EpisodeSource) -> Self {
+        let service = Service::Logger;
+        LoggerNode {
+            plan,
+            sink,
+            source,
+            current: None,
+            references: Inbox::new(service, Topic::Reference),
+            poses: Inbox::new(service, Topic::Pose),
+            measured: Inbox::new(service, Topic::MeasuredPose),
+            controls: Inbox::new(service, Topic::Control),
+            wheels: Inbox::new(service, Topic::Wheels),
+        }
+    }
+}
+
+impl<S: RecordSink> Node for LoggerNode<S> {
+    const SERVICE: Service = Service::Logger;
+
+    fn reset(&mut self, reset: &EpisodeReset, from: u64) -> Result<(), NodeError> {
+        let scenario = self.plan.scenario(reset)?;
+        let header = LogHeader::new(
+            reset.episode,
+            &scenario.name,
+            scenario.period,
+            EpisodeSource {
+                scenario_index: reset.scenario,
+                parameters: reset.parameters().to_vec(),
+                ..self.source.clone()
+            },
+        );
+        self.sink.begin(&header)?;
+        self.current = Some(LoggerEpisode {
+            episode: reset.episode,
+            scenario,
+            metrics: MetricsAccumulator::default(),
+            parts: VecDeque::new(),
+            next: 0,
+            over: false,
+            lost_ticks: 0,
+        });
+        self.references.reset(reset.episode, from)?;
+        self.poses.reset(reset.episode, from)?;
+        self.measured.reset(reset.episode, from)?;
+        self.controls.reset(reset.episode, from)?;
+        self.wheels.reset(reset.episode, from)
+    }
+
+    fn tick<O: Outbox>(&mut self, tick: &Tick, _io: &mut Io<O>) -> Result<(), NodeError> {
+        let e = self
+            .current
+            .as_mut()
+            .ok_or_else(|| NodeError::Protocol("logger: tick before reset".into()))?;
+        if let Some(part) = e.part(tick.tick) {
+            part.kind = Some(tick.kind);
+        }
+        Ok(())
+    }
+
+    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError> {
+        match sample {
+            Sample::Reference(r) => self.references.push(*r),
+            Sample::Pose(p) => self.poses.push(*p),
+            Sample::MeasuredPose(p) => self.measured.push(*p),
+            Sample::Control(c) => self.controls.push(*c),
+            Sample::Wheels(w) => self.wheels.push(*w),
+            other => Err(unexpected(Self::SERVICE, other)),
+        }
+    }
+
+    fn wake<O: Outbox>(&mut self, io: &mut Io<O>) -> Result<Wake, NodeError> {
+        let Some(e) = self.current.as_mut() else {
+            return Ok(Wake::Done);
+        };
+        let limits = e.scenario.limits;
+        for &r in self.references.take(io.counts)? {
+            if let Some(part) = e.part(r.tick) {
+                part.reference = Some(r);
+            }
+        }
+        for &p in self.poses.take(io.counts)? {
+            if let Some(part) = e.part(p.tick) {
+                part.pose = Some(p);
+            }
+        }
+        let measured = self.measured.take(io.counts)?;
+        let controls = self.controls.take(io.counts)?;
+        let wheels = self.wheels.take(io.counts)?;
+        let mut accept = |ok: bool| {
+            if !ok {
+                io.counts.rejected += 1;
+            }
+            ok
+        };
+        for &m in measured {
+            if accept(limits.pose_ok(&m.pose)) {
+                if let Some(part) = e.part(m.tick) {
+                    part.measured = Some(m);
+                }
+            }
+        }
+        for &c in controls {
+            if accept(limits.wheels_ok(&c.command)) {
+                if let Some(part) = e.part(c.tick) {
+                    part.control = Some(c);
+                }
+            }
+        }
+        for &w in wheels {
+            if accept(limits.wheels_ok(&w.command)) {
+                if let Some(part) = e.part(w.tick) {
+                    part.wheels = Some(w);
+                }
+            }
+        }
+        record_complete_ticks(e, &mut self.sink, io.out)?;
+        Ok(Wake::Done)
+    }
+}
+
+/// Records every tick whose parts are all in, in order, and ends the episode on its final
+/// tick or on divergence. A tick still incomplete when a later one is complete is lost: its
+/// samples come in order, so the missing ones will not come.
+fn record_complete_ticks<S: RecordSink, O: Outbox>(
+    e: &mut LoggerEpisode,
+    sink: &mut S,
+    out: &mut O,
+) -> Result<(), NodeError> {
+    while !e.over {
+        // Samples come in order: a tick without any part has no later one either.
+        let Some(p) = e.parts.front() else {
+            break;
+        };
+        if let (Some(kind), Some(reference), Some(pose)) = (p.kind, &p.reference, &p.pose) {
+            let diverged = e
+                .scenario
+                .is_divergent(&reference.reference.pose, &pose.pose);
+            if kind == TickKind::Final as u32 || diverged {
+                let result = EpisodeResult {
+                    metrics: e.metrics.finish(),
+                    diverged,
+                    final_pose: pose.pose,
+                    lost_ticks: e.lost_ticks,
+                };
+                let end = LogEnd {
+                    ticks: result.metrics.steps,
+                    lost_ticks: e.lost_ticks,
+                    diverged,
+                };
+                sink.finish(end, &result)?;
+                out.send(Sample::EpisodeResult(Box::new(result.message(e.episode))))?;
+                out.send(Sample::TickDone(TickDone {
+                    episode: e.episode,
+                    tick: e.next,
+                    episode_over: 1,
+                    diverged: diverged as u32,
+                }))?;
+                e.over = true;
+                e.parts.clear();
+                break;
+            }
+        }
+        let (Some(reference), Some(pose), Some(m), Some(c), Some(w)) =
+            (&p.reference, &p.pose, &p.measured, &p.control, &p.wheels)
+        else {
+            // A tick still incomplete when a later one is complete is lost.
+            let later_complete = e.parts.iter().skip(1).any(TickParts::complete);
+            if !later_complete {
+                break;
+            }
+            sink.gap(e.next, &p.missing(), p.pose.map(|p| p.pose))?;
+            e.lost_ticks += 1;
+            e.parts.pop_front();
+            e.next += 1;
+            continue;
+        };
+        let error = tracking_error(&reference.reference.pose, &pose.pose);
+        e.metrics
+            .record(&error, &reference.reference.pose, &pose.pose, &c.command);
+        sink.record(&TickRecord {
+            tick: e.next,
+            reference: reference.reference,
+            pose: pose.pose,
+            measured: m.pose,
+            error,
+            controller: ControllerOutput {
+                command: c.command,
+                error: c.error,
+                signals: c.signals,
+            },
+            applied: w.command,
+        })?;
+        // A tick is acknowledged once it is written: a crash of the logger never loses one.
+        out.send(Sample::TickDone(TickDone {
+            episode: e.episode,
+            tick: e.next,
+            episode_over: 0,
+            diverged: 0,
+        }))?;
+        e.parts.pop_front();
+        e.next += 1;
+    }
+    Ok(())
+}

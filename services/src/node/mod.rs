@@ -1,0 +1,96 @@
+//! The five services as transport-free nodes. A node owns its state, its inputs' acceptance
+//! rules (order, staleness, limits, counting) and its outputs; it never sees a transport. The
+//! simulator drives the five nodes through an in-memory bus ([`crate::sim`]), and every
+//! transport drives one node per process through [`host::serve`].
+
+pub mod controller;
+pub mod disturbance;
+pub mod host;
+pub mod inbox;
+pub mod logger;
+pub mod plan;
+pub mod plant;
+pub mod reference;
+pub mod runner;
+
+use crate::record::LogError;
+use it2track_types::graph::{Sample, Service, Topic};
+use it2track_types::messages::{EpisodeReset, Tick};
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+/// A receiver's counts within one episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Counts {
+    /// Samples refused: not finite, out of range, stale (an earlier episode's), repeated or
+    /// out of order. A refused sample is not also counted missing.
+    pub rejected: u64,
+    /// Ticks skipped in a stream: an expected sample that never arrived.
+    pub missing: u64,
+}
+
+/// Why a node cannot go on.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// A sample or tick that breaks the protocol of `docs/interfaces.md`.
+    #[error("{0}")]
+    Protocol(String),
+    /// The episode's scenario cannot be built.
+    #[error("{0}")]
+    Plan(String),
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The transport failed.
+    #[error("{0}")]
+    Transport(String),
+}
+
+/// Where a node's outputs go.
+pub trait Outbox {
+    fn send(&mut self, sample: Sample) -> Result<(), NodeError>;
+}
+
+/// What a node's step sees besides its inputs: its outputs and its counts.
+pub struct Io<'a, O: Outbox> {
+    pub out: &'a mut O,
+    pub counts: &'a mut Counts,
+}
+
+/// What a node wants once it has acted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    Done,
+    /// One of its inputs is due: wait for it this long, then wake the node again (once).
+    WaitFor(Topic, Duration),
+}
+
+/// One service's logic.
+pub trait Node {
+    /// Its row in the service graph.
+    const SERVICE: Service;
+
+    /// Starts episode `reset.episode` at tick `from` (0, or later for a replacement joining a
+    /// running episode).
+    fn reset(&mut self, reset: &EpisodeReset, from: u64) -> Result<(), NodeError>;
+
+    /// A step or final tick of the current episode.
+    fn tick<O: Outbox>(&mut self, _tick: &Tick, _io: &mut Io<O>) -> Result<(), NodeError> {
+        Ok(())
+    }
+
+    /// Takes in a sample of one of its data inputs (not the clock's); it is acted on at the
+    /// next [`Node::wake`].
+    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError>;
+
+    /// Acts on what has come.
+    fn wake<O: Outbox>(&mut self, io: &mut Io<O>) -> Result<Wake, NodeError>;
+}
+
+/// The error for a sample on a topic the node does not subscribe to.
+pub(crate) fn unexpected(service: Service, sample: &Sample) -> NodeError {
+    NodeError::Protocol(format!(
+        "{}: a sample on {}, which it does not subscribe to",
+        service.name(),
+        sample.topic().name()
+    ))
+}

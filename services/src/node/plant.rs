@@ -1,0 +1,76 @@
+//! The simulated plant: it applies the command of tick k-1 when tick k comes (holding the last
+//! good one for `plant.watchdog_ticks` periods when none came, then stopping), and publishes its
+//! pose.
+
+use super::inbox::Inbox;
+use super::plan::Plan;
+use super::{unexpected, Io, Node, NodeError, Outbox, Wake};
+use crate::config::scenario::Scenario;
+use crate::model::plant::Watchdog;
+use it2track_types::graph::{Sample, Service, Topic};
+use it2track_types::messages::{EpisodeReset, PoseMsg, Tick, WheelMsg};
+use it2track_types::Pose;
+use std::sync::Arc;
+
+pub struct PlantNode {
+    plan: Arc<Plan>,
+    state: Option<(Scenario, Pose, Watchdog)>,
+    wheels: Inbox<WheelMsg>,
+}
+
+impl PlantNode {
+    pub fn new(plan: Arc<Plan>) -> Self {
+        PlantNode {
+            plan,
+            state: None,
+            wheels: Inbox::new(Self::SERVICE, Topic::Wheels),
+        }
+    }
+}
+
+impl Node for PlantNode {
+    const SERVICE: Service = Service::Plant;
+
+    fn reset(&mut self, reset: &EpisodeReset, from: u64) -> Result<(), NodeError> {
+        let scenario = self.plan.scenario(reset)?;
+        let pose = scenario.initial_pose;
+        self.state = Some((scenario, pose, Watchdog::default()));
+        self.wheels.reset(reset.episode, from)
+    }
+
+    fn tick<O: Outbox>(&mut self, tick: &Tick, io: &mut Io<O>) -> Result<(), NodeError> {
+        let (scenario, pose, watchdog) = self
+            .state
+            .as_mut()
+            .ok_or_else(|| NodeError::Protocol("plant: tick before reset".into()))?;
+        // The command of tick k arrives before tick k+1: integrate it first.
+        if tick.tick > 0 {
+            let mut fresh = None;
+            for &w in self.wheels.take(io.counts)? {
+                if w.tick + 1 == tick.tick && scenario.limits.wheels_ok(&w.command) {
+                    fresh = Some(w.command);
+                } else {
+                    io.counts.rejected += 1;
+                }
+            }
+            let command = watchdog.command(fresh, scenario.plant.watchdog_ticks);
+            *pose = scenario.plant.step(*pose, command, scenario.period);
+        }
+        io.out.send(Sample::Pose(PoseMsg {
+            episode: tick.episode,
+            tick: tick.tick,
+            pose: *pose,
+        }))
+    }
+
+    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError> {
+        match sample {
+            Sample::Wheels(w) => self.wheels.push(*w),
+            other => Err(unexpected(Self::SERVICE, other)),
+        }
+    }
+
+    fn wake<O: Outbox>(&mut self, _io: &mut Io<O>) -> Result<Wake, NodeError> {
+        Ok(Wake::Done)
+    }
+}

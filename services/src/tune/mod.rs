@@ -1,0 +1,6 @@
+//! Tuning: tuner configs, the minimisers in ask/tell form and the objective a candidate is
+//! scored on.
+
+pub mod config;
+pub mod objective;
+pub mod optimize;

@@ -1,0 +1,348 @@
+//! The service graph as data: the topics and their payloads, and per service what it
+//! publishes, what it subscribes to, which inputs wake it, and whether it can rejoin a
+//! running episode. Every transport, the simulator, the orchestrator's readiness check,
+//! `ps` and the topic table of `docs/interfaces.md` follow this one table.
+
+use crate::messages::{
+    ControlMsg, EpisodeReset, EpisodeResultMsg, Heartbeat, PoseMsg, ReferenceMsg, Tick, TickDone,
+    WheelMsg,
+};
+
+/// What a topic's payload is: a fixed layout without padding, so its bytes are its wire form.
+#[cfg(feature = "iceoryx2")]
+pub trait Payload:
+    bytemuck::Pod + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static
+{
+}
+#[cfg(feature = "iceoryx2")]
+impl<T: bytemuck::Pod + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static> Payload for T {}
+/// What a topic's payload is: a fixed layout without padding, so its bytes are its wire form.
+#[cfg(not(feature = "iceoryx2"))]
+pub trait Payload: bytemuck::Pod + std::fmt::Debug + 'static {}
+#[cfg(not(feature = "iceoryx2"))]
+impl<T: bytemuck::Pod + std::fmt::Debug + 'static> Payload for T {}
+
+/// Code that needs a topic's payload type: [`Topic::visit`] calls it with that type.
+pub trait TopicVisitor {
+    type Output;
+    fn visit<T: Payload>(self, topic: Topic) -> Self::Output;
+}
+
+macro_rules! topics {
+    ($($(#[$doc:meta])* $variant:ident: $payload:ident $([$boxed:ident])? = $name:literal,)*) => {
+        /// A topic: a publish-subscribe service and an event service of the same name.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum Topic {
+            $($(#[$doc])* $variant,)*
+        }
+
+        impl Topic {
+            pub const ALL: [Topic; [$(stringify!($variant)),*].len()] = [$(Topic::$variant),*];
+
+            /// The topic's name on every transport.
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $(Topic::$variant => $name,)*
+                }
+            }
+
+            /// The payload's type name, which iceoryx2 checks between processes.
+            pub const fn payload_type_name(self) -> &'static str {
+                match self {
+                    $(Topic::$variant => concat!("it2track::", stringify!($payload)),)*
+                }
+            }
+
+            /// The payload's size in bytes.
+            pub const fn payload_size(self) -> usize {
+                match self {
+                    $(Topic::$variant => std::mem::size_of::<$payload>(),)*
+                }
+            }
+
+            /// Calls `visitor` with this topic's payload type.
+            pub fn visit<V: TopicVisitor>(self, visitor: V) -> V::Output {
+                match self {
+                    $(Topic::$variant => visitor.visit::<$payload>(self),)*
+                }
+            }
+        }
+
+        /// One sample, by the topic it travels on. The two large payloads, sent once per
+        /// episode, are boxed, so that the samples of every tick stay small to move.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum Sample {
+            $($variant(topics!(@held $payload $($boxed)?)),)*
+        }
+
+        impl Sample {
+            pub fn topic(&self) -> Topic {
+                match self {
+                    $(Sample::$variant(_) => Topic::$variant,)*
+                }
+            }
+
+            /// The payload's bytes: its wire form.
+            pub fn bytes(&self) -> &[u8] {
+                match self {
+                    $(Sample::$variant(v) => bytemuck::bytes_of::<$payload>(v),)*
+                }
+            }
+
+            /// The sample of `topic` whose payload is `bytes`; `None` if the size is wrong.
+            pub fn from_bytes(topic: Topic, bytes: &[u8]) -> Option<Sample> {
+                if bytes.len() != topic.payload_size() {
+                    return None;
+                }
+                Some(match topic {
+                    $(Topic::$variant => Sample::$variant(
+                        bytemuck::pod_read_unaligned::<$payload>(bytes).into(),
+                    ),)*
+                })
+            }
+        }
+    };
+    (@held $payload:ident boxed) => { Box<$payload> };
+    (@held $payload:ident) => { $payload };
+}
+
+topics! {
+    /// The orchestrator's clock: one tick each period (or lockstep).
+    Tick: Tick = "it2track/tick",
+    /// The orchestrator's episode settings, before each reset or join tick.
+    Episode: EpisodeReset [boxed] = "it2track/episode",
+    /// The reference trajectory's sample of a tick.
+    Reference: ReferenceMsg = "it2track/reference",
+    /// The plant's true pose.
+    Pose: PoseMsg = "it2track/plant/pose",
+    /// The pose the controller measures (after the disturbance injector).
+    MeasuredPose: PoseMsg = "it2track/disturbance/measured_pose",
+    /// The controller's command and diagnostics.
+    Control: ControlMsg = "it2track/controller/command",
+    /// The wheel speeds the plant applies (after the disturbance injector).
+    Wheels: WheelMsg = "it2track/disturbance/wheels",
+    /// The logger's acknowledgement of a recorded tick.
+    TickDone: TickDone = "it2track/logger/tick_done",
+    /// The logger's summary of a finished episode.
+    EpisodeResult: EpisodeResultMsg [boxed] = "it2track/logger/episode_result",
+    /// Every service's sign of life.
+    Heartbeat: Heartbeat = "it2track/heartbeat",
+}
+
+/// Whether an input's samples wake its subscriber.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wakes {
+    /// Every sample wakes it.
+    Always,
+    /// Read when something else wakes it.
+    Never,
+    /// Read when something else wakes it, but it may wait for a sample briefly.
+    WhenAwaited,
+}
+
+/// One subscription.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Input {
+    pub topic: Topic,
+    pub wakes: Wakes,
+}
+
+const fn waking(topic: Topic) -> Input {
+    Input {
+        topic,
+        wakes: Wakes::Always,
+    }
+}
+
+const fn passive(topic: Topic) -> Input {
+    Input {
+        topic,
+        wakes: Wakes::Never,
+    }
+}
+
+const fn awaited(topic: Topic) -> Input {
+    Input {
+        topic,
+        wakes: Wakes::WhenAwaited,
+    }
+}
+
+/// One participant's place in the graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Wiring {
+    pub name: &'static str,
+    pub publishes: &'static [Topic],
+    /// Its inputs, in the order it reads them.
+    pub subscribes: &'static [Input],
+    /// Whether a replacement can join a running (paced) episode: it keeps no state that the
+    /// episode cannot do without.
+    pub rejoinable: bool,
+}
+
+/// The orchestrator: it drives the clock and supervises.
+pub const ORCHESTRATOR: Wiring = Wiring {
+    name: "orchestrator",
+    publishes: &[Topic::Tick, Topic::Episode],
+    subscribes: &[
+        waking(Topic::TickDone),
+        passive(Topic::EpisodeResult),
+        passive(Topic::Heartbeat),
+    ],
+    rejoinable: false,
+};
+
+/// The five services, in the order a tick passes through them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Service {
+    Reference,
+    Plant,
+    Disturbance,
+    Controller,
+    Logger,
+}
+
+const WIRINGS: [Wiring; 5] = [
+    Wiring {
+        name: "reference",
+        publishes: &[Topic::Reference, Topic::Heartbeat],
+        subscribes: &[waking(Topic::Tick), passive(Topic::Episode)],
+        rejoinable: true,
+    },
+    Wiring {
+        name: "plant",
+        publishes: &[Topic::Pose, Topic::Heartbeat],
+        subscribes: &[
+            waking(Topic::Tick),
+            passive(Topic::Episode),
+            passive(Topic::Wheels),
+        ],
+        rejoinable: false,
+    },
+    Wiring {
+        name: "disturbance",
+        publishes: &[Topic::MeasuredPose, Topic::Wheels, Topic::Heartbeat],
+        subscribes: &[
+            passive(Topic::Tick),
+            passive(Topic::Episode),
+            waking(Topic::Pose),
+            waking(Topic::Control),
+        ],
+        rejoinable: true,
+    },
+    Wiring {
+        name: "controller",
+        publishes: &[Topic::Control, Topic::Heartbeat],
+        subscribes: &[
+            passive(Topic::Tick),
+            passive(Topic::Episode),
+            awaited(Topic::Reference),
+            waking(Topic::MeasuredPose),
+        ],
+        rejoinable: true,
+    },
+    Wiring {
+        name: "logger",
+        publishes: &[Topic::TickDone, Topic::EpisodeResult, Topic::Heartbeat],
+        subscribes: &[
+            passive(Topic::Tick),
+            passive(Topic::Episode),
+            passive(Topic::Reference),
+            passive(Topic::Pose),
+            passive(Topic::MeasuredPose),
+            passive(Topic::Control),
+            waking(Topic::Wheels),
+        ],
+        rejoinable: false,
+    },
+];
+
+impl Service {
+    pub const ALL: [Service; 5] = [
+        Service::Reference,
+        Service::Plant,
+        Service::Disturbance,
+        Service::Controller,
+        Service::Logger,
+    ];
+
+    pub const fn wiring(self) -> &'static Wiring {
+        &WIRINGS[self as usize]
+    }
+
+    pub const fn name(self) -> &'static str {
+        self.wiring().name
+    }
+
+    /// Its index in [`Service::ALL`], as heartbeats carry it.
+    pub const fn index(self) -> u32 {
+        self as u32
+    }
+
+    pub fn from_index(index: u32) -> Option<Service> {
+        Service::ALL.get(index as usize).copied()
+    }
+
+    pub fn from_name(name: &str) -> Option<Service> {
+        Service::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// The names of every service, for messages.
+    pub fn names() -> [&'static str; 5] {
+        Service::ALL.map(Service::name)
+    }
+}
+
+/// Everyone in the graph: the orchestrator, then the services.
+pub fn participants() -> impl Iterator<Item = &'static Wiring> {
+    std::iter::once(&ORCHESTRATOR).chain(WIRINGS.iter())
+}
+
+/// How many subscribers `topic` has once everyone is connected.
+pub fn subscribers(topic: Topic) -> usize {
+    participants()
+        .filter(|w| w.subscribes.iter().any(|i| i.topic == topic))
+        .count()
+}
+
+/// Who publishes `topic`.
+pub fn publishers(topic: Topic) -> impl Iterator<Item = &'static Wiring> {
+    participants().filter(move |w| w.publishes.contains(&topic))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_topic_has_a_publisher_and_a_subscriber() {
+        for topic in Topic::ALL {
+            assert!(publishers(topic).count() > 0, "{topic:?}");
+            assert!(subscribers(topic) > 0, "{topic:?}");
+        }
+        assert_eq!(subscribers(Topic::Tick), 5);
+        assert_eq!(subscribers(Topic::Wheels), 2);
+    }
+
+    #[test]
+    fn samples_travel_as_their_bytes() {
+        let sample = Sample::Pose(PoseMsg {
+            episode: 3,
+            tick: 7,
+            pose: crate::Pose {
+                x: 1.5,
+                y: -2.0,
+                theta: 0.25,
+            },
+        });
+        let bytes = sample.bytes().to_vec();
+        assert_eq!(bytes.len(), 40);
+        assert_eq!(&bytes[..8], &3u64.to_le_bytes());
+        assert_eq!(Sample::from_bytes(Topic::Pose, &bytes), Some(sample));
+        assert_eq!(Sample::from_bytes(Topic::Pose, &bytes[..39]), None);
+        assert!(matches!(
+            Sample::from_bytes(Topic::MeasuredPose, &bytes),
+            Some(Sample::MeasuredPose(_))
+        ));
+    }
+}
