@@ -4,6 +4,7 @@ use crate::supervisor::faults::FaultRecord;
 use crate::supervisor::services::Launch;
 use crate::supervisor::Pipeline;
 use anyhow::Result;
+use it2track_services::config::scenario::Scenario;
 use it2track_types::messages::EpisodeReset;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -27,6 +28,20 @@ pub fn absolute_arg(path_or_name: &str) -> String {
     }
 }
 
+/// What a driver in another language needs of the scenario, resolved (every default applied):
+/// `IT2TRACK_SCENARIO_JSON` (docs/interfaces.md).
+pub fn driver_json(scenario: &Scenario) -> serde_json::Value {
+    let p = scenario.initial_pose;
+    json!({
+        "name": scenario.name,
+        "period": scenario.period,
+        "steps": scenario.steps,
+        "initial_pose": [p.x, p.y, p.theta],
+        "plant": scenario.plant,
+        "limits": scenario.limits,
+    })
+}
+
 pub fn run(options: RunOptions) -> Result<()> {
     let scenario = super::load_scenario(&options.config, options.gains.as_ref())?;
     let run_id = format!("{}-{}", scenario.name, std::process::id());
@@ -45,6 +60,7 @@ pub fn run(options: RunOptions) -> Result<()> {
     let launch = Launch {
         plan_args,
         config: Some(config),
+        scenario_json: Some(driver_json(&scenario).to_string()),
         services: scenario.services.clone(),
         source: scenario.source.clone(),
     };

@@ -24,6 +24,8 @@ pub struct Launch {
     pub plan_args: Vec<String>,
     /// The scenario, for `IT2TRACK_CONFIG`.
     pub config: Option<String>,
+    /// The resolved scenario as a driver needs it, for `IT2TRACK_SCENARIO_JSON`.
+    pub scenario_json: Option<String>,
     /// Services started from another command, or external.
     pub services: BTreeMap<String, ServiceSpec>,
     /// The config the services come from, for errors.
@@ -35,6 +37,7 @@ impl Launch {
         Launch {
             plan_args,
             config: None,
+            scenario_json: None,
             services: BTreeMap::new(),
             source: String::new(),
         }
@@ -98,6 +101,7 @@ struct LaunchArgs {
     exe: PathBuf,
     plan_args: Vec<String>,
     config: Option<String>,
+    scenario_json: Option<String>,
     run_dir: PathBuf,
     iox: PathBuf,
 }
@@ -157,6 +161,7 @@ impl Services {
                 exe,
                 plan_args: launch.plan_args.clone(),
                 config: launch.config.clone(),
+                scenario_json: launch.scenario_json.clone(),
                 run_dir: run_dir.to_path_buf(),
                 iox: iox.to_path_buf(),
             },
@@ -202,6 +207,10 @@ impl Services {
             .env("IT2TRACK_IOX_CONFIG", &a.iox)
             .env("IT2TRACK_RUN_DIR", &a.run_dir)
             .env("IT2TRACK_CONFIG", a.config.clone().unwrap_or_default())
+            .env(
+                "IT2TRACK_SCENARIO_JSON",
+                a.scenario_json.clone().unwrap_or_default(),
+            )
             .stdin(Stdio::null());
         let child = command.spawn().with_context(|| {
             format!(

@@ -30,6 +30,9 @@ pub struct PlantConfig {
     /// Periods the plant keeps driving the last command when no fresh one arrives; then it
     /// stops the wheels until one does.
     pub watchdog_ticks: u32,
+    /// The physical robot a MuJoCo plant driver simulates (`examples/mujoco`); the kinematic
+    /// plant ignores it.
+    pub mujoco: Option<MujocoRobot>,
 }
 
 impl Default for PlantConfig {
@@ -40,7 +43,70 @@ impl Default for PlantConfig {
             max_wheel_speed: None,
             wheel_scale: [1.0, 1.0],
             watchdog_ticks: 3,
+            mujoco: None,
         }
+    }
+}
+
+/// A differential-drive robot for a physics engine: a box chassis on two driven wheels
+/// (velocity servos with a torque limit) and a passive caster, on a flat floor. The wheels sit
+/// `half_wheelbase` from the centre.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MujocoRobot {
+    /// Physics step (s); each 0.1 s command is applied for `period / timestep` steps.
+    pub timestep: f64,
+    pub wheel_radius: f64,
+    /// Chassis mass (kg), and extra mass it carries.
+    pub chassis_mass: f64,
+    pub payload_mass: f64,
+    pub wheel_mass: f64,
+    /// Sliding friction coefficient of the wheels on the floor.
+    pub friction: f64,
+    /// Velocity servo gain of each wheel (N m s / rad).
+    pub actuator_gain: f64,
+    /// Largest torque each wheel's motor gives (N m).
+    pub force_limit: f64,
+}
+
+impl Default for MujocoRobot {
+    fn default() -> Self {
+        MujocoRobot {
+            timestep: 0.002,
+            wheel_radius: 0.05,
+            chassis_mass: 2.0,
+            payload_mass: 0.0,
+            wheel_mass: 0.2,
+            friction: 1.0,
+            actuator_gain: 5.0,
+            force_limit: 2.0,
+        }
+    }
+}
+
+impl MujocoRobot {
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let positive = [
+            ("mujoco.timestep", self.timestep),
+            ("mujoco.wheel_radius", self.wheel_radius),
+            ("mujoco.chassis_mass", self.chassis_mass),
+            ("mujoco.wheel_mass", self.wheel_mass),
+            ("mujoco.friction", self.friction),
+            ("mujoco.actuator_gain", self.actuator_gain),
+            ("mujoco.force_limit", self.force_limit),
+        ];
+        for (key, v) in positive {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err((key, format!("must be positive and finite (got {v})")));
+            }
+        }
+        if !(self.payload_mass >= 0.0 && self.payload_mass.is_finite()) {
+            return Err((
+                "mujoco.payload_mass",
+                format!("must be 0 or more (got {})", self.payload_mass),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -85,6 +151,9 @@ impl PlantConfig {
             if !(limit > 0.0) {
                 return Err(("max_wheel_speed", format!("must be positive (got {limit})")));
             }
+        }
+        if let Some(robot) = &self.mujoco {
+            robot.validate()?;
         }
         if !self.wheel_scale.iter().all(|s| *s > 0.0 && s.is_finite()) {
             return Err((
