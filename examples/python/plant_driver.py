@@ -19,15 +19,19 @@ and passes these environment variables:
     IT2TRACK_SERVICE     the service replaced: "plant"
     IT2TRACK_IOX_CONFIG  the run's iceoryx2 config file (loaded before creating the node)
     IT2TRACK_RUN_DIR     the run directory
-    IT2TRACK_CONFIG      the scenario: must be a TOML file path here (not an embedded name)
+    IT2TRACK_CONFIG      the scenario file or embedded name (not read here)
+    IT2TRACK_SCENARIO_JSON  the resolved scenario, every default applied (read here)
     IT2TRACK_ORCHESTRATOR_PID  the orchestrator: the driver exits when it is no longer its parent
 
-With `external = true` instead, start it by hand with the same variables set.
+With `external = true` instead, start it by hand with IT2TRACK_IOX_CONFIG and IT2TRACK_RUN_DIR
+set: it then reads the resolved scenario from <run_dir>/scenario.json.
 
-From the scenario it uses `[scenario] initial_pose` and `period`, `[plant] half_wheelbase` and
-`watchdog_ticks`, and `[limits] max_wheel_speed`: a command that is missing, not finite or beyond
+From the scenario it uses `initial_pose`, `period`, `plant.half_wheelbase`,
+`plant.watchdog_ticks` and `limits.max_wheel_speed`: a command that is missing, not finite or beyond
 the limit is not applied; the last good one is held for `watchdog_ticks` periods, then the wheels
 stop (docs/interfaces.md, "Lost ticks and the plant's watchdog").
+It sends a heartbeat (`it2track/heartbeat`) every 100 ms and whenever its counts of refused
+samples and skipped ticks change, so the orchestrator restarts it when it hangs.
 It exits 0 on the shutdown tick, on SIGINT/SIGTERM or when its parent process is gone, and
 exits 1 with a message on stderr on any error.
 
@@ -41,10 +45,11 @@ import os
 PARENT_PID = int(os.environ.get("IT2TRACK_ORCHESTRATOR_PID") or os.getppid())
 
 import ctypes
+import json
 import math
 import signal
 import sys
-import tomllib
+import time
 
 import iceoryx2 as iox
 
@@ -105,49 +110,65 @@ class WheelMsg(ctypes.Structure):
         return "it2track::WheelMsg"
 
 
+class Heartbeat(ctypes.Structure):
+    _fields_ = [
+        ("service", ctypes.c_uint32),
+        ("pid", ctypes.c_uint32),
+        ("episode", ctypes.c_uint64),
+        ("count", ctypes.c_uint64),
+        ("rejected", ctypes.c_uint64),
+        ("missing", ctypes.c_uint64),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::Heartbeat"
+
+
+PLANT_SERVICE_INDEX = 1  # docs/interfaces.md, it2track::Heartbeat
+HEARTBEAT_INTERVAL_S = 0.1
+NO_EPISODE = 2**64 - 1
+
+
 class DriverError(Exception):
     pass
 
 
 def load_scenario():
     """Returns (initial_pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed) from the
-    scenario file."""
-    path = os.environ.get("IT2TRACK_CONFIG", "")
+    resolved scenario: IT2TRACK_SCENARIO_JSON, or <IT2TRACK_RUN_DIR>/scenario.json."""
+    text = os.environ.get("IT2TRACK_SCENARIO_JSON")
+    source = "IT2TRACK_SCENARIO_JSON"
+    if not text:
+        source = os.path.join(os.environ.get("IT2TRACK_RUN_DIR", ""), "scenario.json")
+        try:
+            with open(source) as f:
+                text = f.read()
+        except OSError as e:
+            raise DriverError(
+                f"neither IT2TRACK_SCENARIO_JSON nor {source} gives the scenario ({e.strerror})"
+            )
     try:
-        with open(path, "rb") as f:
-            cfg = tomllib.load(f)
-    except OSError:
-        raise DriverError(
-            f"IT2TRACK_CONFIG={path!r} is not a readable file; this driver needs a scenario "
-            "file, not an embedded scenario name"
-        )
-    except tomllib.TOMLDecodeError as e:
-        raise DriverError(f"cannot parse scenario {path}: {e}")
-
-    scenario = cfg.get("scenario", {})
-    plant = dict(cfg.get("plant", {}))
-    try:
+        scenario = json.loads(text)
         pose = tuple(float(v) for v in scenario["initial_pose"])
-        if len(pose) != 3:
-            raise ValueError
-    except (KeyError, TypeError, ValueError):
-        raise DriverError(f"{path}: [scenario] initial_pose must be [x, y, theta]")
-    period = float(scenario.get("period", 0.1))
-    half_wheelbase = float(plant.pop("half_wheelbase", 0.1))
-    if not (period > 0.0 and half_wheelbase > 0.0):
-        raise DriverError(f"{path}: period and half_wheelbase must be positive")
-    watchdog_ticks = int(plant.pop("watchdog_ticks", 3))
-    max_wheel_speed = float(cfg.get("limits", {}).get("max_wheel_speed", 100.0))
-    if watchdog_ticks < 0 or not max_wheel_speed > 0.0:
-        raise DriverError(f"{path}: watchdog_ticks must be >= 0 and max_wheel_speed positive")
+        period = float(scenario["period"])
+        plant = dict(scenario["plant"])
+        half_wheelbase = float(plant.pop("half_wheelbase"))
+        watchdog_ticks = int(plant.pop("watchdog_ticks"))
+        max_wheel_speed = float(scenario["limits"]["max_wheel_speed"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise DriverError(f"{source}: not a resolved it2track scenario ({type(e).__name__}: {e})")
 
     # Refuse plant options this driver does not implement rather than silently ignoring them.
-    if plant.pop("integration", "euler-new-heading") != "euler-new-heading":
-        raise DriverError(f"{path}: [plant] integration: only \"euler-new-heading\" is supported")
-    if [float(v) for v in plant.pop("wheel_scale", [1.0, 1.0])] != [1.0, 1.0]:
-        raise DriverError(f"{path}: [plant] wheel_scale other than [1, 1] is not supported")
+    if plant.pop("integration") != "euler-new-heading":
+        raise DriverError(f"{source}: plant.integration: only \"euler-new-heading\" is supported")
+    if [float(v) for v in plant.pop("wheel_scale")] != [1.0, 1.0]:
+        raise DriverError(f"{source}: plant.wheel_scale other than [1, 1] is not supported")
+    if plant.pop("max_wheel_speed") is not None:
+        raise DriverError(f"{source}: plant.max_wheel_speed (actuator saturation) is not supported")
+    plant.pop("mujoco", None)  # the physical robot of a physics-engine plant
     if plant:
-        raise DriverError(f"{path}: [plant] {', '.join(sorted(plant))} not supported by this driver")
+        raise DriverError(f"{source}: plant.{', '.join(sorted(plant))} not supported by this driver")
     return pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed
 
 
@@ -181,7 +202,7 @@ def open_pubsub(node, name, payload_type):
         .publish_subscribe(payload_type)
         .subscriber_max_buffer_size(16)
         .history_size(0)
-        .max_publishers(4)
+        .max_publishers(16 if name == "it2track/heartbeat" else 4)
         .max_subscribers(8)
         .max_nodes(16)
         .enable_safe_overflow(True)
@@ -240,15 +261,33 @@ def run():
     )
     pose_pub = open_pubsub(node, "it2track/plant/pose", PoseMsg).publisher_builder().create()
     pose_notifier = open_event(node, "it2track/plant/pose").notifier_builder().create()
+    heartbeat_pub = open_pubsub(node, "it2track/heartbeat", Heartbeat).publisher_builder().create()
+    heartbeat_notifier = open_event(node, "it2track/heartbeat").notifier_builder().create()
+    beat = Heartbeat(PLANT_SERVICE_INDEX, os.getpid(), NO_EPISODE, 0, 0, 0)
+    last_beat = [0.0]
+
+    def send_heartbeat(rejected, missing):
+        """Every HEARTBEAT_INTERVAL_S, and at once when the counts change."""
+        episode_id = NO_EPISODE if episode is None else episode
+        changed = (beat.episode, beat.rejected, beat.missing) != (episode_id, rejected, missing)
+        now = time.monotonic()
+        if changed or now - last_beat[0] >= HEARTBEAT_INTERVAL_S:
+            beat.episode, beat.rejected, beat.missing = episode_id, rejected, missing
+            beat.count += 1
+            heartbeat_pub.send_copy(beat)
+            heartbeat_notifier.notify()
+            last_beat[0] = now
 
     episode = None  # current episode, None before the first reset
     pose = initial_pose
     last, missed = (0.0, 0.0), 0  # the last good command, and periods since one arrived
     next_wheel = 0  # tick of the next WheelMsg expected in this episode
+    rejected, missing = 0, 0  # this episode's refused samples and skipped ticks
     inbox = []  # received WheelMsg samples not integrated yet
     resets = {}  # received EpisodeReset samples by episode
 
     while True:
+        send_heartbeat(rejected, missing)
         try:
             tick_listener.timed_wait(iox.Duration.from_millis(50))
         except iox.ListenerWaitError:
@@ -270,10 +309,11 @@ def run():
                 if reset.scenario != 0:
                     raise DriverError(
                         f"it2track/episode: episode {tick.episode} selects scenario "
-                        f"{reset.scenario}; this driver only knows IT2TRACK_CONFIG (scenario 0)"
+                        f"{reset.scenario}; this driver only knows the run's scenario (0)"
                     )
                 episode, pose, next_wheel = tick.episode, initial_pose, 0
                 last, missed = (0.0, 0.0), 0
+                rejected, missing = 0, 0
                 inbox = [w for w in inbox if w.episode >= episode]
             elif tick.kind in (TICK_STEP, TICK_FINAL):
                 if tick.episode != episode:
@@ -286,21 +326,29 @@ def run():
                     )
                 # The command of tick k-1, when tick k arrives; a missing or refused one is
                 # replaced by the last good one for `watchdog_ticks` periods, then by zero.
+                # Counted as docs/interfaces.md says: skipped ticks missing; earlier
+                # episodes', repeated, late and unusable commands refused.
                 if tick.tick > 0:
                     fresh = None
                     for wheel in inbox:
-                        if wheel.episode != episode or wheel.tick < next_wheel:
-                            continue  # an earlier episode's, a repeat or a late one
+                        if wheel.episode > episode:
+                            continue  # kept for its episode
+                        if wheel.episode < episode or wheel.tick < next_wheel:
+                            rejected += 1
+                            continue
+                        missing += wheel.tick - next_wheel
                         next_wheel = wheel.tick + 1
                         if wheel.tick + 1 == tick.tick and wheels_ok(wheel.right, wheel.left):
                             fresh = (wheel.right, wheel.left)
+                        else:
+                            rejected += 1
                     if fresh is not None:
                         last, missed = fresh, 0
                     else:
                         missed += 1
                     right, left = last if missed <= watchdog_ticks else (0.0, 0.0)
                     pose = integrate(pose, right, left, half_wheelbase, period)
-                    inbox = [w for w in inbox if w.episode > episode or w.tick >= tick.tick]
+                    inbox = [w for w in inbox if w.episode > episode]
                 pose_pub.send_copy(PoseMsg(episode, tick.tick, *pose))
                 pose_notifier.notify()
             else:

@@ -1,8 +1,10 @@
 //! Data faults, end to end: dropped, delayed, stuck, NaN, infinite and out-of-range samples
 //! are refused and counted at every receiver, the lost ticks are listed, the plant's
-//! watchdog stops the wheels, and the simulator reproduces the pipeline bit for bit.
+//! watchdog stops the wheels, and the simulator reproduces the pipeline bit for bit, for any
+//! schedule of faults.
 
 use crate::cli::{run_json, scratch_dir, sim_json};
+use proptest::prelude::*;
 use serde_json::Value;
 use std::path::Path;
 
@@ -158,4 +160,98 @@ fn the_plant_stops_the_wheels_when_commands_stop_in_real_time() {
     );
     assert_ne!(pose_at(411), pose_at(410), "moving again");
     std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// A data fault: signal, kind, gap before it, ticks, and for delays how late.
+type FaultDraw = (&'static str, &'static str, u64, u64, u64);
+
+fn any_fault() -> impl Strategy<Value = FaultDraw> {
+    let kinds = ["drop", "delay", "stuck", "nan", "infinite", "out-of-range"];
+    (
+        prop::sample::select(vec!["pose", "wheels"]),
+        prop::sample::select(kinds.to_vec()),
+        0u64..12,
+        1u64..4,
+        1u64..8,
+    )
+}
+
+/// The data-fault tables of `draws`, laid one after another on each signal (faults on one
+/// signal may not overlap; a delay lasts until its samples are out), within `steps`.
+fn fault_tables(draws: &[FaultDraw], steps: u64) -> String {
+    let mut next_free = std::collections::HashMap::new();
+    let mut tables = String::new();
+    for &(signal, kind, gap, ticks, delay) in draws {
+        let cursor = next_free.entry(signal).or_insert(1u64);
+        let from_tick = *cursor + gap;
+        if from_tick >= steps {
+            continue;
+        }
+        let late = if kind == "delay" { delay } else { 0 };
+        *cursor = from_tick + ticks + late;
+        let delay = if kind == "delay" {
+            format!("delay_ticks = {delay}\n")
+        } else {
+            String::new()
+        };
+        tables += &format!(
+            "[[disturbance.data_faults]]\nsignal = \"{signal}\"\nkind = \"{kind}\"\n\
+             from_tick = {from_tick}\nticks = {ticks}\n{delay}\n"
+        );
+    }
+    tables
+}
+
+fn services(json: &Value) -> &Value {
+    json.get("supervision")
+        .map_or(&json["services"], |s| &s["services"])
+}
+
+/// Per service: name, refused and missing.
+fn service_counts(json: &Value) -> Vec<(String, u64, u64)> {
+    services(json)
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["name"].as_str().unwrap().to_string(),
+                s["rejected"].as_u64().unwrap(),
+                s["missing"].as_u64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// Any schedule of faults, delays longer than the fault included: the
+    /// simulator and the lockstep pipeline agree on every count, every lost tick and every
+    /// logged value.
+    #[test]
+    fn any_data_fault_schedule_runs_the_same_in_process_and_through_the_pipeline(
+        faults in prop::collection::vec(any_fault(), 1..6)
+    ) {
+        let dir = scratch_dir("fault-schedule");
+        let star = STAR.replace("steps = 600", "steps = 40\ntick_deadline_ms = 100");
+        let config = dir.join("faults.toml");
+        std::fs::write(&config, format!("{star}\n{}", fault_tables(&faults, 40))).unwrap();
+        let config = config.display().to_string();
+        let sim_dir = dir.join("sim");
+        let sim = crate::cli::stdout_json(&crate::cli::it2track(&[
+            "sim", "--config", &config, "--json", "--no-plots", "--out", sim_dir.to_str().unwrap(),
+        ]));
+        let run_dir = dir.join("run");
+        let run = run_json(&config, &run_dir, &[]);
+        for key in ["mse", "final_pose", "lost_ticks", "steps", "diverged"] {
+            prop_assert_eq!(&run[key], &sim[key], "{}", key);
+        }
+        prop_assert_eq!(service_counts(&run), service_counts(&sim));
+        for file in ["gaps.csv", "ticks.csv"] {
+            let read = |d: &Path| std::fs::read_to_string(d.join(file)).unwrap();
+            prop_assert_eq!(read(&run_dir), read(&sim_dir), "{}", file);
+        }
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 }

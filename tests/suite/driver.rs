@@ -48,6 +48,44 @@ fn assert_same_mse(run: &Value, sim: &Value) {
     }
 }
 
+/// Wheel commands the plant must refuse or miss: NaN, repeated, and skipped.
+const WHEEL_FAULTS: &str = r#"
+[[disturbance.data_faults]]
+signal = "wheels"
+kind = "nan"
+from_tick = 100
+ticks = 2
+
+[[disturbance.data_faults]]
+signal = "wheels"
+kind = "stuck"
+from_tick = 200
+ticks = 2
+
+[[disturbance.data_faults]]
+signal = "wheels"
+kind = "drop"
+from_tick = 300
+ticks = 3
+"#;
+
+/// A service's (refused, missing) counts in a run's or sim's JSON.
+fn counts(json: &Value, service: &str) -> (u64, u64) {
+    let services = json
+        .get("supervision")
+        .map_or(&json["services"], |s| &s["services"]);
+    let s = services
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == service)
+        .unwrap();
+    (
+        s["rejected"].as_u64().unwrap(),
+        s["missing"].as_u64().unwrap(),
+    )
+}
+
 #[test]
 fn the_python_plant_gives_the_rust_plants_mse_in_a_paced_run() {
     let dir = scratch_dir("driver");
@@ -63,8 +101,42 @@ fn the_python_plant_gives_the_rust_plants_mse_in_a_paced_run() {
     let run = crate::cli::run_json(&config, &out, &["--tick-ms", "5"]);
     assert_eq!(run["clock"]["mode"], "realtime");
     assert_same_mse(&run["mse"], &sim_mse());
+    // Its heartbeats carry its pid.
+    let plant = &run["supervision"]["services"][1];
+    assert_eq!(plant["name"], "plant");
+    assert!(plant["heartbeat_time_s"].is_f64(), "{plant}");
+    assert!(plant["pid"].as_u64().unwrap() > 0, "{plant}");
     let replay = stdout_json(&it2track(&["replay", out.to_str().unwrap(), "--json"]));
     assert_eq!(replay["services"]["plant"]["mismatches"], 0, "{replay}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_python_plant_refuses_and_counts_bad_commands_as_the_rust_plant_does() {
+    let dir = scratch_dir("driver-faults");
+    let rust = scenario(&dir, WHEEL_FAULTS);
+    let sim = crate::cli::sim_json(&dir, &rust, None);
+    let python = dir.join("python.toml");
+    std::fs::write(
+        &python,
+        format!(
+            "{}\n[services.plant]\ncommand = [{:?}, {:?}]\n",
+            std::fs::read_to_string(&rust).unwrap(),
+            crate::cli::python(),
+            driver()
+        ),
+    )
+    .unwrap();
+    let run = crate::cli::run_json(
+        python.to_str().unwrap(),
+        &dir.join("run"),
+        &["--tick-ms", "5"],
+    );
+    assert_same_mse(&run["mse"], &sim["mse"]);
+    assert_eq!(run["lost_ticks"], sim["lost_ticks"]);
+    // NaN x2 and stuck x2 (repeats) refused; the stuck and dropped ticks' commands missing.
+    assert_eq!(counts(&sim, "plant"), (4, 5));
+    assert_eq!(counts(&run, "plant"), counts(&sim, "plant"));
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -94,6 +166,20 @@ fn an_external_plant_is_waited_for_and_the_clock_is_paced() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// Waits for the run's iceoryx2 config, which an external driver loads.
+fn iceoryx2_config_of(out: &Path) -> PathBuf {
+    let iox = out.join("iceoryx2.toml");
+    let started = Instant::now();
+    while !iox.exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "no iceoryx2 config"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    iox
+}
+
 /// Starts a paced run with an external plant, and the Python driver on its own (hardware
 /// is not a child of the orchestrator); returns both and the run directory.
 fn start_external(dir: &Path) -> (Child, Child, PathBuf) {
@@ -107,21 +193,12 @@ fn start_external(dir: &Path) -> (Child, Child, PathBuf) {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let iox = out.join("iceoryx2.toml");
-    let started = Instant::now();
-    while !iox.exists() {
-        assert!(
-            started.elapsed() < Duration::from_secs(20),
-            "no iceoryx2 config"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    let iox = iceoryx2_config_of(&out);
     let plant = Command::new(crate::cli::python())
         .arg(driver())
         .env("IT2TRACK_SERVICE", "plant")
         .env("IT2TRACK_IOX_CONFIG", &iox)
         .env("IT2TRACK_RUN_DIR", &out)
-        .env("IT2TRACK_CONFIG", &config)
         .spawn()
         .unwrap();
     (orchestrator, plant, out)
@@ -151,5 +228,131 @@ fn an_external_plant_that_dies_stops_the_run_naming_it() {
         "{stderr}"
     );
     assert!(stderr.contains("cannot restart it"), "{stderr}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Waits until the run has logged `ticks` ticks.
+fn wait_for_ticks(out: &Path, ticks: usize) {
+    let log = out.join("ticks.csv");
+    let started = Instant::now();
+    while std::fs::read_to_string(&log).map_or(0, |t| t.lines().count()) < ticks {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "the run never got going"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_stopped_external_plant_is_found_by_its_heartbeats_and_comes_back() {
+    let dir = scratch_dir("driver-external-stopped");
+    let (orchestrator, mut plant, out) = start_external(&dir);
+    wait_for_ticks(&out, 50);
+    let pid = orchestrator.id().to_string();
+    let listed = stdout_json(&it2track(&["ps", "--json"]));
+    let row = listed["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["run"] == orchestrator.id() && r["name"] == "plant")
+        .cloned()
+        .unwrap_or_else(|| panic!("ps lists no plant of run {pid}: {listed}"));
+    assert_eq!(row["pid"], plant.id(), "{row}");
+    let fault = |action: &str| {
+        let output = it2track(&["fault", action, "plant", "--run", &pid]);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    };
+    fault("stop");
+    std::thread::sleep(Duration::from_secs(2));
+    fault("cont");
+    let output = orchestrator.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    let run: Value = serde_json::from_slice(&output.stdout).unwrap();
+    let faults = run["supervision"]["faults"].as_array().unwrap();
+    assert_eq!(faults.len(), 1, "{run}");
+    let f = &faults[0];
+    assert_eq!(f["service"], "plant");
+    assert_eq!(f["injected"], "stop");
+    assert_eq!(f["injected_by"], "it2track fault");
+    assert!(f["cause"].as_str().unwrap().contains("no heartbeat"), "{f}");
+    // Found at its deadline (1 s after its last heartbeat, up to 100 ms before the stop),
+    // back when resumed; the ticks it missed are lost and listed.
+    let detect = f["detect_s"].as_f64().unwrap();
+    assert!((0.8..2.0).contains(&detect), "{f}");
+    assert!(f["action"].as_str().unwrap().contains("came back"), "{f}");
+    assert!(f["ticks_lost"].as_u64().unwrap() >= 1, "{f}");
+    let lost = run["lost_ticks"].as_u64().unwrap();
+    assert!(lost >= 1, "{run}");
+    let gaps = std::fs::read_to_string(out.join("gaps.csv")).unwrap();
+    assert_eq!(gaps.lines().count() as u64, lost + 1, "{gaps}");
+    let listed = &run["supervision"]["services"][1];
+    assert_eq!(listed["external"], true);
+    assert_eq!(listed["pid"], plant.id());
+    assert_eq!(listed["restarts"], 0);
+    assert!(plant.wait().unwrap().success());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Starts a run whose plant is external and never comes, with `[scenario] start_timeout_s`.
+fn start_without_plant(dir: &Path, start_timeout_s: u64) -> Child {
+    let config = scenario(dir, "[services.plant]\nexternal = true");
+    let text = std::fs::read_to_string(&config).unwrap().replace(
+        "[scenario]\n",
+        &format!("[scenario]\nstart_timeout_s = {start_timeout_s}\n"),
+    );
+    std::fs::write(&config, text).unwrap();
+    Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .args(["run", "--config", &config, "--no-plots", "--out"])
+        .arg(dir.join("run"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn an_external_plant_that_never_comes_times_out_naming_it() {
+    let dir = scratch_dir("driver-external-absent");
+    let started = Instant::now();
+    let orchestrator = start_without_plant(&dir, 2);
+    let pid = orchestrator.id();
+    let output = orchestrator.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(started.elapsed() < Duration::from_secs(20));
+    assert!(
+        stderr.contains("connected within 2 s (not connected: plant)"),
+        "{stderr}"
+    );
+    crate::faults::assert_nothing_left(pid);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn ctrl_c_while_waiting_for_an_external_plant_says_so() {
+    let dir = scratch_dir("driver-external-interrupted");
+    let orchestrator = start_without_plant(&dir, 300);
+    iceoryx2_config_of(&dir.join("run"));
+    std::thread::sleep(Duration::from_millis(300));
+    let pid = orchestrator.id();
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(pid as i32),
+        nix::sys::signal::SIGINT,
+    )
+    .unwrap();
+    let output = orchestrator.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(
+        stderr.contains("interrupted during start-up while waiting for external service(s) plant"),
+        "{stderr}"
+    );
+    crate::faults::assert_nothing_left(pid);
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -47,7 +47,7 @@ fn orchestrator_pid(run_dir: &Path) -> u32 {
 }
 
 /// No process started by that orchestrator and no shared-memory file of its run is left.
-fn assert_nothing_left(orchestrator: u32) {
+pub fn assert_nothing_left(orchestrator: u32) {
     let marker = format!("IT2TRACK_ORCHESTRATOR_PID={orchestrator}");
     for entry in std::fs::read_dir("/proc").unwrap().flatten() {
         if let Ok(environ) = std::fs::read(entry.path().join("environ")) {
@@ -130,8 +130,11 @@ fn every_service_killed_at_a_random_tick_is_restarted_in_both_clock_modes() {
                     .collect();
                 // Three periods on the held command, then standing still. (A pose the logger's
                 // full buffer overwrote while nothing completed is listed empty.)
+                // A fast replacement leaves no stopped ticks to look at.
                 let still: Vec<&&str> = poses.iter().skip(3).filter(|p| **p != ",,").collect();
-                assert!(!still.is_empty(), "{what}: no pose while stopped; {}", gaps);
+                if lost > 4 {
+                    assert!(!still.is_empty(), "{what}: no pose while stopped; {}", gaps);
+                }
                 for pose in &still {
                     assert_eq!(pose, &still[0], "{what}: the wheels are stopped");
                 }

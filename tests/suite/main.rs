@@ -7,6 +7,7 @@ mod data_faults;
 mod driver;
 mod faults;
 mod fixtures;
+mod graph;
 mod mcap_log;
 mod pipeline;
 mod plots;

@@ -26,6 +26,9 @@ use status::{RunStatus, ServiceStatus};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+/// The resolved scenario a driver needs (`IT2TRACK_SCENARIO_JSON`), in the run directory for
+/// external drivers.
+pub const SCENARIO_FILE: &str = "scenario.json";
 /// How long a started service may take to connect.
 pub const START_TIMEOUT: Duration = Duration::from_secs(20);
 /// How long the orchestrator waits for a tick to complete before it takes the tick as lost
@@ -54,6 +57,12 @@ impl Pipeline {
         std::fs::create_dir_all(run_dir)
             .with_context(|| format!("cannot create {}", run_dir.display()))?;
         let run_dir = run_dir.canonicalize()?;
+        if let Some(json) = &launch.scenario_json {
+            // Before the iceoryx2 config, which an external driver waits for.
+            let path = run_dir.join(SCENARIO_FILE);
+            std::fs::write(&path, json)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
         let isolation = Isolation::create(&run_dir)?;
         let mut pipeline = Pipeline {
             supervisor: None,

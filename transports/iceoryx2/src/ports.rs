@@ -10,6 +10,7 @@ use iceoryx2::prelude::*;
 use it2track_services::node::host::{serve, Transport};
 use it2track_services::node::{Node, NodeError, Outbox};
 use it2track_types::graph::{subscribers, Payload, Sample, Topic, TopicVisitor, Wakes, Wiring};
+use it2track_types::messages::TickKind;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -123,9 +124,15 @@ impl Ports {
         }
     }
 
-    /// Everything received since the last call, input by input in graph order.
+    /// Everything received since the last call, input by input in graph order. An episode's
+    /// reset is published before its reset or join tick, and the tick input comes first, so
+    /// the episode input is read only when such a tick came (one receive less per wake).
     pub fn receive(&self, into: &mut Vec<Sample>) -> Result<(), TransportError> {
+        let first = into.len();
         for (topic, _, input) in &self.inputs {
+            if *topic == Topic::Episode && !starts_an_episode(&into[first..]) {
+                continue;
+            }
             input.drain_into(*topic, into)?;
         }
         Ok(())
@@ -255,4 +262,11 @@ pub fn node_states(config: &Config) -> BTreeMap<String, &'static str> {
         CallbackProgression::Continue
     });
     states
+}
+
+fn starts_an_episode(received: &[Sample]) -> bool {
+    received.iter().any(|s| {
+        matches!(s, Sample::Tick(t)
+            if matches!(TickKind::try_from(t.kind), Ok(TickKind::Reset | TickKind::Join)))
+    })
 }
