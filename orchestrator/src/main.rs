@@ -95,6 +95,9 @@ enum Command {
     Report(cli::report::ReportArgs),
     /// Kill, stop or resume one service of a running pipeline (fault injection).
     Fault(cli::fault::FaultArgs),
+    /// Run a fault-injection campaign: a baseline and cases with expectations, reported as
+    /// a table, JSON and JUnit XML; exits non-zero unless every case passes.
+    Campaign(cli::campaign::CampaignArgs),
     /// The configs compiled into the binary: list them, or print one's TOML.
     #[command(subcommand)]
     Config(cli::config::ConfigCommand),
@@ -172,6 +175,7 @@ fn main() {
         }
         Command::Report(args) => cli::report::run(&args),
         Command::Fault(args) => cli::fault::run(&args),
+        Command::Campaign(args) => cli::campaign::run(&args),
         Command::Bench(args) => bench::run(args),
         Command::BenchHop { index, iox_config } => bench::ring_hop(index, &iox_config),
     };

@@ -5,6 +5,7 @@
 // `!(a > b)` is used on purpose: it is true for NaN, which must be rejected.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod campaign;
 pub mod config;
 pub mod model;
 pub mod node;

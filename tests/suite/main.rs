@@ -1,6 +1,7 @@
 //! The it2track test suite: the maths against fixtures and an independent library,
 //! properties, bad input, and the command line end to end.
 
+mod campaign;
 mod cli;
 mod config_errors;
 mod data_faults;

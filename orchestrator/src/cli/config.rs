@@ -2,7 +2,7 @@
 //! language (or a person) can read the scenario an embedded name stands for.
 
 use anyhow::{bail, Result};
-use it2track_services::config::source::{Catalogue, GAINS, SCENARIOS, TUNERS};
+use it2track_services::config::source::{Catalogue, CAMPAIGNS, GAINS, SCENARIOS, TUNERS};
 
 #[derive(clap::Subcommand)]
 pub enum ConfigCommand {
@@ -12,7 +12,7 @@ pub enum ConfigCommand {
     List,
 }
 
-const CATALOGUES: [&Catalogue; 3] = [&SCENARIOS, &GAINS, &TUNERS];
+const CATALOGUES: [&Catalogue; 4] = [&SCENARIOS, &GAINS, &TUNERS, &CAMPAIGNS];
 
 pub fn run(command: &ConfigCommand) -> Result<()> {
     match command {

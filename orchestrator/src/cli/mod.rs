@@ -1,5 +1,6 @@
 //! One module per command; they share the loading of a scenario and its figures.
 
+pub mod campaign;
 pub mod config;
 pub mod fault;
 pub mod fis;

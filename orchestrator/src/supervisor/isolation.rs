@@ -82,6 +82,37 @@ pub fn dead_runs() -> BTreeMap<u32, Leftovers> {
     runs
 }
 
+/// What the run of orchestrator `pid` left once it exited: its services' processes (by the
+/// orchestrator pid they were started with), its shared-memory files and its root.
+pub fn leftovers_of(pid: u32) -> Vec<String> {
+    let marker = format!("{}={pid}", it2track_iceoryx2::ORCHESTRATOR_PID_VAR);
+    let mut left = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(environ) = std::fs::read(entry.path().join("environ")) else {
+            continue;
+        };
+        if environ.split(|b| *b == 0).any(|v| v == marker.as_bytes()) {
+            left.push(format!("process {}", entry.file_name().to_string_lossy()));
+        }
+    }
+    let prefix = prefix_for(pid);
+    for entry in std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        let name = entry.file_name().to_string_lossy().to_string();
+        if name.starts_with(&prefix) {
+            left.push(format!("/dev/shm/{name}"));
+        }
+    }
+    let root = runs_root().join(pid.to_string());
+    if root.exists() {
+        left.push(root.display().to_string());
+    }
+    left
+}
+
 /// Removes the leftovers of runs whose orchestrator no longer exists; returns what it found.
 pub fn clean_dead_runs() -> BTreeMap<u32, Leftovers> {
     let runs = dead_runs();

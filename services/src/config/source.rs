@@ -77,6 +77,9 @@ const TUNER_ENTRIES: [(&str, &str); 14] = embed_configs!("tune":
     "type1-star-robust",
 );
 
+const CAMPAIGN_ENTRIES: [(&str, &str); 3] =
+    embed_configs!("campaigns": "star-lockstep", "star-paced", "star-data-faults");
+
 pub const SCENARIOS: Catalogue = Catalogue {
     what: "scenario",
     short: "",
@@ -93,6 +96,12 @@ pub const TUNERS: Catalogue = Catalogue {
     what: "tuner config",
     short: "",
     entries: &TUNER_ENTRIES,
+};
+
+pub const CAMPAIGNS: Catalogue = Catalogue {
+    what: "campaign",
+    short: "campaigns/",
+    entries: &CAMPAIGN_ENTRIES,
 };
 
 /// The scenario `it2track` runs when none is named.
