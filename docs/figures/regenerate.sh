@@ -24,3 +24,5 @@ cp "$work/tune/plots/convergence.png" "$out/paper-star-convergence.png"
 cp "$work/mc/plots/monte-carlo.png" "$out/star-robust-monte-carlo.png"
 "$bin" study it2-vs-type1 --runs 200 --out "$work/t1" >/dev/null
 cp "$work/t1/plots/it2-vs-type1.png" "$out/star-robust-it2-vs-type1.png"
+"$bin" study physics --out "$work/physics" >/dev/null
+cp "$work/physics/plots/physics-star.png" "$out/physics-star.png"

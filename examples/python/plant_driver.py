@@ -44,119 +44,46 @@ import os
 # parent that dies during startup is noticed).
 PARENT_PID = int(os.environ.get("IT2TRACK_ORCHESTRATOR_PID") or os.getppid())
 
-import ctypes
-import json
 import math
 import signal
 import sys
 import time
 
 import iceoryx2 as iox
-
-TICK_STEP, TICK_FINAL, TICK_SHUTDOWN, TICK_RESET = 0, 1, 2, 3
-
-
-# Payloads: repr(C), little-endian, alignment 8 (docs/interfaces.md, "Payloads").
-class Tick(ctypes.Structure):
-    _fields_ = [
-        ("episode", ctypes.c_uint64),
-        ("tick", ctypes.c_uint64),
-        ("kind", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
-    ]
-
-    @staticmethod
-    def type_name():
-        return "it2track::Tick"
-
-
-class EpisodeReset(ctypes.Structure):
-    _fields_ = [
-        ("episode", ctypes.c_uint64),
-        ("scenario", ctypes.c_uint32),
-        ("parameter_count", ctypes.c_uint32),
-        ("parameters", ctypes.c_double * 24),
-    ]
-
-    @staticmethod
-    def type_name():
-        return "it2track::EpisodeReset"
-
-
-class PoseMsg(ctypes.Structure):
-    _fields_ = [
-        ("episode", ctypes.c_uint64),
-        ("tick", ctypes.c_uint64),
-        ("x", ctypes.c_double),
-        ("y", ctypes.c_double),
-        ("theta", ctypes.c_double),
-    ]
-
-    @staticmethod
-    def type_name():
-        return "it2track::PoseMsg"
-
-
-class WheelMsg(ctypes.Structure):
-    _fields_ = [
-        ("episode", ctypes.c_uint64),
-        ("tick", ctypes.c_uint64),
-        ("right", ctypes.c_double),
-        ("left", ctypes.c_double),
-    ]
-
-    @staticmethod
-    def type_name():
-        return "it2track::WheelMsg"
-
-
-class Heartbeat(ctypes.Structure):
-    _fields_ = [
-        ("service", ctypes.c_uint32),
-        ("pid", ctypes.c_uint32),
-        ("episode", ctypes.c_uint64),
-        ("count", ctypes.c_uint64),
-        ("rejected", ctypes.c_uint64),
-        ("missing", ctypes.c_uint64),
-    ]
-
-    @staticmethod
-    def type_name():
-        return "it2track::Heartbeat"
-
-
-PLANT_SERVICE_INDEX = 1  # docs/interfaces.md, it2track::Heartbeat
-HEARTBEAT_INTERVAL_S = 0.1
-NO_EPISODE = 2**64 - 1
-
-
-class DriverError(Exception):
-    pass
+from it2track_plant import (
+    HEARTBEAT_INTERVAL_S,
+    NO_EPISODE,
+    PLANT_SERVICE_INDEX,
+    TICK_FINAL,
+    TICK_JOIN,
+    TICK_RESET,
+    TICK_SHUTDOWN,
+    TICK_STEP,
+    DriverError,
+    EpisodeReset,
+    Heartbeat,
+    PoseMsg,
+    Tick,
+    WheelMsg,
+    open_event,
+    open_pubsub,
+    receive_all,
+    resolved_scenario,
+)
 
 
 def load_scenario():
     """Returns (initial_pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed) from the
     resolved scenario: IT2TRACK_SCENARIO_JSON, or <IT2TRACK_RUN_DIR>/scenario.json."""
-    text = os.environ.get("IT2TRACK_SCENARIO_JSON")
-    source = "IT2TRACK_SCENARIO_JSON"
-    if not text:
-        source = os.path.join(os.environ.get("IT2TRACK_RUN_DIR", ""), "scenario.json")
-        try:
-            with open(source) as f:
-                text = f.read()
-        except OSError as e:
-            raise DriverError(
-                f"neither IT2TRACK_SCENARIO_JSON nor {source} gives the scenario ({e.strerror})"
-            )
+    scenario, source = resolved_scenario()
     try:
-        scenario = json.loads(text)
         pose = tuple(float(v) for v in scenario["initial_pose"])
         period = float(scenario["period"])
         plant = dict(scenario["plant"])
         half_wheelbase = float(plant.pop("half_wheelbase"))
         watchdog_ticks = int(plant.pop("watchdog_ticks"))
         max_wheel_speed = float(scenario["limits"]["max_wheel_speed"])
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+    except (KeyError, TypeError, ValueError) as e:
         raise DriverError(f"{source}: not a resolved it2track scenario ({type(e).__name__}: {e})")
 
     # Refuse plant options this driver does not implement rather than silently ignoring them.
@@ -181,44 +108,6 @@ def integrate(pose, right, left, half_wheelbase, period):
     x = x + v * math.cos(theta) * period
     y = y + v * math.sin(theta) * period
     return (x, y, theta)
-
-
-def receive_all(subscriber, payload_type):
-    """Drains a subscriber, returning copies of the payloads in arrival order."""
-    out = []
-    while True:
-        sample = subscriber.receive()
-        if sample is None:
-            return out
-        msg = payload_type()
-        ctypes.memmove(ctypes.byref(msg), sample.payload_ptr, ctypes.sizeof(msg))
-        sample.delete()
-        out.append(msg)
-
-
-def open_pubsub(node, name, payload_type):
-    return (
-        node.service_builder(iox.ServiceName.new(name))
-        .publish_subscribe(payload_type)
-        .subscriber_max_buffer_size(16)
-        .history_size(0)
-        .max_publishers(16 if name == "it2track/heartbeat" else 4)
-        .max_subscribers(8)
-        .max_nodes(16)
-        .enable_safe_overflow(True)
-        .open_or_create()
-    )
-
-
-def open_event(node, name):
-    return (
-        node.service_builder(iox.ServiceName.new(name))
-        .event()
-        .max_notifiers(8)
-        .max_listeners(8)
-        .max_nodes(16)
-        .open_or_create()
-    )
 
 
 def run():
@@ -315,13 +204,19 @@ def run():
                 last, missed = (0.0, 0.0), 0
                 rejected, missing = 0, 0
                 inbox = [w for w in inbox if w.episode >= episode]
+            elif tick.kind == TICK_JOIN:
+                # A restarted service enters the running episode; the plant is already in it
+                # (it is not one that rejoins: docs/interfaces.md).
+                if episode is None or tick.episode > episode:
+                    raise DriverError(f"it2track/tick: the plant cannot join running episode {tick.episode}")
             elif tick.kind in (TICK_STEP, TICK_FINAL):
+                if episode is None:
+                    continue  # a running episode's ticks before this process's first reset
                 if tick.episode != episode:
-                    if episode is not None and tick.episode < episode:
+                    if tick.episode < episode:
                         continue  # a stale tick of an earlier episode
-                    expected = "a reset tick" if episode is None else f"episode {episode}"
                     raise DriverError(
-                        f"it2track/tick: expected {expected}, got episode {tick.episode} "
+                        f"it2track/tick: expected episode {episode}, got episode {tick.episode} "
                         f"tick {tick.tick} before its reset"
                     )
                 # The command of tick k-1, when tick k arrives; a missing or refused one is

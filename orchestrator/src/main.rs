@@ -127,6 +127,8 @@ enum StudyCommand {
     It2VsType1(study::type1::Type1Args),
     /// The type reducers compared on accuracy, speed and closed-loop MSE.
     Reducers(study::reducers::ReducersArgs),
+    /// The controllers on the MuJoCo physics-engine plant (examples/mujoco), on four robots.
+    Physics(study::physics::PhysicsArgs),
 }
 
 fn main() {
@@ -172,6 +174,9 @@ fn main() {
         }
         Command::Study(StudyCommand::Reducers(args)) => {
             study::reducers::run(&args).map(|o| o.print(args.output.json))
+        }
+        Command::Study(StudyCommand::Physics(args)) => {
+            study::physics::run(&args).map(|o| o.print(args.output.json))
         }
         Command::Report(args) => cli::report::run(&args),
         Command::Fault(args) => cli::fault::run(&args),

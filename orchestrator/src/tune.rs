@@ -57,6 +57,10 @@ pub struct TuneArgs {
     /// Print one JSON object at the end.
     #[arg(long)]
     json: bool,
+    /// Tune nothing: measure this gain set (file or embedded name) on the config's objective
+    /// and print its cost and every scenario's MSE_path as JSON.
+    #[arg(long, conflicts_with_all = ["resume", "stop_after", "gains_out"])]
+    evaluate: Option<String>,
 }
 
 /// Everything needed to continue a run exactly.
@@ -218,6 +222,9 @@ fn progress_bar(optimizer: &Optimizer) -> ProgressBar {
 }
 
 pub fn run(args: TuneArgs) -> Result<()> {
+    if let Some(gains) = &args.evaluate {
+        return evaluate(&args.config, gains);
+    }
     let (tuning, mut state, dir) = start(&args)?;
     std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
     let workers = args.workers.map_or_else(
@@ -507,4 +514,27 @@ impl Report<'_> {
         );
         out
     }
+}
+
+/// `tune --evaluate`: one gain set on a tuner config's objective.
+fn evaluate(config: &str, gains: &str) -> Result<()> {
+    let tuning = Tuning::load(config)?;
+    let candidate = tuning
+        .objective
+        .candidate_of(GainFile::locate_arg(gains)?)?;
+    let evaluation = tuning.objective.evaluate(&candidate)?;
+    let mut mse = serde_json::Map::new();
+    let mut diverged = Vec::new();
+    for ((scenario, _), episode) in tuning.objective.terms.iter().zip(&evaluation.episodes) {
+        mse.insert(scenario.name.clone(), episode.metrics.mse.path.into());
+        if episode.diverged {
+            diverged.push(scenario.name.clone());
+        }
+    }
+    println!(
+        "{}",
+        serde_json::json!({"config": tuning.source, "gains": gains, "objective": evaluation.cost,
+                           "mse_path": mse, "diverged": diverged})
+    );
+    Ok(())
 }

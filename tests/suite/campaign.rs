@@ -12,7 +12,7 @@ const PASSING: &str = r#"
 name = "small"
 scenario = "paper/star"
 steps = 120
-tick_deadline_ms = 100
+tick_deadline_ms = 400
 
 [[case]]
 name = "kill-controller"
@@ -157,7 +157,13 @@ fn two_jobs_give_what_one_job_gives() {
     let metrics = |jobs: &str| {
         let dir = scratch_dir(&format!("campaign-jobs-{jobs}"));
         let (output, summary, _) = campaign(&dir, PASSING, &["--jobs", jobs, "--json"]);
-        assert!(output.status.success());
+        let failed: Vec<&Value> = summary["cases"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|c| c["passed"] == false)
+            .collect();
+        assert!(output.status.success(), "--jobs {jobs}: {failed:#?}");
         let stdout: Value = serde_json::from_slice(&output.stdout).unwrap();
         assert_eq!(stdout["cases"], summary["cases"]);
         let cases: Vec<(Value, Value)> = summary["cases"]

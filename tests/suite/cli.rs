@@ -100,22 +100,27 @@ fn sim_json_has_the_documented_keys_and_writes_the_csv() {
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 601);
     assert!(lines[0].starts_with("tick,time,ref_x"));
-    // The CSV's errors reproduce the printed MSE.
+    // The CSV's errors of ticks 1..599 and the final pose's (the lap closes where it began)
+    // reproduce the printed MSE, averaged over k = 1..600.
     let header: Vec<&str> = lines[0].split(',').collect();
-    let col = header.iter().position(|h| *h == "error_x").unwrap();
-    let mse_x = lines[1..]
+    let column = |row: &str, name: &str| -> f64 {
+        let col = header.iter().position(|h| *h == name).unwrap();
+        row.split(',').nth(col).unwrap().parse().unwrap()
+    };
+    let logged: f64 = lines[2..]
         .iter()
-        .map(|l| {
-            l.split(',')
-                .nth(col)
-                .unwrap()
-                .parse::<f64>()
-                .unwrap()
-                .powi(2)
-        })
-        .sum::<f64>()
-        / 600.0;
-    assert!((mse_x / mse["x"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+        .map(|l| column(l, "error_x").powi(2))
+        .sum();
+    let pose = &json["final_pose"];
+    let (x, y, theta) = (
+        pose["x"].as_f64().unwrap(),
+        pose["y"].as_f64().unwrap(),
+        pose["theta"].as_f64().unwrap(),
+    );
+    let (rx, ry) = (column(lines[1], "ref_x"), column(lines[1], "ref_y"));
+    let final_x = theta.cos() * (rx - x) + theta.sin() * (ry - y);
+    let mse_x = (logged + final_x * final_x) / 600.0;
+    assert!((mse_x / mse["x"].as_f64().unwrap() - 1.0).abs() < 1e-9);
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -356,3 +356,26 @@ fn ctrl_c_while_waiting_for_an_external_plant_says_so() {
     crate::faults::assert_nothing_left(pid);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn a_plant_slow_to_come_back_does_not_make_the_others_look_hung() {
+    // The replacement takes 1.5 s to connect, longer than the others' heartbeat deadline
+    // (1 s): the orchestrator keeps taking in their heartbeats meanwhile.
+    let dir = scratch_dir("driver-slow-restart");
+    let command = format!("sleep 1.5; exec {:?} {:?}", crate::cli::python(), driver());
+    let config = scenario(
+        &dir,
+        &format!(
+            "[services.plant]\ncommand = [\"sh\", \"-c\", {command:?}]\n\n\
+             [[faults]]\nservice = \"plant\"\naction = \"kill\"\ntick = 100\n"
+        ),
+    );
+    let run = crate::cli::run_json(&config, &dir.join("run"), &[]);
+    let services = run["supervision"]["services"].as_array().unwrap();
+    for s in services {
+        let expected = u64::from(s["name"] == "plant");
+        assert_eq!(s["restarts"], expected, "{run}");
+    }
+    assert_same_mse(&run["mse"], &sim_mse());
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -10,6 +10,8 @@ mod faults;
 mod fixtures;
 mod graph;
 mod mcap_log;
+mod metric;
+mod physics;
 mod pipeline;
 mod plots;
 mod properties;

@@ -506,3 +506,26 @@ fn the_objective_can_replace_every_scenarios_fuzzy_options() {
     let e = it2track_services::tune::config::Tuning::from_toml(&bad, "t1.toml").unwrap_err();
     assert!(e.to_string().contains("objective.fis"), "{e}");
 }
+
+#[test]
+fn evaluate_measures_a_committed_set_on_its_tuning_objective() {
+    let json = stdout_json(&it2track(&[
+        "tune",
+        "--config",
+        "tune/star-robust",
+        "--evaluate",
+        "tuned-star-robust",
+    ]));
+    let text = include_str!("../../configs/gains/tuned-star-robust.toml");
+    let recorded: toml::Table = toml::from_str(text).unwrap();
+    let mse = recorded["provenance"]["mse_path"].as_table().unwrap();
+    assert_eq!(json["mse_path"].as_object().unwrap().len(), mse.len());
+    for (name, value) in mse {
+        assert_eq!(json["mse_path"][name], value.as_float().unwrap(), "{name}");
+    }
+    assert_eq!(json["diverged"], serde_json::json!([]));
+    assert!(json["objective"].as_f64().unwrap() > 0.0);
+    let bad = it2track(&["tune", "--config", "tune/star", "--evaluate", "nosuch"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("nosuch"));
+}

@@ -2,15 +2,12 @@
 //! `it2track run` in its own processes and shared memory, checks every expectation, and
 //! reports in a table, JSON and JUnit XML. Exits non-zero unless every case passes.
 
-use crate::supervisor::isolation::leftovers_of;
+use crate::supervisor::child_run::{run_scenario, Outcome};
 use anyhow::{bail, Context, Result};
 use it2track_services::campaign::expect::{Checked, Metrics, Value};
 use it2track_services::campaign::{case_dir, Campaign, Clock};
-use nix::sys::signal::{kill, Signal};
-use nix::unistd::Pid;
 use serde_json::json;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -33,16 +30,6 @@ pub struct CampaignArgs {
     /// campaign.json.
     #[arg(long)]
     pub out: Option<PathBuf>,
-}
-
-/// What one `it2track run` left: its exit, its JSON, its run directory and its leftovers.
-struct Outcome {
-    exit_code: Option<i32>,
-    json: Option<serde_json::Value>,
-    error: Option<String>,
-    run_dir: PathBuf,
-    duration: Duration,
-    leftovers: Vec<String>,
 }
 
 struct CaseReport {
@@ -71,7 +58,7 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
         campaign.name,
         clock_name(campaign.clock)
     );
-    let baseline = run_scenario(&campaign, &campaign.baseline, &out.join("baseline"))?;
+    let baseline = run_case(&campaign, &campaign.baseline, &out.join("baseline"))?;
     let baseline_metrics = metrics(&baseline);
     if campaign.uses_baseline() && baseline.json.is_none() {
         eprintln!(
@@ -91,7 +78,7 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
                 }
                 let case = &campaign.cases[i];
                 let dir = case_dir(&out, i + 1, &case.name);
-                match run_scenario(&campaign, &case.scenario, &dir) {
+                match run_case(&campaign, &case.scenario, &dir) {
                     Ok(outcome) => {
                         let metrics = metrics(&outcome);
                         let checked = case
@@ -170,88 +157,27 @@ fn clock_name(clock: Clock) -> &'static str {
     }
 }
 
-/// Runs `scenario` (TOML) as `it2track run` in `dir`, within the campaign's case timeout.
-fn run_scenario(campaign: &Campaign, scenario: &str, dir: &Path) -> Result<Outcome> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let config = dir.join("case.toml");
-    std::fs::write(&config, scenario)
-        .with_context(|| format!("cannot write {}", config.display()))?;
-    let run_dir = dir.join("run");
-    let stdout = dir.join("run.json");
-    let stderr = dir.join("run.log");
-    let mut command = Command::new(std::env::current_exe()?);
-    command
-        .arg("run")
-        .arg("--config")
-        .arg(&config)
-        .args(["--json", "--no-plots", "--out"])
-        .arg(&run_dir);
+/// The `it2track run` options of a campaign's cases: its gains and clock.
+fn run_options(campaign: &Campaign) -> Vec<String> {
+    let mut options = Vec::new();
     if let Some(gains) = &campaign.gains {
-        command.args(["--gains", gains]);
+        options.extend(["--gains".to_string(), gains.clone()]);
     }
     match (campaign.clock, campaign.tick_ms) {
         (Clock::Lockstep, _) => {}
-        (Clock::Paced, Some(ms)) => {
-            command.args(["--tick-ms", &ms.to_string()]);
-        }
-        (Clock::Paced, None) => {
-            command.arg("--realtime");
-        }
+        (Clock::Paced, Some(ms)) => options.extend(["--tick-ms".to_string(), ms.to_string()]),
+        (Clock::Paced, None) => options.push("--realtime".to_string()),
     }
-    let started = Instant::now();
-    let mut child = command
-        .stdin(Stdio::null())
-        .stdout(std::fs::File::create(&stdout)?)
-        .stderr(std::fs::File::create(&stderr)?)
-        .spawn()
-        .context("cannot start it2track run")?;
-    let pid = child.id();
-    let deadline = started + Duration::from_secs(campaign.case_timeout_s);
-    let mut timed_out = false;
-    let status = loop {
-        if let Some(status) = child.try_wait()? {
-            break status;
-        }
-        if Instant::now() > deadline && !timed_out {
-            timed_out = true;
-            let _ = kill(Pid::from_raw(pid as i32), Signal::SIGTERM);
-            let grace = Instant::now() + Duration::from_secs(5);
-            while child.try_wait()?.is_none() && Instant::now() < grace {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            let _ = child.kill();
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let duration = started.elapsed();
-    let json = std::fs::read_to_string(&stdout)
-        .ok()
-        .and_then(|t| serde_json::from_str(t.trim()).ok());
-    let log = std::fs::read_to_string(&stderr).unwrap_or_default();
-    let error = if timed_out {
-        Some(format!(
-            "stopped after {} s (campaign.case_timeout_s)",
-            campaign.case_timeout_s
-        ))
-    } else if status.success() {
-        None
-    } else {
-        Some(
-            log.lines()
-                .rev()
-                .find(|l| !l.trim().is_empty())
-                .unwrap_or("exited without a message")
-                .to_string(),
-        )
-    };
-    Ok(Outcome {
-        exit_code: status.code(),
-        json,
-        error,
-        run_dir,
-        duration,
-        leftovers: leftovers_of(pid),
-    })
+    options
+}
+
+fn run_case(campaign: &Campaign, scenario: &str, dir: &Path) -> Result<Outcome> {
+    run_scenario(
+        scenario,
+        dir,
+        &run_options(campaign),
+        Duration::from_secs(campaign.case_timeout_s),
+    )
 }
 
 /// The metrics of one run, from its JSON, its `gaps.csv` and what it left.

@@ -2,7 +2,6 @@
 //! step function and checks that its logged outputs come out bit for bit.
 
 use anyhow::{anyhow, bail, Context, Result};
-use it2track_services::model::controller::tracking_error;
 use it2track_services::model::disturbance::Disturbance;
 use it2track_services::record::{read_binary, TickRecord, BINARY_FILE};
 use it2track_types::messages::EpisodeReset;
@@ -123,7 +122,7 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
             &[applied.right, applied.left],
             &[row.applied.right, row.applied.left],
         );
-        let error = tracking_error(&row.reference.pose, &row.pose);
+        let error = scenario.tracking_error(&row.reference.pose, &row.pose);
         logger_check.compare(
             k,
             "tracking error",

@@ -62,6 +62,14 @@ impl Supervisor {
             if rt.should_stop() {
                 bail!("interrupted during start-up{waiting}");
             }
+            // Heartbeats of the services already up keep them from looking hung meanwhile;
+            // acknowledgements of an interrupted episode are stale.
+            match self.receive() {
+                Ok(_) => {}
+                Err(Interruption::Error(e)) => return Err(e),
+                Err(Interruption::Failure(f, _)) => bail!("{}", f.cause),
+            }
+            let rt = self.ports.runtime();
             self.services.check_alive(&rt.config)?;
             if Instant::now() > deadline {
                 let absent: Vec<&str> = participants()

@@ -4,6 +4,7 @@
 //! restart policy), `clock` (an episode attempt), `rejoin` (a paced episode going on without
 //! a service), [`faults`] and [`status`].
 
+pub mod child_run;
 mod clock;
 pub mod faults;
 pub mod isolation;

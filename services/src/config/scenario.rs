@@ -4,17 +4,18 @@ use super::error::{only_keys, parse, ConfigError, KeyProblem, RangeTable, Whole}
 use super::gain_file::GainFile;
 use super::source::{Located, Origin, SCENARIOS};
 use super::supervision::{ProcessFault, ServiceSpec, MAX_RESTARTS, RESTART_DELAY_MS};
-use crate::model::controller::{Controller, DerivativeStart, It2Pid};
+use crate::model::controller::{tracking_error, Controller, DerivativeStart, HeadingError, It2Pid};
 use crate::model::disturbance::{DisturbanceConfig, DATA_FAULT_TICKS, DELAY_TICKS};
 use crate::model::fuzzy::{FisConfig, GRID_POINTS};
 use crate::model::gains::{Gains, KanayamaGains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
 use crate::model::limits::Limits;
+use crate::model::metrics::MetricWindow;
 use crate::model::metrics::Mse;
 use crate::model::plant::PlantConfig;
 use crate::model::trajectory::{Infinity, Reference, Star, Trajectory};
 use crate::model::Invalid;
 use it2track_types::graph::Service;
-use it2track_types::Pose;
+use it2track_types::{Pose, TrackingError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -54,6 +55,12 @@ struct ScenarioSection {
     initial_pose: [f64; 3],
     #[serde(default = "default_divergence_limit")]
     divergence_limit: f64,
+    #[serde(default = "default_heading_divergence_limit")]
+    heading_divergence_limit: f64,
+    #[serde(default)]
+    heading_error: HeadingError,
+    #[serde(default)]
+    metric_window: MetricWindow,
     #[serde(default = "default_tick_deadline_ms")]
     tick_deadline_ms: u64,
     #[serde(default = "default_start_timeout_s")]
@@ -74,6 +81,11 @@ fn default_period() -> f64 {
 
 fn default_divergence_limit() -> f64 {
     10.0
+}
+
+/// Two turns beyond the reference: a spin.
+fn default_heading_divergence_limit() -> f64 {
+    4.0 * std::f64::consts::PI
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -275,6 +287,10 @@ pub struct Scenario {
     pub period: f64,
     pub initial_pose: Pose,
     pub divergence_limit: f64,
+    /// Largest |theta_r - theta| (unwrapped) before the robot counts as spinning: diverged.
+    pub heading_divergence_limit: f64,
+    pub heading_error: HeadingError,
+    pub metric_window: MetricWindow,
     pub tick_deadline_ms: u64,
     /// How long the orchestrator waits for external services to connect (s).
     pub start_timeout_s: u64,
@@ -338,7 +354,9 @@ impl ControllerSection {
                     ControllerSpec::It2Pid {
                         gains: values,
                         fis,
-                        derivative_start: self.derivative_start.unwrap_or(DerivativeStart::Zero),
+                        derivative_start: self
+                            .derivative_start
+                            .unwrap_or(DerivativeStart::FirstDeZero),
                         feed_forward: self.feed_forward.unwrap_or(false),
                     },
                     file.reducer().map(str::to_string),
@@ -425,6 +443,12 @@ impl Scenario {
                 format!("must be positive (got {})", s.divergence_limit),
             ));
         }
+        if !(s.heading_divergence_limit > 0.0) {
+            return Err(fail(
+                "scenario.heading_divergence_limit",
+                format!("must be positive (got {})", s.heading_divergence_limit),
+            ));
+        }
         TICK_DEADLINE_MS
             .check(s.tick_deadline_ms)
             .map_err(|p| fail("scenario.tick_deadline_ms", p))?;
@@ -487,6 +511,9 @@ impl Scenario {
             period: s.period,
             initial_pose: Pose { x, y, theta },
             divergence_limit: s.divergence_limit,
+            heading_divergence_limit: s.heading_divergence_limit,
+            heading_error: s.heading_error,
+            metric_window: s.metric_window,
             tick_deadline_ms: s.tick_deadline_ms,
             start_timeout_s: s.start_timeout_s,
             trajectory,
@@ -627,14 +654,22 @@ impl Scenario {
                 fis,
                 self.period,
                 *derivative_start,
+                self.heading_error,
                 feed_forward.then_some(self.plant.half_wheelbase),
             )?)),
-            ControllerSpec::Kanayama(g) => Controller::Kanayama(*g),
+            ControllerSpec::Kanayama(g) => Controller::Kanayama(*g, self.heading_error),
         })
     }
 
+    /// Beyond the position limit, spinning beyond the heading limit, or not finite.
     pub fn is_divergent(&self, reference: &Pose, pose: &Pose) -> bool {
         !pose.is_finite()
             || (reference.x - pose.x).hypot(reference.y - pose.y) > self.divergence_limit
+            || (reference.theta - pose.theta).abs() > self.heading_divergence_limit
+    }
+
+    /// The robot-frame tracking error as this scenario forms it.
+    pub fn tracking_error(&self, reference: &Pose, pose: &Pose) -> TrackingError {
+        tracking_error(reference, pose, self.heading_error)
     }
 }

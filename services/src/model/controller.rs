@@ -6,15 +6,38 @@ use crate::model::Invalid;
 use it2track_types::{Pose, ReferenceSample, TrackingError, WheelCommand};
 use nalgebra::{Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
+use std::f64::consts::{PI, TAU};
+
+/// How the heading error `theta_r - theta` is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HeadingError {
+    /// Wrapped into [-pi, pi): the robot turns the short way.
+    #[default]
+    Wrapped,
+    /// The plain difference of the unwrapped headings.
+    Unwrapped,
+}
+
+impl HeadingError {
+    pub fn of(self, reference: f64, actual: f64) -> f64 {
+        let d = reference - actual;
+        match self {
+            // Inside the range the difference is kept bit for bit.
+            HeadingError::Wrapped if !(-PI..PI).contains(&d) => (d + PI).rem_euclid(TAU) - PI,
+            _ => d,
+        }
+    }
+}
 
 /// `reference - actual` in the robot frame of `pose`.
-pub fn tracking_error(reference: &Pose, pose: &Pose) -> TrackingError {
+pub fn tracking_error(reference: &Pose, pose: &Pose, heading: HeadingError) -> TrackingError {
     let offset = Vector2::new(reference.x - pose.x, reference.y - pose.y);
     let local = Rotation2::new(pose.theta).inverse() * offset;
     TrackingError {
         x: local.x,
         y: local.y,
-        theta: reference.theta - pose.theta,
+        theta: heading.of(reference.theta, pose.theta),
     }
 }
 
@@ -22,8 +45,10 @@ pub fn tracking_error(reference: &Pose, pose: &Pose) -> TrackingError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DerivativeStart {
-    Zero,
-    Error,
+    /// de = 0 at the first tick.
+    FirstDeZero,
+    /// de = e at the first tick (as if the previous error were 0).
+    FirstDeError,
 }
 
 /// What a controller reports beside its command.
@@ -39,14 +64,14 @@ pub struct ControllerOutput {
 #[derive(Debug, Clone)]
 pub enum Controller {
     It2Pid(Box<It2Pid>),
-    Kanayama(KanayamaGains),
+    Kanayama(KanayamaGains, HeadingError),
 }
 
 impl Controller {
     pub fn step(&mut self, reference: &ReferenceSample, measured: &Pose) -> ControllerOutput {
         match self {
             Controller::It2Pid(c) => c.step(reference, measured),
-            Controller::Kanayama(g) => kanayama(g, reference, measured),
+            Controller::Kanayama(g, heading) => kanayama(g, *heading, reference, measured),
         }
     }
 
@@ -64,6 +89,7 @@ pub struct It2Pid {
     fis: It2Fis,
     period: f64,
     derivative_start: DerivativeStart,
+    heading: HeadingError,
     /// With feed-forward: the half wheelbase the reference speeds are mixed with.
     feed_forward: Option<f64>,
     integrators: [f64; 3],
@@ -82,6 +108,7 @@ impl It2Pid {
         fis: &FisConfig,
         period: f64,
         derivative_start: DerivativeStart,
+        heading: HeadingError,
         feed_forward: Option<f64>,
     ) -> Result<Self, Invalid> {
         Ok(It2Pid {
@@ -89,6 +116,7 @@ impl It2Pid {
             fis: fis.build()?,
             period,
             derivative_start,
+            heading,
             feed_forward,
             integrators: [0.0; 3],
             previous_error: None,
@@ -104,12 +132,12 @@ impl It2Pid {
     }
 
     pub fn step(&mut self, reference: &ReferenceSample, measured: &Pose) -> ControllerOutput {
-        let error = tracking_error(&reference.pose, measured);
+        let error = tracking_error(&reference.pose, measured, self.heading);
         let e = error.as_array();
         let de = match (self.previous_error, self.derivative_start) {
             (Some(p), _) => [e[0] - p[0], e[1] - p[1], e[2] - p[2]],
-            (None, DerivativeStart::Zero) => [0.0; 3],
-            (None, DerivativeStart::Error) => e,
+            (None, DerivativeStart::FirstDeZero) => [0.0; 3],
+            (None, DerivativeStart::FirstDeError) => e,
         };
         self.previous_error = Some(e);
         let mut u = [0.0; 3];
@@ -147,8 +175,13 @@ impl It2Pid {
 
 /// Kanayama et al. (1990): `v = v_r cos e_th + k_x e_x`,
 /// `omega = omega_r + v_r (k_y e_y + k_th sin e_th)`, mixed with the paper's sign convention.
-fn kanayama(g: &KanayamaGains, reference: &ReferenceSample, measured: &Pose) -> ControllerOutput {
-    let error = tracking_error(&reference.pose, measured);
+fn kanayama(
+    g: &KanayamaGains,
+    heading: HeadingError,
+    reference: &ReferenceSample,
+    measured: &Pose,
+) -> ControllerOutput {
+    let error = tracking_error(&reference.pose, measured, heading);
     let v = reference.v * error.theta.cos() + g.k_x * error.x;
     let omega = reference.omega + reference.v * (g.k_y * error.y + g.k_theta * error.theta.sin());
     ControllerOutput {
@@ -177,9 +210,49 @@ mod tests {
             y: 2.0,
             theta: 2.0,
         };
-        let e = tracking_error(&reference, &pose);
+        let e = tracking_error(&reference, &pose, HeadingError::Wrapped);
         assert!((e.x - 1.0).abs() < 1e-15 && e.y.abs() < 1e-15);
         assert_eq!(e.theta, 2.0 - std::f64::consts::FRAC_PI_2);
+    }
+
+    #[test]
+    fn the_wrapped_heading_error_turns_the_short_way() {
+        let wrapped = |r: f64, a: f64| HeadingError::Wrapped.of(r, a);
+        assert_eq!(
+            wrapped(0.3, 0.1),
+            0.3 - 0.1,
+            "inside the range, bit for bit"
+        );
+        assert!((wrapped(0.0, 3.5) - (TAU - 3.5)).abs() < 1e-12);
+        assert!((wrapped(0.0, -3.5) - (3.5 - TAU)).abs() < 1e-12);
+        assert!((wrapped(100.0, 0.0) - (100.0 - 16.0 * TAU)).abs() < 1e-9);
+        assert_eq!(wrapped(PI, 0.0), -PI, "[-pi, pi)");
+        assert_eq!(HeadingError::Unwrapped.of(0.0, 3.5), -3.5);
+    }
+
+    #[test]
+    fn a_robot_3_5_rad_off_turns_the_short_way() {
+        let reference = ReferenceSample::default();
+        let measured = Pose {
+            theta: 3.5,
+            ..reference.pose
+        };
+        // Heading rate: (left - right) / 2L; the short way from 3.5 to 0 is up, to 2 pi.
+        let turn = |heading| {
+            let mut c = It2Pid::new(
+                Gains::TABLE_II,
+                &FisConfig::default(),
+                0.1,
+                DerivativeStart::FirstDeZero,
+                heading,
+                None,
+            )
+            .unwrap();
+            let out = c.step(&reference, &measured);
+            out.command.left - out.command.right
+        };
+        assert!(turn(HeadingError::Wrapped) > 0.0);
+        assert!(turn(HeadingError::Unwrapped) < 0.0);
     }
 
     #[test]
@@ -193,7 +266,12 @@ mod tests {
             v: 0.3,
             omega: 0.5,
         };
-        let out = kanayama(&KanayamaGains::default(), &reference, &reference.pose);
+        let out = kanayama(
+            &KanayamaGains::default(),
+            HeadingError::Wrapped,
+            &reference,
+            &reference.pose,
+        );
         assert!((out.command.right - (0.3 - 0.05)).abs() < 1e-15);
         assert!((out.command.left - (0.3 + 0.05)).abs() < 1e-15);
     }
@@ -204,7 +282,8 @@ mod tests {
             Gains::TABLE_II,
             &FisConfig::default(),
             0.1,
-            DerivativeStart::Zero,
+            DerivativeStart::FirstDeZero,
+            HeadingError::Wrapped,
             None,
         )
         .unwrap();

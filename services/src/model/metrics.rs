@@ -34,6 +34,27 @@ pub struct EpisodeMetrics {
     pub steps: u64,
 }
 
+/// Which ticks' errors the MSEs average over an episode of N steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MetricWindow {
+    /// k = 1..N: the poses after control, the final one included, the start excluded.
+    #[default]
+    AfterControl,
+    /// k = 0..N-1: from the untouched start pose, the final pose left out.
+    FromStart,
+}
+
+impl MetricWindow {
+    /// Whether tick `k`'s error counts (`last`: the final tick, k = N).
+    pub fn counts(self, k: u64, last: bool) -> bool {
+        match self {
+            MetricWindow::AfterControl => k > 0,
+            MetricWindow::FromStart => !last,
+        }
+    }
+}
+
 /// Running sums of one episode.
 #[derive(Debug, Clone, Default)]
 pub struct MetricsAccumulator {
@@ -61,7 +82,7 @@ impl MetricsAccumulator {
         error: &TrackingError,
         reference: &Pose,
         actual: &Pose,
-        command: &WheelCommand,
+        command: Option<&WheelCommand>,
     ) {
         let robot = error.as_array();
         let global = [
@@ -77,10 +98,12 @@ impl MetricsAccumulator {
         self.max.y = self.max.y.max(error.y.abs());
         self.max.theta = self.max.theta.max(error.theta.abs());
         self.max.position = self.max.position.max(global[0].hypot(global[1]));
-        self.max_wheel_speed = self
-            .max_wheel_speed
-            .max(command.right.abs())
-            .max(command.left.abs());
+        if let Some(command) = command {
+            self.max_wheel_speed = self
+                .max_wheel_speed
+                .max(command.right.abs())
+                .max(command.left.abs());
+        }
         self.steps += 1;
     }
 

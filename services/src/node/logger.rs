@@ -6,7 +6,7 @@ use super::inbox::Inbox;
 use super::plan::Plan;
 use super::{unexpected, Io, Node, NodeError, Outbox, Wake};
 use crate::config::scenario::Scenario;
-use crate::model::controller::{tracking_error, ControllerOutput};
+use crate::model::controller::ControllerOutput;
 use crate::model::metrics::MetricsAccumulator;
 use crate::record::{EpisodeResult, EpisodeSource, LogEnd, LogHeader, RecordSink, TickRecord};
 use it2track_types::graph::{Sample, Service, Topic};
@@ -67,6 +67,8 @@ struct LoggerEpisode {
     next: u64,
     over: bool,
     lost_ticks: u64,
+    /// Ticks written to the log.
+    recorded: u64,
 }
 
 impl LoggerEpisode {
@@ -134,6 +136,7 @@ impl<S: RecordSink> Node for LoggerNode<S> {
             next: 0,
             over: false,
             lost_ticks: 0,
+            recorded: 0,
         });
         self.references.reset(reset.episode, from)?;
         self.poses.reset(reset.episode, from)?;
@@ -231,7 +234,15 @@ fn record_complete_ticks<S: RecordSink, O: Outbox>(
             let diverged = e
                 .scenario
                 .is_divergent(&reference.reference.pose, &pose.pose);
-            if kind == TickKind::Final as u32 || diverged {
+            let last = kind == TickKind::Final as u32;
+            if last || diverged {
+                if last && !diverged && e.scenario.metric_window.counts(e.next, true) {
+                    let error = e
+                        .scenario
+                        .tracking_error(&reference.reference.pose, &pose.pose);
+                    e.metrics
+                        .record(&error, &reference.reference.pose, &pose.pose, None);
+                }
                 let result = EpisodeResult {
                     metrics: e.metrics.finish(),
                     diverged,
@@ -239,7 +250,7 @@ fn record_complete_ticks<S: RecordSink, O: Outbox>(
                     lost_ticks: e.lost_ticks,
                 };
                 let end = LogEnd {
-                    ticks: result.metrics.steps,
+                    ticks: e.recorded,
                     lost_ticks: e.lost_ticks,
                     diverged,
                 };
@@ -270,9 +281,18 @@ fn record_complete_ticks<S: RecordSink, O: Outbox>(
             e.next += 1;
             continue;
         };
-        let error = tracking_error(&reference.reference.pose, &pose.pose);
-        e.metrics
-            .record(&error, &reference.reference.pose, &pose.pose, &c.command);
+        let error = e
+            .scenario
+            .tracking_error(&reference.reference.pose, &pose.pose);
+        if e.scenario.metric_window.counts(e.next, false) {
+            e.metrics.record(
+                &error,
+                &reference.reference.pose,
+                &pose.pose,
+                Some(&c.command),
+            );
+        }
+        e.recorded += 1;
         sink.record(&TickRecord {
             tick: e.next,
             reference: reference.reference,

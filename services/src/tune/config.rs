@@ -313,14 +313,7 @@ impl Tuning {
             let values = match point {
                 StartPoint::Values(v) => v.clone(),
                 StartPoint::GainSet(name) => {
-                    let (gain_file, gain_label) =
-                        GainFile::locate(name, origin.dir(), &label, &key)?;
-                    objective.terms[0]
-                        .0
-                        .clone()
-                        .with_gain_file(&gain_file)
-                        .map_err(|p| p.in_file(&gain_label))?
-                        .parameters()
+                    objective.candidate_of(GainFile::locate(name, origin.dir(), &label, &key)?)?
                 }
             };
             if values.len() != dimension || !values.iter().all(|v| v.is_finite()) {

@@ -1,5 +1,7 @@
 //! The objective a candidate gain set is scored on.
 
+use crate::config::error::ConfigError;
+use crate::config::gain_file::GainFile;
 use crate::config::scenario::Scenario;
 use crate::node::NodeError;
 use crate::record::EpisodeResult;
@@ -84,6 +86,16 @@ impl Objective {
     }
 
     /// Runs the candidate in-process on every term.
+    /// A gain set (and its label, for errors) as a candidate of this objective.
+    pub fn candidate_of(&self, (file, label): (GainFile, String)) -> Result<Vec<f64>, ConfigError> {
+        Ok(self.terms[0]
+            .0
+            .clone()
+            .with_gain_file(&file)
+            .map_err(|p| p.in_file(&label))?
+            .parameters())
+    }
+
     pub fn evaluate(&self, candidate: &[f64]) -> Result<Evaluation, NodeError> {
         let episodes = (0..self.terms.len())
             .map(|i| simulate(&self.scenario(i, candidate)))

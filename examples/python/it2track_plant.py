@@ -1,0 +1,148 @@
+"""The plant's side of the it2track service interface (docs/interfaces.md) for Python drivers:
+the payloads, the ports' QoS, the resolved scenario and the constants every plant driver needs.
+`plant_driver.py` (the kinematic model) and `../mujoco/plant_driver.py` (MuJoCo) use it.
+
+Requires `pip install iceoryx2==0.10.0` and Python 3.11 or newer.
+"""
+
+import ctypes
+import json
+import os
+
+import iceoryx2 as iox
+
+TICK_STEP, TICK_FINAL, TICK_SHUTDOWN, TICK_RESET, TICK_JOIN = 0, 1, 2, 3, 4
+PLANT_SERVICE_INDEX = 1  # docs/interfaces.md, it2track::Heartbeat
+HEARTBEAT_INTERVAL_S = 0.1
+NO_EPISODE = 2**64 - 1
+
+
+# Payloads: repr(C), little-endian, alignment 8 (docs/interfaces.md, "Payloads").
+class Tick(ctypes.Structure):
+    _fields_ = [
+        ("episode", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("kind", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::Tick"
+
+
+class EpisodeReset(ctypes.Structure):
+    _fields_ = [
+        ("episode", ctypes.c_uint64),
+        ("scenario", ctypes.c_uint32),
+        ("parameter_count", ctypes.c_uint32),
+        ("parameters", ctypes.c_double * 24),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::EpisodeReset"
+
+
+class PoseMsg(ctypes.Structure):
+    _fields_ = [
+        ("episode", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("x", ctypes.c_double),
+        ("y", ctypes.c_double),
+        ("theta", ctypes.c_double),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::PoseMsg"
+
+
+class WheelMsg(ctypes.Structure):
+    _fields_ = [
+        ("episode", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("right", ctypes.c_double),
+        ("left", ctypes.c_double),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::WheelMsg"
+
+
+class Heartbeat(ctypes.Structure):
+    _fields_ = [
+        ("service", ctypes.c_uint32),
+        ("pid", ctypes.c_uint32),
+        ("episode", ctypes.c_uint64),
+        ("count", ctypes.c_uint64),
+        ("rejected", ctypes.c_uint64),
+        ("missing", ctypes.c_uint64),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "it2track::Heartbeat"
+
+
+class DriverError(Exception):
+    pass
+
+
+def resolved_scenario():
+    """The resolved scenario (IT2TRACK_SCENARIO_JSON, or <IT2TRACK_RUN_DIR>/scenario.json) as a
+    dict, and where it came from."""
+    text = os.environ.get("IT2TRACK_SCENARIO_JSON")
+    source = "IT2TRACK_SCENARIO_JSON"
+    if not text:
+        source = os.path.join(os.environ.get("IT2TRACK_RUN_DIR", ""), "scenario.json")
+        try:
+            with open(source) as f:
+                text = f.read()
+        except OSError as e:
+            raise DriverError(
+                f"neither IT2TRACK_SCENARIO_JSON nor {source} gives the scenario ({e.strerror})"
+            )
+    try:
+        return json.loads(text), source
+    except json.JSONDecodeError as e:
+        raise DriverError(f"{source}: not JSON ({e})")
+
+
+def receive_all(subscriber, payload_type):
+    """Drains a subscriber, returning copies of the payloads in arrival order."""
+    out = []
+    while True:
+        sample = subscriber.receive()
+        if sample is None:
+            return out
+        msg = payload_type()
+        ctypes.memmove(ctypes.byref(msg), sample.payload_ptr, ctypes.sizeof(msg))
+        sample.delete()
+        out.append(msg)
+
+
+def open_pubsub(node, name, payload_type):
+    return (
+        node.service_builder(iox.ServiceName.new(name))
+        .publish_subscribe(payload_type)
+        .subscriber_max_buffer_size(16)
+        .history_size(0)
+        .max_publishers(16 if name == "it2track/heartbeat" else 4)
+        .max_subscribers(8)
+        .max_nodes(16)
+        .enable_safe_overflow(True)
+        .open_or_create()
+    )
+
+
+def open_event(node, name):
+    return (
+        node.service_builder(iox.ServiceName.new(name))
+        .event()
+        .max_notifiers(8)
+        .max_listeners(8)
+        .max_nodes(16)
+        .open_or_create()
+    )

@@ -1,0 +1,251 @@
+//! `it2track study physics`: the controllers on the MuJoCo plant (examples/mujoco) instead of
+//! the kinematic model they were designed and tuned on: nominal and robust star, a robot that
+//! grips, the default robot, lower friction and a heavier payload. Each run is a real
+//! lockstep `it2track run` with the physics-engine driver as its plant.
+
+use super::StudyOutput;
+use crate::output::plot::{self, Panel, PALETTE};
+use crate::output::report::{StudyOutcome, Table};
+use crate::supervisor::child_run::{run_scenario, Outcome};
+use anyhow::{bail, Context, Result};
+use rayon::prelude::*;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+#[derive(clap::Args, Clone)]
+pub struct PhysicsArgs {
+    /// The MuJoCo scenarios (configs/physics of the repository; their driver command is
+    /// relative to the repository root, the working directory).
+    #[arg(long, default_value = "configs/physics")]
+    pub configs: PathBuf,
+    /// Runs at once (each is a pipeline of six processes).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=16))]
+    pub jobs: u16,
+    #[command(flatten)]
+    pub output: StudyOutput,
+}
+
+/// A controller: a gain set, type-1 when its footprint is zero.
+struct Contender {
+    label: &'static str,
+    gains: &'static str,
+    type1: bool,
+}
+
+const CONTENDERS: [Contender; 4] = [
+    Contender {
+        label: "IT2, Table II",
+        gains: "table2",
+        type1: false,
+    },
+    Contender {
+        label: "IT2, tuned-star-robust",
+        gains: "tuned-star-robust",
+        type1: false,
+    },
+    Contender {
+        label: "type-1, type1-star-robust",
+        gains: "type1-star-robust",
+        type1: true,
+    },
+    Contender {
+        label: "Kanayama, kanayama-star",
+        gains: "kanayama-star",
+        type1: false,
+    },
+];
+
+/// A robot: the `[plant.mujoco]` keys it changes.
+struct Robot {
+    label: &'static str,
+    keys: &'static [(&'static str, f64)],
+}
+
+const GRIPPY: &[(&str, f64)] = &[("friction", 2.0), ("force_limit", 3.0)];
+
+const ROBOTS: [Robot; 4] = [
+    Robot {
+        label: "grips: friction 2, force limit 3 N m",
+        keys: GRIPPY,
+    },
+    Robot {
+        label: "default: friction 1, force limit 2 N m",
+        keys: &[],
+    },
+    Robot {
+        label: "grips, friction lowered to 0.6",
+        keys: &[("friction", 0.6), ("force_limit", 3.0)],
+    },
+    Robot {
+        label: "grips, 2 kg payload",
+        keys: &[
+            ("friction", 2.0),
+            ("force_limit", 3.0),
+            ("payload_mass", 2.0),
+        ],
+    },
+];
+
+const SCENARIOS: [&str; 2] = ["star-mujoco", "star-robust-mujoco"];
+
+/// The scenario text with the robot's keys and, for type-1, a zero footprint.
+fn variant(text: &str, robot: &Robot, type1: bool) -> Result<String> {
+    let mut table: toml::Table = toml::from_str(text)?;
+    let plant = table
+        .get_mut("plant")
+        .and_then(|p| p.get_mut("mujoco"))
+        .and_then(|m| m.as_table_mut())
+        .context("the scenario has no [plant.mujoco] table")?;
+    for (key, value) in robot.keys {
+        plant.insert(key.to_string(), (*value).into());
+    }
+    if type1 {
+        let controller = table
+            .get_mut("controller")
+            .and_then(|c| c.as_table_mut())
+            .context("the scenario has no [controller] table")?;
+        let fis = controller
+            .entry("fis")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let Some(fis) = fis.as_table_mut() {
+            fis.insert("centre_spread".into(), 0.0.into());
+        }
+    }
+    Ok(toml::to_string(&table)?)
+}
+
+/// The actuator figures the driver wrote for the run's last episode.
+fn actuators(run_dir: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(run_dir.join("mujoco.json")).ok()?;
+    let stats: serde_json::Value = serde_json::from_str(&text).ok()?;
+    stats["episodes"].as_array()?.last().cloned()
+}
+
+type Path2 = Vec<(f64, f64)>;
+
+/// (reference, path) of a run, from its ticks.csv.
+fn paths(run_dir: &Path) -> Option<(Path2, Path2)> {
+    let mut reader = csv::Reader::from_path(run_dir.join("ticks.csv")).ok()?;
+    let header = reader.headers().ok()?.clone();
+    let at = |name: &str| header.iter().position(|h| h == name);
+    let (rx, ry, x, y) = (at("ref_x")?, at("ref_y")?, at("x")?, at("y")?);
+    let (mut reference, mut path) = (Vec::new(), Vec::new());
+    for row in reader.records().flatten() {
+        let v = |i: usize| row.get(i).and_then(|s| s.parse::<f64>().ok());
+        reference.push((v(rx)?, v(ry)?));
+        path.push((v(x)?, v(y)?));
+    }
+    Some((reference, path))
+}
+
+pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
+    let driver = Path::new("examples/mujoco/plant_driver.py");
+    if !driver.is_file() || !args.configs.is_dir() {
+        bail!(
+            "{} and {} are not here: run the physics study from the repository root",
+            driver.display(),
+            args.configs.display()
+        );
+    }
+    let dir = args.output.dir("study-physics")?;
+    let mut runs = Vec::new();
+    for scenario in SCENARIOS {
+        let path = args.configs.join(format!("{scenario}.toml"));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        for (r, robot) in ROBOTS.iter().enumerate() {
+            for (c, contender) in CONTENDERS.iter().enumerate() {
+                runs.push((scenario, r, c, variant(&text, robot, contender.type1)?));
+            }
+        }
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs as usize)
+        .build()?;
+    let outcomes: Vec<Result<Outcome>> = pool.install(|| {
+        runs.par_iter()
+            .map(|(scenario, r, c, text)| {
+                let case = dir.join(format!("{scenario}-robot{r}-{}", CONTENDERS[*c].gains));
+                let options = ["--gains".to_string(), CONTENDERS[*c].gains.to_string()];
+                run_scenario(text, &case, &options, Duration::from_secs(600))
+            })
+            .collect()
+    });
+    let mut table = Table::new(&[
+        "scenario",
+        "robot",
+        "controller",
+        "MSE_path",
+        "peak command (m/s)",
+        "saturated ticks",
+        "diverged",
+    ]);
+    let mut rows = Vec::new();
+    let mut figures = Vec::new();
+    let mut curves: Vec<Vec<plot::Series>> = SCENARIOS.iter().map(|_| Vec::new()).collect();
+    for ((scenario, r, c, _), outcome) in runs.iter().zip(outcomes) {
+        let outcome = outcome?;
+        let Some(result) = &outcome.json else {
+            bail!(
+                "{scenario} with {} failed: {}",
+                CONTENDERS[*c].gains,
+                outcome.error.as_deref().unwrap_or("no result")
+            );
+        };
+        let stats = actuators(&outcome.run_dir).unwrap_or_default();
+        let mse = result["mse"]["path"].as_f64();
+        let diverged = result["diverged"].as_bool().unwrap_or(true);
+        let peak = stats["peak_command_wheel_speed"].as_f64();
+        let saturated = stats["saturated_ticks"].as_u64();
+        let show = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("-".into(), f);
+        table.rows.push(vec![
+            scenario.to_string(),
+            ROBOTS[*r].label.to_string(),
+            CONTENDERS[*c].label.to_string(),
+            show(mse, &|v| format!("{v:.3e}")),
+            show(peak, &|v| format!("{v:.2}")),
+            saturated.map_or("-".into(), |s| s.to_string()),
+            if diverged { "yes" } else { "no" }.into(),
+        ]);
+        rows.push(json!({"scenario": scenario, "robot": ROBOTS[*r].label,
+                         "controller": CONTENDERS[*c].label, "gains": CONTENDERS[*c].gains,
+                         "mse_path": mse, "diverged": diverged, "actuators": stats,
+                         "run_dir": outcome.run_dir.display().to_string()}));
+        if *r == 0 {
+            if let Some((reference, path)) = paths(&outcome.run_dir) {
+                let s = SCENARIOS.iter().position(|n| n == scenario).unwrap_or(0);
+                if curves[s].is_empty() {
+                    curves[s].push(plot::line("reference", PALETTE[0], reference));
+                }
+                curves[s].push(plot::line(CONTENDERS[*c].label, PALETTE[c + 1], path));
+            }
+        }
+    }
+    for (scenario, series) in SCENARIOS.iter().zip(curves) {
+        let figure = plot::Figure {
+            name: if *scenario == "star-mujoco" {
+                "physics-star"
+            } else {
+                "physics-star-robust"
+            },
+            title: format!("{scenario}: paths on the MuJoCo robot that grips"),
+            panels: vec![Panel {
+                ..plot::panel("x (m)", "y (m)", series)
+            }],
+        };
+        let [_, png] = plot::save(&figure, &dir.join("plots"))?;
+        figures.push(png);
+    }
+    Ok(StudyOutcome {
+        title: "Physics-engine plant".into(),
+        setup: "Lockstep runs with the MuJoCo plant driver (examples/mujoco) in place of the \
+                kinematic plant: 50 physics steps per 0.1 s tick; each controller on four \
+                robots; peak command and torque-saturated ticks from the driver's mujoco.json."
+            .into(),
+        table,
+        json: json!({"study": "physics", "runs": rows, "out": dir.display().to_string()}),
+        dir,
+        figures,
+    })
+}

@@ -1,0 +1,215 @@
+//! The physics-engine plant (examples/mujoco): the MuJoCo robot against the kinematic model on
+//! its own, and in the pipeline in place of the plant: it tracks the star from the paper's start
+//! with Table II gains when its tyres grip well enough, diverges with the default robot's, and
+//! a killed driver is restarted and its episode runs again.
+
+use crate::cli::{run_json, scratch_dir};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The kinematic check's tolerance on every relative error (examples/mujoco/kinematic_check.py).
+const KINEMATIC_TOLERANCE: f64 = 0.05;
+
+/// The bound on MSE_path of the star with the grippy robot: measured 4.78e-3 (robot frame;
+/// 3.33e-3 for the kinematic plant with `integration = "exact-arc"`, 6.16e-5 with the
+/// default Euler step), so three times that.
+const STAR_MSE_PATH_BOUND: f64 = 0.015;
+
+/// Tyres and motors with which the robot can follow the paper's star start, which asks for
+/// more than 10 m/s^2 at once (the default robot's friction of 1 gives at most 9.81).
+const GRIPPY: &[(&str, &str)] = &[("friction", "2.0"), ("force_limit", "3.0")];
+
+fn example(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples/mujoco")
+        .join(name)
+        .canonicalize()
+        .unwrap()
+}
+
+/// configs/physics/star-mujoco.toml with the driver started by the venv's Python at its
+/// absolute path, `robot` replacing entries of its [plant.mujoco] table and `extra` appended.
+fn scenario(dir: &Path, name: &str, robot: &[(&str, &str)], extra: &str) -> String {
+    let base = include_str!("../../configs/physics/star-mujoco.toml");
+    let command = r#"command = [".venv/bin/python3", "examples/mujoco/plant_driver.py"]"#;
+    assert!(base.contains(command), "the config's plant command changed");
+    let mut text = base.replace(
+        command,
+        &format!(
+            "command = [{:?}, {:?}]",
+            crate::cli::python(),
+            example("plant_driver.py")
+        ),
+    );
+    for (key, value) in robot {
+        let prefix = format!("{key} = ");
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(&prefix))
+            .unwrap_or_else(|| panic!("no {key} in [plant.mujoco]"))
+            .to_string();
+        text = text.replace(&line, &format!("{key} = {value}"));
+    }
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, format!("{text}\n{extra}\n")).unwrap();
+    path.display().to_string()
+}
+
+/// The episodes the driver recorded in the run's mujoco.json.
+fn mujoco_json(out: &Path) -> Value {
+    let text = std::fs::read_to_string(out.join("mujoco.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+fn logged_ticks(csv: &Path) -> Vec<u64> {
+    let text = std::fs::read_to_string(csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect()
+}
+
+/// The run's orchestrator pid, from the iceoryx2 prefix `it2t<pid>_` in its config.
+fn orchestrator_pid(out: &Path) -> u32 {
+    let config = std::fs::read_to_string(out.join("iceoryx2.toml")).unwrap();
+    let start = config.find("it2t").unwrap() + 4;
+    let digits: String = config[start..]
+        .chars()
+        .take_while(char::is_ascii_digit)
+        .collect();
+    digits.parse().unwrap()
+}
+
+fn service<'a>(run: &'a Value, name: &str) -> &'a Value {
+    run["supervision"]["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == name)
+        .unwrap_or_else(|| panic!("{name} missing from {run}"))
+}
+
+#[test]
+fn the_mujoco_robot_drives_and_turns_as_the_kinematic_model_at_low_speed() {
+    let output = Command::new(crate::cli::python())
+        .arg(example("kinematic_check.py"))
+        .args(["--tolerance", &KINEMATIC_TOLERANCE.to_string()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let check: Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(check["passed"], true, "{check}");
+    assert_eq!(check["steps_per_tick"], 50, "{check}");
+    for case in ["straight", "turn", "spin"] {
+        let c = &check["cases"][case];
+        for error in ["v_rel_error", "omega_rel_error"] {
+            let e = c[error].as_f64().unwrap();
+            assert!(e <= KINEMATIC_TOLERANCE, "{case} {error}: {c}");
+        }
+        // Measured past the start-up, with the motors below their limit.
+        assert_eq!(c["saturated_steps_measured"], 0, "{case}: {c}");
+    }
+    // The paper's sign convention: the faster left wheel turns the robot positively.
+    for case in ["turn", "spin"] {
+        let omega = check["cases"][case]["omega"].as_f64().unwrap();
+        assert!(omega > 0.0, "{case}: {}", check["cases"][case]);
+    }
+}
+
+#[test]
+fn the_mujoco_plant_tracks_the_star_with_grippy_tyres_and_table2_gains() {
+    let dir = scratch_dir("physics-star");
+    let config = scenario(&dir, "star", GRIPPY, "");
+    let out = dir.join("run");
+    let run = run_json(&config, &out, &[]);
+    assert_eq!(run["clock"]["mode"], "lockstep");
+    assert_eq!(run["completed"], true, "{run}");
+    assert_eq!(run["diverged"], false, "{run}");
+    assert_eq!(run["lost_ticks"], 0, "{run}");
+    let mse = run["mse"]["path"].as_f64().unwrap();
+    assert!(mse < STAR_MSE_PATH_BOUND, "MSE_path {mse}");
+    let plant = service(&run, "plant");
+    assert!(plant["heartbeat_time_s"].is_f64(), "{plant}");
+    let stats = mujoco_json(&out);
+    assert_eq!(stats["steps_per_tick"], 50, "{stats}");
+    let episodes = stats["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 1, "{stats}");
+    assert_eq!(episodes[0]["reached_final_tick"], true, "{stats}");
+    assert_eq!(episodes[0]["ticks_driven"], 600, "{stats}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_default_mujoco_robot_cannot_follow_the_papers_star_start() {
+    // The first commands ask for more acceleration than tyres with friction 1 give: the wheels
+    // slip, the motors saturate and the controller winds up until the robot is lost.
+    let dir = scratch_dir("physics-default");
+    let config = scenario(&dir, "star-default", &[], "");
+    let out = dir.join("run");
+    let run = run_json(&config, &out, &[]);
+    assert_eq!(run["diverged"], true, "{run}");
+    let stats = mujoco_json(&out);
+    let episode = &stats["episodes"][0];
+    assert_eq!(episode["reached_final_tick"], false, "{stats}");
+    let driven = episode["ticks_driven"].as_u64().unwrap();
+    let saturated = episode["saturated_ticks"].as_u64().unwrap();
+    assert!(driven < 600 && 2 * saturated >= driven, "{stats}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_killed_mujoco_plant_is_restarted_and_its_episode_runs_again() {
+    let dir = scratch_dir("physics-kill");
+    let tick = 100;
+    let kill = format!("[[faults]]\nservice = \"plant\"\naction = \"kill\"\ntick = {tick}\n");
+    let killed = scenario(&dir, "killed", GRIPPY, &kill);
+    let out = dir.join("killed");
+    let run = run_json(&killed, &out, &[]);
+    assert_eq!(run["completed"], true, "{run}");
+    assert_eq!(run["diverged"], false, "{run}");
+    for name in ["reference", "plant", "disturbance", "controller", "logger"] {
+        let expected = u64::from(name == "plant");
+        assert_eq!(service(&run, name)["restarts"], expected, "{name}: {run}");
+    }
+    let faults = run["supervision"]["faults"].as_array().unwrap();
+    assert_eq!(faults.len(), 1, "{faults:?}");
+    let fault = &faults[0];
+    assert_eq!(fault["service"], "plant");
+    assert_eq!(fault["tick"], tick);
+    assert!(
+        fault["cause"].as_str().unwrap().contains("SIGKILL"),
+        "{fault}"
+    );
+    // In lockstep the episode ran again from tick 0 under a new id; the interrupted attempt's
+    // ticks are kept, and the new one is the undisturbed run (MuJoCo is deterministic).
+    assert_eq!(fault["ticks_lost"], tick, "{fault}");
+    let attempt = logged_ticks(Path::new(fault["attempt_log"].as_str().unwrap()));
+    assert_eq!(attempt, (0..tick).collect::<Vec<_>>());
+    assert_eq!(
+        logged_ticks(&out.join("ticks.csv")),
+        (0..600).collect::<Vec<_>>()
+    );
+    let stats = mujoco_json(&out);
+    let episodes = stats["episodes"].as_array().unwrap();
+    assert_eq!(
+        episodes.len(),
+        1,
+        "the killed driver wrote nothing: {stats}"
+    );
+    assert_eq!(episodes[0]["episode"], 1, "{stats}");
+    assert_eq!(episodes[0]["reached_final_tick"], true, "{stats}");
+    crate::faults::assert_nothing_left(orchestrator_pid(&out));
+    let undisturbed = run_json(
+        &scenario(&dir, "undisturbed", GRIPPY, ""),
+        &dir.join("undisturbed"),
+        &[],
+    );
+    assert_eq!(run["mse"], undisturbed["mse"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
