@@ -6,7 +6,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use it2track_iceoryx2::stop_flag;
 use it2track_services::config::gain_file::GainFile;
 use it2track_services::tune::config::Tuning;
-use it2track_services::tune::objective::{Evaluation, Objective};
+use it2track_services::tune::objective::{Evaluation, Objective, Validation};
 use it2track_services::tune::optimize::{GenerationSummary, Optimizer};
 use it2track_types::messages::EpisodeReset;
 use rayon::prelude::*;
@@ -29,7 +29,7 @@ pub enum Backend {
 #[derive(clap::Args)]
 pub struct TuneArgs {
     /// Tuner config file, or the name of an embedded one: tune/NAME for NAME in star,
-    /// star-de, star-ff, star-robust, infinity, infinity-de, infinity-ff, kanayama-star,
+    /// star-de, star-ff, star-robust, star-monte-carlo, infinity, infinity-de, infinity-ff, kanayama-star,
     /// kanayama-infinity, paper-star, paper-star-pairwise, paper-star-de, paper-star-random,
     /// type1-star-robust.
     #[arg(long, default_value = "tune/star", conflicts_with = "resume")]
@@ -122,8 +122,8 @@ impl Evaluator for ThroughPipeline {
     fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
         let mut evaluations = Vec::with_capacity(batch.len());
         for candidate in batch {
-            let mut episodes = Vec::with_capacity(self.objective.terms.len());
-            for (index, (scenario, _)) in self.objective.terms.iter().enumerate() {
+            let mut episodes = Vec::new();
+            for (index, scenario) in self.objective.scenarios().enumerate() {
                 // The pipeline numbers the episodes.
                 let reset = EpisodeReset::with_parameters(0, index as u32, candidate)
                     .context("more parameters than an episode reset carries")?;
@@ -258,6 +258,8 @@ pub fn run(args: TuneArgs) -> Result<()> {
     let evaluations_before = state.optimizer.evaluations();
     let limit = args.stop_after.unwrap_or(usize::MAX);
     let mut best_episodes: Option<Evaluation> = None;
+    // The best candidate on the held-out draws, measured whenever the best changes.
+    let mut validation: Option<Validation> = None;
     let mut interrupted = false;
     while state.optimizer.generation() < limit {
         if stop.load(Ordering::SeqCst) {
@@ -280,6 +282,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         let summary = state.optimizer.tell(&costs)?;
         if state.optimizer.best().map(|b| b.1) != best_before {
             let (best, _) = state.optimizer.best().expect("a best after a tell");
+            validation = tuning.objective.validate(best)?;
             best_episodes = batch
                 .iter()
                 .zip(evaluations)
@@ -294,7 +297,13 @@ pub fn run(args: TuneArgs) -> Result<()> {
             write_history(&dir, &state.history)?;
             let rate = (state.optimizer.evaluations() - evaluations_before) as f64
                 / started.elapsed().as_secs_f64();
-            bar.set_message(format!("best {:.4e}  {rate:.0} eval/s", summary.best));
+            let held_out = validation.as_ref().map_or(String::new(), |v| {
+                format!("  held-out {:.4e} ({} diverged)", v.aggregate, v.diverged)
+            });
+            bar.set_message(format!(
+                "best {:.4e}{held_out}  {rate:.0} eval/s",
+                summary.best
+            ));
             bar.set_position(summary.generation as u64);
         }
     }
@@ -308,12 +317,17 @@ pub fn run(args: TuneArgs) -> Result<()> {
         Some(e) => e,
         None => tuning.objective.evaluate(&best)?,
     };
+    let validation = match validation {
+        Some(v) => Some(v),
+        None => tuning.objective.validate(&best)?,
+    };
     let report = Report {
         tuning: &tuning,
         state: &state,
         best: &best,
         cost,
         evaluation: &evaluation,
+        validation: validation.as_ref(),
         backend: args.backend,
         workers,
         wall_s,
@@ -357,6 +371,7 @@ struct Report<'a> {
     best: &'a [f64],
     cost: f64,
     evaluation: &'a Evaluation,
+    validation: Option<&'a Validation>,
     backend: Backend,
     workers: usize,
     wall_s: f64,
@@ -434,6 +449,15 @@ impl Report<'_> {
             mse.insert(s.name.clone(), e.metrics.mse.path.into());
         }
         put("mse_path", mse.into());
+        if let Some(v) = self.validation {
+            let mut held_out = toml::Table::new();
+            held_out.insert("aggregate".into(), v.aggregate.into());
+            held_out.insert("median_mse_path".into(), v.median_mse_path.into());
+            held_out.insert("p95_mse_path".into(), v.p95_mse_path.into());
+            held_out.insert("max_mse_path".into(), v.max_mse_path.into());
+            held_out.insert("diverged".into(), (v.diverged as i64).into());
+            put("validation", held_out.into());
+        }
         GainFile::new(
             self.tuning.objective.parameter_names(),
             self.best,
@@ -462,6 +486,7 @@ impl Report<'_> {
             "complete": self.state.optimizer.is_done(),
             "gains": names.iter().zip(self.best).map(|(n, v)| (n.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
             "scenarios": self.scenarios(),
+            "validation": self.validation,
             "out": dir.display().to_string(),
         })
     }
@@ -503,6 +528,12 @@ impl Report<'_> {
                 m.theta,
                 m.path,
                 if e.diverged { "  DIVERGED" } else { "" }
+            );
+        }
+        if let Some(v) = self.validation {
+            out += &format!(
+                "held-out draws: aggregate {:.4e}, median {:.4e}, p95 {:.4e}, max {:.4e}, {} diverged\n",
+                v.aggregate, v.median_mse_path, v.p95_mse_path, v.max_mse_path, v.diverged
             );
         }
         out += &format!(

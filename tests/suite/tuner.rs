@@ -202,6 +202,25 @@ fn read(path: impl AsRef<Path>) -> String {
         .unwrap_or_else(|e| panic!("{}: {e}", path.as_ref().display()))
 }
 
+/// A run of `config` into `out` stopped after `generations` and resumed to its end.
+fn stopped_and_resumed(config: &str, out: &Path, generations: usize) -> Value {
+    let partial = it2track(&[
+        "tune",
+        "--config",
+        config,
+        "--out",
+        out.to_str().unwrap(),
+        "--stop-after",
+        &generations.to_string(),
+    ]);
+    assert!(
+        partial.status.success(),
+        "{}",
+        String::from_utf8_lossy(&partial.stderr)
+    );
+    tune(&["--resume", out.to_str().unwrap()])
+}
+
 /// The history without its wall-clock column.
 fn history(dir: &Path) -> Vec<String> {
     read(dir.join("history.csv"))
@@ -248,21 +267,7 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
         let whole = dir.join(format!("whole-{label}"));
         let split = dir.join(format!("split-{label}"));
         let full = tune(&["--config", &config, "--out", whole.to_str().unwrap()]);
-        let partial = it2track(&[
-            "tune",
-            "--config",
-            &config,
-            "--out",
-            split.to_str().unwrap(),
-            "--stop-after",
-            "2",
-        ]);
-        assert!(
-            partial.status.success(),
-            "{}",
-            String::from_utf8_lossy(&partial.stderr)
-        );
-        let resumed = tune(&["--resume", split.to_str().unwrap()]);
+        let resumed = stopped_and_resumed(&config, &split, 2);
         assert_eq!(resumed["generations"], 4);
         assert_eq!(full["gains"], resumed["gains"], "{algorithm}");
         assert_eq!(full["evaluations"], resumed["evaluations"], "{algorithm}");
@@ -528,4 +533,99 @@ fn evaluate_measures_a_committed_set_on_its_tuning_objective() {
     let bad = it2track(&["tune", "--config", "tune/star", "--evaluate", "nosuch"]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("nosuch"));
+}
+
+/// `small_config` with a Monte Carlo term of `draws` draws around the short star.
+fn monte_carlo_config(dir: &Path, label: &str, generations: usize, draws: u64) -> String {
+    let path = small_config(dir, label, DE, generations);
+    let text = read(&path)
+        + &format!(
+            "\n[objective.monte_carlo]\nconfig = \"short-star.toml\"\ndraws = {draws}\nseed = 5\n\
+             wheel_scale_spread = 0.02\naggregate = \"cvar\"\nlevel = 0.5\nweight = 2.0\n"
+        );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn a_monte_carlo_objective_is_the_same_on_any_workers_and_both_backends_and_resumes() {
+    let dir = scratch_dir("tune-monte-carlo");
+    let config = monte_carlo_config(&dir, "mc", 3, 4);
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec!["--config", &config, "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        (tune(&args), out)
+    };
+    let (one, one_dir) = run("one", &["--workers", "1"]);
+    let (two, _) = run("two", &["--workers", "2"]);
+    let (pipeline, _) = run("pipeline", &["--backend", "pipeline"]);
+    for other in [&two, &pipeline] {
+        assert_eq!(one["gains"], other["gains"]);
+        assert_eq!(one["best_cost"], other["best_cost"]);
+        assert_eq!(one["validation"], other["validation"]);
+    }
+    // Six candidates a generation, three generations.
+    assert_eq!(one["evaluations"], 18);
+    // The held-out draws are reported, in the result and the gain file's provenance.
+    let validation = &one["validation"];
+    assert!(validation["aggregate"].as_f64().unwrap() > 0.0, "{one}");
+    assert!(validation["median_mse_path"].as_f64().unwrap() > 0.0);
+    let gains: toml::Table = toml::from_str(&read(one_dir.join("gains.toml"))).unwrap();
+    assert_eq!(
+        gains["provenance"]["validation"]["median_mse_path"].as_float(),
+        validation["median_mse_path"].as_f64()
+    );
+    // The draws' term counts: the same search without it ends elsewhere.
+    let plain = small_config(&dir, "plain", DE, 3);
+    let without = tune(&[
+        "--config",
+        &plain,
+        "--out",
+        dir.join("plain").to_str().unwrap(),
+    ]);
+    assert_ne!(without["best_cost"], one["best_cost"]);
+    // Stopped after one generation and resumed: the same run.
+    let split = dir.join("split");
+    let resumed = stopped_and_resumed(&config, &split, 1);
+    assert_eq!(resumed["gains"], one["gains"]);
+    assert_eq!(resumed["validation"], one["validation"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_bad_monte_carlo_term_names_its_key() {
+    let dir = scratch_dir("tune-monte-carlo-bad");
+    for (from, to, message) in [
+        ("draws = 4", "draws = 0", "objective.monte_carlo.draws"),
+        (
+            "level = 0.5",
+            "level = 1.5",
+            "objective.monte_carlo.level: must be in (0, 1)",
+        ),
+        (
+            "aggregate = \"cvar\"",
+            "aggregate = \"worst\"",
+            "objective.monte_carlo.aggregate",
+        ),
+        (
+            "wheel_scale_spread = 0.02",
+            "wheel_scale_spread = 2.0",
+            "objective.monte_carlo.wheel_scale_spread",
+        ),
+    ] {
+        let config = monte_carlo_config(&dir, "bad", 1, 4);
+        std::fs::write(&config, read(&config).replace(from, to)).unwrap();
+        let output = it2track(&[
+            "tune",
+            "--config",
+            &config,
+            "--out",
+            dir.join("o").to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success());
+        assert!(stderr.contains(message), "{stderr}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
 }

@@ -65,9 +65,8 @@ pub fn plan_of(source: &EpisodeSource) -> Result<Plan> {
         (None, Some(tuning)) => Plan {
             scenarios: Tuning::load(tuning)?
                 .objective
-                .terms
-                .into_iter()
-                .map(|(s, _)| s)
+                .scenarios()
+                .cloned()
                 .collect(),
         },
         (None, None) => bail!("neither a scenario nor a tuner config is named"),

@@ -7,8 +7,7 @@ use crate::output::report::{StudyOutcome, Table};
 use anyhow::{bail, Result};
 use it2track_services::config::scenario::Scenario;
 use it2track_services::sim::simulate;
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use it2track_services::tune::monte_carlo::{self, quantile, Spread};
 use rayon::prelude::*;
 use serde_json::json;
 use std::fmt::Write as _;
@@ -37,25 +36,15 @@ pub struct MonteCarloArgs {
 /// Run `i`'s scenario: a random start in the disc and heading band, and a random phase of
 /// the wheel sine disturbance, if there is one.
 fn draw(base: &Scenario, args: &MonteCarloArgs, i: u64) -> Scenario {
-    let mut key = [0u8; 32];
-    key[..8].copy_from_slice(&args.output.seed.to_le_bytes());
-    key[8..16].copy_from_slice(&i.to_le_bytes());
-    let mut rng = ChaCha8Rng::from_seed(key);
-    let radius = args.position_spread * rng.random::<f64>().sqrt();
-    let angle = rng.random_range(0.0..std::f64::consts::TAU);
-    let mut s = base.clone();
-    s.initial_pose.x += radius * angle.cos();
-    s.initial_pose.y += radius * angle.sin();
-    s.initial_pose.theta += args.heading_spread * rng.random_range(-1.0..=1.0);
-    let phase = rng.random_range(0.0..std::f64::consts::TAU);
-    if let Some(sine) = &mut s.disturbance.wheel_sine {
-        sine.phase = phase;
-    }
-    s
-}
-
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+    let spread = Spread {
+        position: args.position_spread,
+        heading: args.heading_spread,
+        random_phase: true,
+        wheel_scale: 0.0,
+        wheelbase: 0.0,
+        pose_noise_std: 0.0,
+    };
+    monte_carlo::draw(base, &spread, args.output.seed, i)
 }
 
 pub fn run(args: &MonteCarloArgs) -> Result<StudyOutcome> {

@@ -70,8 +70,8 @@ const GAIN_ENTRIES: [(&str, &str); 9] = embed_configs!("gains":
     "tuned-star-ff", "tuned-infinity-ff", "kanayama-star", "kanayama-infinity",
 );
 
-const TUNER_ENTRIES: [(&str, &str); 14] = embed_configs!("tune":
-    "star", "star-de", "star-ff", "star-robust", "infinity", "infinity-de", "infinity-ff",
+const TUNER_ENTRIES: [(&str, &str); 15] = embed_configs!("tune":
+    "star", "star-de", "star-ff", "star-robust", "star-monte-carlo", "infinity", "infinity-de", "infinity-ff",
     "kanayama-star", "kanayama-infinity",
     "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
     "type1-star-robust",

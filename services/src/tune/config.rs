@@ -1,6 +1,7 @@
 //! Tuner configs (TOML): the search, the algorithm and the objective's scenarios.
 
-use super::objective::{Objective, TunedController, WheelLimit};
+use super::monte_carlo::{draw, Aggregate, Spread};
+use super::objective::{MonteCarloTerm, Objective, TunedController, WheelLimit};
 use super::optimize::{Algorithm, Boundary, Optimizer, Schedule, SearchBox, Settings};
 use crate::config::error::{only_keys, parse, ConfigError, RangeTable, Whole};
 use crate::config::gain_file::GainFile;
@@ -16,6 +17,12 @@ pub const GENERATIONS: Whole = Whole::new(1, 1_000_000);
 const RANGES: RangeTable = &[
     ("tuner.population", POPULATION),
     ("tuner.generations", GENERATIONS),
+    ("objective.monte_carlo.draws", DRAWS),
+    ("objective.monte_carlo.seed", Whole::new(0, u64::MAX)),
+    (
+        "objective.monte_carlo.validation_seed",
+        Whole::new(0, u64::MAX),
+    ),
 ];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -111,6 +118,118 @@ pub struct ObjectiveSection {
     /// `centre_spread = 0` to tune the type-1 controller on the same scenarios).
     pub fis: Option<FisConfig>,
     pub scenario: Vec<ObjectiveTerm>,
+    /// Random draws around one scenario, summed up into one weighted term.
+    pub monte_carlo: Option<MonteCarloSection>,
+}
+
+/// `[objective.monte_carlo]`: draws around `config`, the same for every candidate, and as
+/// many held-out draws from `validation_seed` that the search never sees.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MonteCarloSection {
+    pub config: String,
+    #[serde(default = "default_draws")]
+    pub draws: u64,
+    #[serde(default = "default_draw_seed")]
+    pub seed: u64,
+    /// Default: `seed + 1`.
+    pub validation_seed: Option<u64>,
+    #[serde(default = "default_position_spread")]
+    pub position_spread: f64,
+    #[serde(default = "default_heading_spread")]
+    pub heading_spread: f64,
+    #[serde(default = "default_true")]
+    pub random_phase: bool,
+    #[serde(default)]
+    pub wheel_scale_spread: f64,
+    #[serde(default)]
+    pub wheelbase_spread: f64,
+    #[serde(default)]
+    pub pose_noise_std: f64,
+    #[serde(default)]
+    pub aggregate: Aggregate,
+    /// The quantile, or where CVaR's tail starts.
+    #[serde(default = "default_level")]
+    pub level: f64,
+    #[serde(default = "default_weight")]
+    pub weight: f64,
+}
+
+fn default_draws() -> u64 {
+    32
+}
+fn default_draw_seed() -> u64 {
+    1
+}
+fn default_position_spread() -> f64 {
+    0.2
+}
+fn default_heading_spread() -> f64 {
+    0.3
+}
+fn default_true() -> bool {
+    true
+}
+fn default_level() -> f64 {
+    0.9
+}
+
+/// Monte Carlo draws a term may have.
+pub const DRAWS: Whole = Whole::new(1, 100_000);
+
+/// The Monte Carlo term of `m` around `base`, checked.
+fn monte_carlo_term(
+    m: &MonteCarloSection,
+    base: Scenario,
+) -> Result<MonteCarloTerm, (String, String)> {
+    let fail = |key: &str, problem: String| Err((key.to_string(), problem));
+    DRAWS.check(m.draws).map_err(|p| ("draws".to_string(), p))?;
+    for (key, v) in [
+        ("position_spread", m.position_spread),
+        ("heading_spread", m.heading_spread),
+        ("pose_noise_std", m.pose_noise_std),
+    ] {
+        if !(v >= 0.0 && v.is_finite()) {
+            return fail(key, format!("must be finite and >= 0 (got {v})"));
+        }
+    }
+    for (key, v) in [
+        ("wheel_scale_spread", m.wheel_scale_spread),
+        ("wheelbase_spread", m.wheelbase_spread),
+    ] {
+        if !(0.0..1.0).contains(&v) {
+            return fail(key, format!("must be in [0, 1) (got {v})"));
+        }
+    }
+    if !(m.level > 0.0 && m.level < 1.0) {
+        return fail("level", format!("must be in (0, 1) (got {})", m.level));
+    }
+    if !(m.weight > 0.0 && m.weight.is_finite()) {
+        return fail(
+            "weight",
+            format!("must be positive and finite (got {})", m.weight),
+        );
+    }
+    let spread = Spread {
+        position: m.position_spread,
+        heading: m.heading_spread,
+        random_phase: m.random_phase,
+        wheel_scale: m.wheel_scale_spread,
+        wheelbase: m.wheelbase_spread,
+        pose_noise_std: m.pose_noise_std,
+    };
+    let draws = |seed: u64| {
+        (0..m.draws)
+            .map(|i| draw(&base, &spread, seed, i))
+            .collect()
+    };
+    Ok(MonteCarloTerm {
+        draws: draws(m.seed),
+        validation: draws(m.validation_seed.unwrap_or(m.seed.wrapping_add(1))),
+        aggregate: m.aggregate,
+        level: m.level,
+        weight: m.weight,
+    })
 }
 
 fn default_divergence_penalty() -> f64 {
@@ -268,6 +387,26 @@ impl Tuning {
                 ));
             }
         }
+        // A scenario as the objective scores it: its fuzzy options and controller replaced.
+        let prepare = |name: &str, key: &str| -> Result<Scenario, ConfigError> {
+            let mut scenario = Scenario::locate(name, origin.dir(), &label, key)?;
+            if let (Some(options), ControllerSpec::It2Pid { fis, .. }) =
+                (o.fis, &mut scenario.controller)
+            {
+                options.build().map_err(|p| fail("objective.fis", p.0))?;
+                *fis = options;
+            }
+            match (o.controller, &scenario.controller) {
+                (TunedController::Kanayama, _) => Ok(scenario.with_kanayama()),
+                (TunedController::It2Pid, ControllerSpec::It2Pid { .. }) => Ok(scenario),
+                (TunedController::It2Pid, ControllerSpec::Kanayama(_)) => Err(fail(
+                    key,
+                    format!(
+                        "{name} has a kanayama controller; set objective.controller = \"kanayama\" to tune it"
+                    ),
+                )),
+            }
+        };
         let mut terms = Vec::new();
         for (i, term) in o.scenario.iter().enumerate() {
             let key = format!("objective.scenario[{i}]");
@@ -277,32 +416,22 @@ impl Tuning {
                     format!("must be positive and finite (got {})", term.weight),
                 ));
             }
-            let mut scenario =
-                Scenario::locate(&term.config, origin.dir(), &label, &format!("{key}.config"))?;
-            if let (Some(options), ControllerSpec::It2Pid { fis, .. }) =
-                (o.fis, &mut scenario.controller)
-            {
-                options.build().map_err(|p| fail("objective.fis", p.0))?;
-                *fis = options;
-            }
-            let scenario = match (o.controller, &scenario.controller) {
-                (TunedController::Kanayama, _) => scenario.with_kanayama(),
-                (TunedController::It2Pid, ControllerSpec::It2Pid { .. }) => scenario,
-                (TunedController::It2Pid, ControllerSpec::Kanayama(_)) => {
-                    return Err(fail(
-                        &format!("{key}.config"),
-                        format!(
-                            "{} has a kanayama controller; set objective.controller = \"kanayama\" to tune it",
-                            term.config
-                        ),
-                    ))
-                }
-            };
-            terms.push((scenario, term.weight));
+            terms.push((
+                prepare(&term.config, &format!("{key}.config"))?,
+                term.weight,
+            ));
         }
+        let monte_carlo = match &o.monte_carlo {
+            None => None,
+            Some(m) => Some(
+                monte_carlo_term(m, prepare(&m.config, "objective.monte_carlo.config")?)
+                    .map_err(|(k, p)| fail(&format!("objective.monte_carlo.{k}"), p))?,
+            ),
+        };
         let objective = Objective {
             controller: o.controller,
             terms,
+            monte_carlo,
             divergence_penalty: o.divergence_penalty,
             wheel_limit: o.wheel_limit,
         };

@@ -2,5 +2,6 @@
 //! scored on.
 
 pub mod config;
+pub mod monte_carlo;
 pub mod objective;
 pub mod optimize;

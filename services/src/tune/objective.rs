@@ -6,6 +6,7 @@ use crate::config::scenario::Scenario;
 use crate::node::NodeError;
 use crate::record::EpisodeResult;
 use crate::sim::simulate;
+use crate::tune::monte_carlo::{quantile, Aggregate};
 use serde::{Deserialize, Serialize};
 
 /// Which controller's parameters are searched.
@@ -33,8 +34,31 @@ pub struct WheelLimit {
 pub struct Objective {
     pub controller: TunedController,
     pub terms: Vec<(Scenario, f64)>,
+    pub monte_carlo: Option<MonteCarloTerm>,
     pub divergence_penalty: f64,
     pub wheel_limit: Option<WheelLimit>,
+}
+
+/// Random draws around a scenario, their costs summed up into one weighted term; and as
+/// many held-out draws, never scored, to validate on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MonteCarloTerm {
+    pub draws: Vec<Scenario>,
+    pub validation: Vec<Scenario>,
+    pub aggregate: Aggregate,
+    pub level: f64,
+    pub weight: f64,
+}
+
+/// A candidate on the held-out draws.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Validation {
+    /// The Monte Carlo term's aggregate over the held-out draws (unweighted).
+    pub aggregate: f64,
+    pub median_mse_path: f64,
+    pub p95_mse_path: f64,
+    pub max_mse_path: f64,
+    pub diverged: usize,
 }
 
 /// A candidate's score and the episodes behind it.
@@ -53,36 +77,85 @@ impl Objective {
         self.terms[0].0.parameter_names()
     }
 
-    /// Term `index`'s scenario with the candidate's parameters.
-    pub fn scenario(&self, index: usize, candidate: &[f64]) -> Scenario {
-        self.terms[index].0.with_parameters(candidate)
+    /// Every scenario a candidate runs, in order: the terms', then the Monte Carlo draws.
+    pub fn scenarios(&self) -> impl Iterator<Item = &Scenario> {
+        let draws = self.monte_carlo.iter().flat_map(|m| m.draws.iter());
+        self.terms.iter().map(|(s, _)| s).chain(draws)
     }
 
-    /// The cost of a candidate whose episodes ended as `episodes` (one per term, in
-    /// order). Every backend scores through this.
+    /// Episode `index` of [`Objective::scenarios`] with the candidate's parameters.
+    pub fn scenario(&self, index: usize, candidate: &[f64]) -> Scenario {
+        let scenario = match index.checked_sub(self.terms.len()) {
+            None => &self.terms[index].0,
+            Some(draw) => &self.monte_carlo.as_ref().expect("a Monte Carlo term").draws[draw],
+        };
+        scenario.with_parameters(candidate)
+    }
+
+    /// One episode's cost before weighting: its MSE_path, and the penalties.
+    fn episode_cost(&self, scenario: &Scenario, e: &EpisodeResult) -> f64 {
+        let unfinished = 1.0 - e.metrics.steps as f64 / scenario.steps as f64;
+        let mut cost = e.metrics.mse.path;
+        if e.diverged {
+            cost += self.divergence_penalty * unfinished;
+        }
+        if let Some(limit) = self.wheel_limit {
+            let excess = (e.metrics.max_wheel_speed - limit.speed).max(0.0);
+            cost += limit.weight * excess * excess;
+        }
+        cost
+    }
+
+    /// The cost of a candidate whose episodes ended as `episodes` (one per scenario of
+    /// [`Objective::scenarios`], in order). Every backend scores through this.
     pub fn cost(&self, episodes: &[EpisodeResult]) -> f64 {
-        let cost: f64 = self
+        let mut cost: f64 = self
             .terms
             .iter()
             .zip(episodes)
-            .map(|((scenario, weight), e)| {
-                let unfinished = 1.0 - e.metrics.steps as f64 / scenario.steps as f64;
-                let mut term = e.metrics.mse.path;
-                if e.diverged {
-                    term += self.divergence_penalty * unfinished;
-                }
-                if let Some(limit) = self.wheel_limit {
-                    let excess = (e.metrics.max_wheel_speed - limit.speed).max(0.0);
-                    term += limit.weight * excess * excess;
-                }
-                weight * term
-            })
+            .map(|((scenario, weight), e)| weight * self.episode_cost(scenario, e))
             .sum();
+        if let Some(m) = &self.monte_carlo {
+            let draws: Vec<f64> = m
+                .draws
+                .iter()
+                .zip(&episodes[self.terms.len()..])
+                .map(|(s, e)| self.episode_cost(s, e))
+                .collect();
+            cost += m.weight * m.aggregate.of(&draws, m.level);
+        }
         if cost.is_nan() {
             f64::INFINITY
         } else {
             cost
         }
+    }
+
+    /// The candidate on the held-out draws, in-process (None without a Monte Carlo term).
+    pub fn validate(&self, candidate: &[f64]) -> Result<Option<Validation>, NodeError> {
+        let Some(m) = &self.monte_carlo else {
+            return Ok(None);
+        };
+        let episodes = m
+            .validation
+            .iter()
+            .map(|s| simulate(&s.with_parameters(candidate)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let costs: Vec<f64> = m
+            .validation
+            .iter()
+            .zip(&episodes)
+            .map(|(s, e)| self.episode_cost(s, e))
+            .collect();
+        let mut mse: Vec<f64> = episodes.iter().map(|e| e.metrics.mse.path).collect();
+        mse.sort_by(f64::total_cmp);
+        Ok(Some(Validation {
+            aggregate: m.aggregate.of(&costs, m.level),
+            median_mse_path: quantile(&mse, 0.5),
+            p95_mse_path: quantile(&mse, 0.95),
+            max_mse_path: quantile(&mse, 1.0),
+            diverged: episodes.iter().filter(|e| e.diverged).count(),
+        }))
     }
 
     /// Runs the candidate in-process on every term.
@@ -97,7 +170,7 @@ impl Objective {
     }
 
     pub fn evaluate(&self, candidate: &[f64]) -> Result<Evaluation, NodeError> {
-        let episodes = (0..self.terms.len())
+        let episodes = (0..self.scenarios().count())
             .map(|i| simulate(&self.scenario(i, candidate)))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Evaluation {
