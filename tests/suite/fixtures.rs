@@ -98,6 +98,13 @@ fn committed_gain_sets_reproduce_their_provenance_and_beat_the_paper() {
             4.135e-3,
         ),
         (
+            "tuned-star-monte-carlo",
+            "paper/star",
+            "paper/star-robust",
+            3.0401e-5,
+            4.135e-3,
+        ),
+        (
             "tuned-infinity",
             "paper/infinity-aligned",
             "paper/infinity-robust",
@@ -161,4 +168,34 @@ fn feed_forward_tracks_the_nominal_paths_exactly() {
         let (ours, _) = path_mse(name);
         assert!(ours < 1e-9, "{name}: {ours}");
     }
+}
+
+#[test]
+fn the_monte_carlo_tuned_set_holds_up_on_draws_it_was_not_tuned_on() {
+    // tune/star-monte-carlo scored 32 draws of seed 1 and validated on seed 2; seed 3 is new.
+    let dir = crate::cli::scratch_dir("held-out");
+    let json = crate::cli::stdout_json(&crate::cli::it2track(&[
+        "study",
+        "monte-carlo",
+        "--config",
+        "paper/star-robust",
+        "--gains",
+        "table2",
+        "--gains",
+        "tuned-star-monte-carlo",
+        "--runs",
+        "200",
+        "--seed",
+        "3",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]));
+    let [table2, tuned] = [0, 1].map(|i| json["sets"][i].clone());
+    let q = |set: &serde_json::Value, k: &str| set["mse_path"][k].as_f64().unwrap();
+    assert_eq!(tuned["diverged"], 0, "{json}");
+    assert!(q(&tuned, "p95") <= q(&table2, "p95"), "{json}");
+    assert!(q(&tuned, "max") <= q(&table2, "max"), "{json}");
+    assert!(q(&tuned, "p50") <= 0.5 * q(&table2, "p50"), "{json}");
+    std::fs::remove_dir_all(dir).unwrap();
 }

@@ -401,10 +401,9 @@ fn a_killed_orchestrators_leftovers_are_listed_and_cleaned() {
         "{text}"
     );
     let cleaned = stdout_json(&it2track(&["clean", "--json"]));
-    assert!(
-        cleaned.as_array().unwrap().iter().any(|c| c["run"] == pid),
-        "{cleaned}"
-    );
+    // A run of another test starting meanwhile cleans dead runs too.
+    let listed = cleaned.as_array().unwrap().iter().any(|c| c["run"] == pid);
+    assert!(listed || shm_leftovers(pid).is_empty(), "{cleaned}");
     assert_eq!(shm_leftovers(pid), Vec::<String>::new());
     let root = dead["root"].as_str().map(std::path::PathBuf::from);
     assert!(

@@ -65,8 +65,8 @@ const SCENARIO_ENTRIES: [(&str, &str); 15] = {
     [a, b, c, d, e, f, g, h, i, j, k, l, m, n, o]
 };
 
-const GAIN_ENTRIES: [(&str, &str); 9] = embed_configs!("gains":
-    "table2", "tuned-star", "tuned-star-robust", "type1-star-robust", "tuned-infinity",
+const GAIN_ENTRIES: [(&str, &str); 10] = embed_configs!("gains":
+    "table2", "tuned-star", "tuned-star-robust", "tuned-star-monte-carlo", "type1-star-robust", "tuned-infinity",
     "tuned-star-ff", "tuned-infinity-ff", "kanayama-star", "kanayama-infinity",
 );
 
