@@ -106,14 +106,10 @@ import math
 import re
 import signal
 import sys
-import time
 
 import iceoryx2 as iox
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
 from it2track_plant import (
-    HEARTBEAT_INTERVAL_S,
-    NO_EPISODE,
-    PLANT_SERVICE_INDEX,
     TICK_FINAL,
     TICK_JOIN,
     TICK_RESET,
@@ -121,12 +117,9 @@ from it2track_plant import (
     TICK_STEP,
     DriverError,
     EpisodeReset,
-    Heartbeat,
-    PoseMsg,
+    PlantPorts,
     Tick,
     WheelMsg,
-    open_event,
-    open_pubsub,
     receive_all,
     resolved_scenario,
 )
@@ -504,57 +497,15 @@ def run():
     def wheels_ok(right, left):
         return all(math.isfinite(v) and abs(v) <= max_wheel_speed for v in (right, left))
 
-    iox_config = os.environ.get("IT2TRACK_IOX_CONFIG")
-    if not iox_config:
-        raise DriverError("IT2TRACK_IOX_CONFIG is not set (the run's iceoryx2 config file)")
-
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
 
-    iox.set_log_level_from_env_or(iox.LogLevel.Warn)
-    node = (
-        iox.NodeBuilder.new()
-        .config(iox.config.from_file(iox.FilePath.new(iox_config)))
-        .name(iox.NodeName.new("plant"))
-        .signal_handling_mode(iox.SignalHandlingMode.Disabled)
-        .create(iox.ServiceType.Ipc)
-    )
-
-    # All ports first: the orchestrator waits for every subscriber before tick 0.
-    tick_sub = open_pubsub(node, "it2track/tick", Tick).subscriber_builder().buffer_size(16).create()
-    tick_listener = open_event(node, "it2track/tick").listener_builder().create()
-    episode_sub = (
-        open_pubsub(node, "it2track/episode", EpisodeReset).subscriber_builder().buffer_size(16).create()
-    )
-    wheel_sub = (
-        open_pubsub(node, "it2track/disturbance/wheels", WheelMsg)
-        .subscriber_builder()
-        .buffer_size(16)
-        .create()
-    )
-    pose_pub = open_pubsub(node, "it2track/plant/pose", PoseMsg).publisher_builder().create()
-    pose_notifier = open_event(node, "it2track/plant/pose").notifier_builder().create()
-    heartbeat_pub = open_pubsub(node, "it2track/heartbeat", Heartbeat).publisher_builder().create()
-    heartbeat_notifier = open_event(node, "it2track/heartbeat").notifier_builder().create()
+    ports = PlantPorts()
     # The model after the ports: a restarted plant connects sooner (importing mujoco takes
     # 0.3 s); ticks wait in the subscriber's buffer meanwhile.
     robot = MujocoPlant(plant["robot"], plant["half_wheelbase"], period)
     stats = Stats(plant, robot)
-    beat = Heartbeat(PLANT_SERVICE_INDEX, os.getpid(), NO_EPISODE, 0, 0, 0)
-    last_beat = [0.0]
-
-    def send_heartbeat(rejected, missing):
-        """Every HEARTBEAT_INTERVAL_S, and at once when the counts change."""
-        episode_id = NO_EPISODE if episode is None else episode
-        changed = (beat.episode, beat.rejected, beat.missing) != (episode_id, rejected, missing)
-        now = time.monotonic()
-        if changed or now - last_beat[0] >= HEARTBEAT_INTERVAL_S:
-            beat.episode, beat.rejected, beat.missing = episode_id, rejected, missing
-            beat.count += 1
-            heartbeat_pub.send_copy(beat)
-            heartbeat_notifier.notify()
-            last_beat[0] = now
 
     episode = None  # current episode, None before the first reset
     pose = initial_pose
@@ -565,16 +516,16 @@ def run():
     resets = {}  # received EpisodeReset samples by episode
 
     while True:
-        send_heartbeat(rejected, missing)
+        ports.heartbeat(episode, rejected, missing)
         try:
-            tick_listener.timed_wait(iox.Duration.from_millis(50))
+            ports.tick_listener.timed_wait(iox.Duration.from_millis(50))
         except iox.ListenerWaitError:
             pass  # interrupted by a signal; checked below
         if stop or os.getppid() != PARENT_PID:
             stats.finish(completed=False)
             return 0
-        ticks = receive_all(tick_sub, Tick)
-        inbox.extend(receive_all(wheel_sub, WheelMsg))
+        ticks = receive_all(ports.ticks, Tick)
+        inbox.extend(receive_all(ports.wheels, WheelMsg))
 
         for tick in ticks:
             if tick.kind == TICK_SHUTDOWN:
@@ -582,12 +533,12 @@ def run():
                 return 0
             if tick.kind == TICK_JOIN and episode is not None and episode >= tick.episode:
                 # Another service's replacement joins; this plant is already in the episode.
-                for msg in receive_all(episode_sub, EpisodeReset):
+                for msg in receive_all(ports.episodes, EpisodeReset):
                     resets[msg.episode] = msg
                 resets = {e: r for e, r in resets.items() if e > tick.episode}
                 continue
             if tick.kind in (TICK_RESET, TICK_JOIN):
-                for msg in receive_all(episode_sub, EpisodeReset):
+                for msg in receive_all(ports.episodes, EpisodeReset):
                     resets[msg.episode] = msg
                 reset = resets.pop(tick.episode, None)
                 if reset is None:
@@ -644,8 +595,7 @@ def run():
                     pose, saturated = robot.drive(*wheels)
                     stats.tick(command, wheels, saturated, robot)
                     inbox = [w for w in inbox if w.episode > episode]
-                pose_pub.send_copy(PoseMsg(episode, tick.tick, *pose))
-                pose_notifier.notify()
+                ports.send_pose(episode, tick.tick, pose)
                 if tick.kind == TICK_FINAL:
                     stats.finish(completed=True)
             else:

@@ -8,6 +8,7 @@ Requires `pip install iceoryx2==0.10.0` and Python 3.11 or newer.
 import ctypes
 import json
 import os
+import time
 
 import iceoryx2 as iox
 
@@ -146,3 +147,55 @@ def open_event(node, name):
         .max_nodes(16)
         .open_or_create()
     )
+
+
+class PlantPorts:
+    """The plant's node and ports on the run's iceoryx2 config (IT2TRACK_IOX_CONFIG), all
+    opened at once: the orchestrator waits for every subscriber before tick 0."""
+
+    def __init__(self):
+        iox_config = os.environ.get("IT2TRACK_IOX_CONFIG")
+        if not iox_config:
+            raise DriverError("IT2TRACK_IOX_CONFIG is not set (the run's iceoryx2 config file)")
+        iox.set_log_level_from_env_or(iox.LogLevel.Warn)
+        node = (
+            iox.NodeBuilder.new()
+            .config(iox.config.from_file(iox.FilePath.new(iox_config)))
+            .name(iox.NodeName.new("plant"))
+            .signal_handling_mode(iox.SignalHandlingMode.Disabled)
+            .create(iox.ServiceType.Ipc)
+        )
+
+        def subscriber(name, payload_type):
+            return open_pubsub(node, name, payload_type).subscriber_builder().buffer_size(16).create()
+
+        self.node = node
+        self.ticks = subscriber("it2track/tick", Tick)
+        self.tick_listener = open_event(node, "it2track/tick").listener_builder().create()
+        self.episodes = subscriber("it2track/episode", EpisodeReset)
+        self.wheels = subscriber("it2track/disturbance/wheels", WheelMsg)
+        self.pose_pub = open_pubsub(node, "it2track/plant/pose", PoseMsg).publisher_builder().create()
+        self.pose_notifier = open_event(node, "it2track/plant/pose").notifier_builder().create()
+        self.heartbeat_pub = (
+            open_pubsub(node, "it2track/heartbeat", Heartbeat).publisher_builder().create()
+        )
+        self.heartbeat_notifier = open_event(node, "it2track/heartbeat").notifier_builder().create()
+        self.beat = Heartbeat(PLANT_SERVICE_INDEX, os.getpid(), NO_EPISODE, 0, 0, 0)
+        self.last_beat = 0.0
+
+    def send_pose(self, episode, tick, pose):
+        self.pose_pub.send_copy(PoseMsg(episode, tick, *pose))
+        self.pose_notifier.notify()
+
+    def heartbeat(self, episode, rejected, missing):
+        """Every HEARTBEAT_INTERVAL_S, and at once when the counts change."""
+        beat = self.beat
+        episode_id = NO_EPISODE if episode is None else episode
+        changed = (beat.episode, beat.rejected, beat.missing) != (episode_id, rejected, missing)
+        now = time.monotonic()
+        if changed or now - self.last_beat >= HEARTBEAT_INTERVAL_S:
+            beat.episode, beat.rejected, beat.missing = episode_id, rejected, missing
+            beat.count += 1
+            self.heartbeat_pub.send_copy(beat)
+            self.heartbeat_notifier.notify()
+            self.last_beat = now
