@@ -33,6 +33,9 @@ pub struct BenchArgs {
     /// Run only the soak benchmark: this many kill-and-recover cycles in one run.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     soak: Option<u64>,
+    /// Run only the Zenoh benchmarks: tuning workers and a remote plant on loopback.
+    #[arg(long, conflicts_with = "soak")]
+    zenoh: bool,
 }
 
 /// How long each workload runs before it is timed, so that the caches hold its data and its
@@ -454,6 +457,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
         return Ok(());
     }
     let repeats = args.repeats.max(3);
+    if args.zenoh {
+        let report = json!({"zenoh": crate::bench_zenoh::measure(repeats)});
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
     let mut workloads = Vec::new();
     for reducer in TypeReducer::ALL {
         workloads.push(block_evaluation(reducer, BlockInputs::Scattered));
@@ -495,6 +503,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         "episode_infinity_1000_steps": episodes,
         "pyit2fls_0_9_block_km": {"timing": peer, "times_centroid_km": peer_ratio},
         "pipeline": pipeline,
+        "zenoh": crate::bench_zenoh::measure(repeats),
     });
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())

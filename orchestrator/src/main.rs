@@ -1,6 +1,7 @@
 //! `it2track`: simulate, run, tune, inspect and benchmark the IT2 fuzzy-PID tracking loop.
 
 mod bench;
+mod bench_zenoh;
 mod cli;
 mod output;
 mod study;
@@ -50,9 +51,13 @@ enum Command {
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000))]
         tick_ms: Option<u64>,
     },
-    /// Run one service process (started by `run`; not for direct use).
-    #[command(hide = true)]
+    /// Run one service process: `run` starts these; on another host, `--zenoh` reaches
+    /// the run's bridge.
     Service(cli::service::ServiceArgs),
+    /// Stand in for a remote service on the run's host (started by `run` for a service
+    /// with `remote = true`; not for direct use).
+    #[command(hide = true)]
+    Bridge(cli::service::ServiceArgs),
     /// Write figures (SVG and PNG) for a run or tuner directory, or for one IT2 block.
     Plot {
         /// A directory from sim, run (ticks.csv) or tune (history.csv); figures go to DIR/plots.
@@ -106,6 +111,8 @@ enum Command {
     Study(StudyCommand),
     /// Tune the controller's gains with the firefly algorithm (or DE, or random search).
     Tune(tune::TuneArgs),
+    /// Serve a tuner config's evaluations over Zenoh to `tune --workers-at` on other hosts.
+    Worker(tune::worker::WorkerArgs),
     /// One process of the bench's raw iceoryx2 ring (started by `bench`; not for direct use).
     #[command(hide = true)]
     BenchHop {
@@ -161,7 +168,9 @@ fn main() {
             tick_ms,
         }),
         Command::Service(args) => cli::service::run(args),
+        Command::Bridge(args) => cli::service::run_bridge(args),
         Command::Tune(args) => tune::run(args),
+        Command::Worker(args) => tune::worker::run(args),
         Command::Replay { dir, json, prefix } => cli::replay::run(&dir, json, prefix),
         Command::Ps { json } => cli::ps::run(json),
         Command::Clean { json } => cli::ps::clean(json),

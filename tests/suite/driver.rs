@@ -232,7 +232,7 @@ fn an_external_plant_that_dies_stops_the_run_naming_it() {
 }
 
 /// Waits until the run has logged `ticks` ticks.
-fn wait_for_ticks(out: &Path, ticks: usize) {
+pub fn wait_for_ticks(out: &Path, ticks: usize) {
     let log = out.join("ticks.csv");
     let started = Instant::now();
     while std::fs::read_to_string(&log).map_or(0, |t| t.lines().count()) < ticks {

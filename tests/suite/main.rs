@@ -20,3 +20,4 @@ mod replay;
 mod report;
 mod security;
 mod tuner;
+mod zenoh;

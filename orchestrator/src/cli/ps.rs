@@ -91,6 +91,7 @@ pub fn run(json_output: bool) -> Result<()> {
                 "run_dir": run.run_dir.display().to_string(),
                 "name": s.name,
                 "external": s.external,
+                "remote": s.remote,
                 "pid": s.pid,
                 "state": state,
                 "process": process,

@@ -74,8 +74,8 @@ pub fn run(options: RunOptions) -> Result<()> {
         .tick_ms
         .map(|ms| ms as f64 / 1000.0)
         .unwrap_or(scenario.period);
-    // Hardware keeps its own time: with an external service the clock is always paced.
-    let paced = options.realtime || options.tick_ms.is_some() || !launch.external().is_empty();
+    // Hardware keeps its own time: with an external or remote service the clock is always paced.
+    let paced = options.realtime || options.tick_ms.is_some() || !launch.awaited().is_empty();
     let pacing = paced.then_some(period);
     let outcome = pipeline.episode(
         EpisodeReset::default(),

@@ -1,15 +1,20 @@
 //! `it2track service NAME`: one service's node in a process of its own, on the run's shared
-//! memory (the orchestrator starts these).
+//! memory (the orchestrator starts these), or on another host through Zenoh (`--zenoh`);
+//! and `it2track bridge NAME`, which stands in for a remote service on the run's host.
 
-use anyhow::{anyhow, Result};
-use it2track_iceoryx2::{host, Runtime};
+use anyhow::{anyhow, bail, Result};
+use it2track_iceoryx2::{attach, host, stop_flag, Runtime};
+use it2track_services::config::zenoh::ZenohSection;
 use it2track_services::node::controller::ControllerNode;
 use it2track_services::node::disturbance::DisturbanceNode;
+use it2track_services::node::host::serve;
 use it2track_services::node::logger::LoggerNode;
+use it2track_services::node::plan::Plan;
 use it2track_services::node::plant::PlantNode;
 use it2track_services::node::reference::ReferenceNode;
 use it2track_services::record::{EpisodeSource, RunDirectory};
 use it2track_types::graph::Service;
+use it2track_zenoh::remote::{bridge, BridgeError, RemotePorts};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -24,13 +29,49 @@ pub struct ServiceArgs {
     /// The tuner config whose scenarios the episodes draw from.
     #[arg(long)]
     pub tuning: Option<String>,
+    /// The run's directory (a remote logger writes its files here).
+    #[arg(long, required_unless_present_any = ["zenoh", "zenoh_listen"])]
+    pub run_dir: Option<PathBuf>,
+    /// The run's iceoryx2 config.
+    #[arg(long, required_unless_present_any = ["zenoh", "zenoh_listen"])]
+    pub iox_config: Option<PathBuf>,
+    /// Run on another host: reach the run's bridge at these Zenoh endpoints instead of
+    /// the run's shared memory.
+    #[arg(long, value_delimiter = ',', value_name = "ENDPOINT[,ENDPOINT...]")]
+    pub zenoh: Vec<String>,
+    /// Run on another host, listening on these Zenoh endpoints for the run's bridge.
+    #[arg(long, value_delimiter = ',', value_name = "ENDPOINT[,ENDPOINT...]")]
+    pub zenoh_listen: Vec<String>,
+    /// Zenoh namespace (default: the scenario's [zenoh] namespace).
     #[arg(long)]
-    pub run_dir: PathBuf,
-    #[arg(long)]
-    pub iox_config: PathBuf,
+    pub namespace: Option<String>,
 }
 
-pub fn run(args: ServiceArgs) -> Result<()> {
+/// The scenario's `[zenoh]` section, with the endpoints and namespace given on the command line.
+fn zenoh_section(plan: &Plan, args: &ServiceArgs) -> Result<ZenohSection> {
+    let mut section = plan
+        .scenarios
+        .first()
+        .map(|s| s.zenoh.clone())
+        .unwrap_or_default();
+    if !args.zenoh.is_empty() || !args.zenoh_listen.is_empty() {
+        section.connect = args.zenoh.clone();
+        section.listen = args.zenoh_listen.clone();
+    }
+    if let Some(namespace) = &args.namespace {
+        section.namespace = namespace.clone();
+    }
+    section
+        .validate()
+        .map_err(|(key, problem)| anyhow!("zenoh.{key}: {problem}"))?;
+    if section.connect.is_empty() && section.listen.is_empty() {
+        bail!("no Zenoh endpoint: give --zenoh or --zenoh-listen, or the scenario's [zenoh] connect or listen");
+    }
+    Ok(section)
+}
+
+/// The service named and where its episodes come from.
+fn resolve(args: &ServiceArgs) -> Result<(Service, EpisodeSource)> {
     let service = Service::from_name(&args.name).ok_or_else(|| {
         anyhow!(
             "unknown service {:?} (services: {})",
@@ -39,13 +80,48 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         )
     })?;
     let source = EpisodeSource {
-        config: args.config,
-        gains: args.gains.map(|g| g.display().to_string()),
-        tuning: args.tuning,
+        config: args.config.clone(),
+        gains: args.gains.as_ref().map(|g| g.display().to_string()),
+        tuning: args.tuning.clone(),
         ..EpisodeSource::default()
     };
+    Ok((service, source))
+}
+
+pub fn run(args: ServiceArgs) -> Result<()> {
+    let (service, source) = resolve(&args)?;
     let plan = Arc::new(super::plan_of(&source)?);
-    let rt = Runtime::start(&args.iox_config, service.name())?;
+    let remote = !args.zenoh.is_empty() || !args.zenoh_listen.is_empty();
+    let run_dir = args
+        .run_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs/remote"));
+    let fail = |e: it2track_services::node::NodeError| anyhow!("service {}: {e}", service.name());
+    if remote {
+        let section = zenoh_section(&plan, &args)?;
+        let session = it2track_zenoh::open(&section)?;
+        let mut ports = RemotePorts::open(&session, service, stop_flag()?)?;
+        eprintln!(
+            "{} serving the run through Zenoh (namespace {}, listen {:?}, connect {:?})",
+            service.name(),
+            section.namespace,
+            section.listen,
+            section.connect
+        );
+        return match service {
+            Service::Reference => serve(&mut ports, ReferenceNode::new(plan)),
+            Service::Plant => serve(&mut ports, PlantNode::new(plan)),
+            Service::Disturbance => serve(&mut ports, DisturbanceNode::new(plan)),
+            Service::Controller => serve(&mut ports, ControllerNode::new(plan)),
+            Service::Logger => serve(
+                &mut ports,
+                LoggerNode::new(plan, RunDirectory::new(&run_dir), source),
+            ),
+        }
+        .map_err(fail);
+    }
+    let iox_config = args.iox_config.clone().expect("required without --zenoh");
+    let rt = Runtime::start(&iox_config, service.name())?;
     match service {
         Service::Reference => host(rt, ReferenceNode::new(plan)),
         Service::Plant => host(rt, PlantNode::new(plan)),
@@ -53,8 +129,35 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         Service::Controller => host(rt, ControllerNode::new(plan)),
         Service::Logger => host(
             rt,
-            LoggerNode::new(plan, RunDirectory::new(&args.run_dir), source),
+            LoggerNode::new(plan, RunDirectory::new(&run_dir), source),
         ),
     }
-    .map_err(|e| anyhow!("service {}: {e}", service.name()))
+    .map_err(fail)
+}
+
+/// `it2track bridge NAME`: the run's side of a remote service (the orchestrator starts it
+/// in the service's place, with the service's arguments).
+pub fn run_bridge(args: ServiceArgs) -> Result<()> {
+    let (service, source) = resolve(&args)?;
+    let plan = super::plan_of(&source)?;
+    let section = zenoh_section(&plan, &args)?;
+    let Some(iox_config) = args.iox_config.clone() else {
+        bail!("bridge {}: needs the run's --iox-config", service.name());
+    };
+    let session = it2track_zenoh::open(&section)?;
+    let stop = stop_flag()?;
+    bridge(
+        &session,
+        &section.namespace,
+        service,
+        std::time::Duration::from_secs_f64(section.wait_s),
+        &stop,
+        |carry| {
+            let rt = Runtime::start(&iox_config, service.name())
+                .map_err(|e| BridgeError::Local(e.to_string()))?;
+            attach(rt, service.wiring(), |transport| carry(transport))
+                .map_err(|e| BridgeError::Local(e.to_string()))?
+        },
+    )
+    .map_err(|e| anyhow!("bridge {}: {e}", service.name()))
 }

@@ -86,6 +86,7 @@ impl Pipeline {
                 iox.display()
             );
         }
+        let awaited = launch.awaited();
         let status = RunStatus {
             orchestrator_pid: std::process::id(),
             run_dir: pipeline.run_dir.clone(),
@@ -106,12 +107,12 @@ impl Pipeline {
             results: Vec::new(),
             received: Vec::new(),
         });
-        let timeout = if external.is_empty() {
+        let timeout = if awaited.is_empty() {
             START_TIMEOUT
         } else {
             external_timeout
         };
-        supervisor.wait_for_subscribers(timeout, &external)?;
+        supervisor.wait_for_subscribers(timeout, &awaited)?;
         supervisor.write_status()?;
         Ok(pipeline)
     }

@@ -50,6 +50,19 @@ impl Launch {
             .filter(|n| self.services.get(*n).is_some_and(|s| s.external))
             .collect()
     }
+
+    /// The services that keep their own time and may take long to appear: external and
+    /// remote ones.
+    pub fn awaited(&self) -> Vec<&'static str> {
+        Service::names()
+            .into_iter()
+            .filter(|n| {
+                self.services
+                    .get(*n)
+                    .is_some_and(|s| s.external || s.remote)
+            })
+            .collect()
+    }
 }
 
 /// The counts of a service's latest heartbeat.
@@ -191,7 +204,8 @@ impl Services {
             }
             None => {
                 let mut c = Command::new(&a.exe);
-                c.args(["service", name]).args(&a.plan_args);
+                let command = if spec.remote { "bridge" } else { "service" };
+                c.args([command, name]).args(&a.plan_args);
                 c.arg("--run-dir")
                     .arg(&a.run_dir)
                     .arg("--iox-config")
@@ -404,6 +418,7 @@ impl Services {
                 name: s.name.to_string(),
                 pid: self.pid(i).unwrap_or(0),
                 external: s.spec.external,
+                remote: s.spec.remote,
                 restarts: s.restarts,
                 heartbeat_time_s: s.heartbeat.map(|h| h.1),
                 rejected: s.counts.rejected,

@@ -30,6 +30,9 @@ pub struct ServiceStatus {
     /// Started by someone else: the orchestrator knows it by its heartbeats and its node.
     #[serde(default)]
     pub external: bool,
+    /// On another host, through Zenoh: `pid` is its bridge's.
+    #[serde(default)]
+    pub remote: bool,
     pub restarts: u32,
     /// Seconds since the Unix epoch of the last heartbeat seen, if any.
     pub heartbeat_time_s: Option<f64>,

@@ -6,5 +6,6 @@ pub mod gain_file;
 pub mod scenario;
 pub mod source;
 pub mod supervision;
+pub mod zenoh;
 
 pub use error::ConfigError;

@@ -4,6 +4,7 @@ use super::error::{only_keys, parse, ConfigError, KeyProblem, RangeTable, Whole}
 use super::gain_file::GainFile;
 use super::source::{Located, Origin, SCENARIOS};
 use super::supervision::{ProcessFault, ServiceSpec, MAX_RESTARTS, RESTART_DELAY_MS};
+use super::zenoh::ZenohSection;
 use crate::model::controller::{tracking_error, Controller, DerivativeStart, HeadingError, It2Pid};
 use crate::model::disturbance::{DisturbanceConfig, DATA_FAULT_TICKS, DELAY_TICKS};
 use crate::model::fuzzy::{FisConfig, GRID_POINTS};
@@ -262,6 +263,8 @@ struct ScenarioFile {
     services: BTreeMap<String, ServiceSpec>,
     #[serde(default)]
     faults: Vec<ProcessFault>,
+    #[serde(default)]
+    zenoh: ZenohSection,
 }
 
 /// The controller with its gains resolved.
@@ -305,6 +308,8 @@ pub struct Scenario {
     /// How services are provided and supervised, where not by default.
     pub services: BTreeMap<String, ServiceSpec>,
     pub faults: Vec<ProcessFault>,
+    /// How remote services and their bridges reach each other.
+    pub zenoh: ZenohSection,
 }
 
 /// A problem with the gains of `file_label`: keyed under `controller.` when the gains are
@@ -478,6 +483,9 @@ impl Scenario {
             spec.validate()
                 .map_err(|(field, problem)| fail(&format!("{key}.{field}"), problem))?;
         }
+        file.zenoh
+            .validate()
+            .map_err(|(k, p)| fail(&format!("zenoh.{k}"), p))?;
         let fault_ticks = Whole::new(1, s.steps);
         for (i, fault) in file.faults.iter().enumerate() {
             if Service::from_name(&fault.service).is_none() {
@@ -525,6 +533,7 @@ impl Scenario {
             gains_reducer,
             services: file.services,
             faults: file.faults,
+            zenoh: file.zenoh,
         })
     }
 

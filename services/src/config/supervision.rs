@@ -29,6 +29,9 @@ pub struct ServiceSpec {
     pub env: BTreeMap<String, String>,
     /// Started by someone else (hardware): the orchestrator waits for it and paces the clock.
     pub external: bool,
+    /// Runs on another host and reaches the run through Zenoh: the orchestrator starts
+    /// `it2track bridge NAME` in its place, waits for it and paces the clock.
+    pub remote: bool,
     /// Default on-failure; an external service cannot be restarted.
     pub restart: Option<RestartPolicy>,
     /// Restarts allowed within `restart_window_s`; the next failure is for good.
@@ -57,6 +60,7 @@ impl Default for ServiceSpec {
             args: Vec::new(),
             env: BTreeMap::new(),
             external: false,
+            remote: false,
             restart: None,
             max_restarts: 5,
             restart_window_s: 60.0,
@@ -96,7 +100,20 @@ impl ServiceSpec {
                     "an external service is not started, so it takes no command".into(),
                 ))
             }
+            (Some(_), false) if self.remote => {
+                return Err((
+                    "command",
+                    "a remote service's place is taken by its bridge, so it takes no command"
+                        .into(),
+                ))
+            }
             _ => {}
+        }
+        if self.external && self.remote {
+            return Err((
+                "remote",
+                "a service is either external (on this host's shared memory) or remote (through Zenoh), not both".into(),
+            ));
         }
         if self.external && self.restart.is_some_and(|r| r != RestartPolicy::Never) {
             return Err((

@@ -7,6 +7,7 @@ use crate::config::error::{only_keys, parse, ConfigError, RangeTable, Whole};
 use crate::config::gain_file::GainFile;
 use crate::config::scenario::{ControllerSpec, Scenario};
 use crate::config::source::{Origin, TUNERS};
+use crate::config::zenoh::ZenohSection;
 use crate::model::fuzzy::FisConfig;
 use crate::model::Invalid;
 use serde::{Deserialize, Serialize};
@@ -245,6 +246,9 @@ pub struct TunerFile {
     #[serde(default)]
     pub search: SearchSection,
     pub objective: ObjectiveSection,
+    /// Where the tuning workers are, for `tune --workers-at`.
+    #[serde(default)]
+    pub zenoh: ZenohSection,
 }
 
 /// `[algorithm]` as written: every algorithm's keys, of which a kind takes its own.
@@ -358,6 +362,9 @@ impl Tuning {
             .check(t.generations as u64)
             .map_err(|p| fail("tuner.generations", p))?;
         let algorithm = file.algorithm.build().map_err(|(k, p)| fail(&k, p))?;
+        file.zenoh
+            .validate()
+            .map_err(|(k, p)| fail(&format!("zenoh.{k}"), p))?;
         let space = SearchBox {
             init: file.search.init,
             bounds: file.search.bounds,

@@ -10,7 +10,7 @@ mod runtime;
 mod wait;
 
 pub use port::{open_topic, Input, Output, Payload, TopicService, SUBSCRIBER_BUFFER};
-pub use ports::{host, missing_subscribers, node_states, Ports};
+pub use ports::{attach, host, missing_subscribers, node_states, Ports};
 pub use runtime::{load_run_config, stop_flag, Runtime, ORCHESTRATOR_PID_VAR};
 pub use wait::wait_loop;
 

@@ -202,7 +202,24 @@ impl Transport for Attached<'_> {
 /// Runs `node` in this process on the run's shared memory, until a shutdown tick, a signal
 /// or the loss of the orchestrator.
 pub fn host<N: Node>(rt: Runtime, node: N) -> Result<(), NodeError> {
-    let ports = Ports::open(rt, N::SERVICE.wiring())?;
+    attached(rt, N::SERVICE.wiring(), |transport| serve(transport, node))?
+}
+
+/// Calls `run` with `wiring`'s ports on the run's shared memory, as a transport.
+pub fn attach<R>(
+    rt: Runtime,
+    wiring: &'static Wiring,
+    run: impl FnOnce(&mut dyn Transport) -> R,
+) -> Result<R, NodeError> {
+    attached(rt, wiring, |transport| run(transport))
+}
+
+fn attached<R>(
+    rt: Runtime,
+    wiring: &'static Wiring,
+    run: impl FnOnce(&mut Attached<'_>) -> R,
+) -> Result<R, NodeError> {
+    let ports = Ports::open(rt, wiring)?;
     let waitset = waitset()?;
     let waking: Vec<&dyn Waitable> = ports
         .inputs
@@ -224,7 +241,7 @@ pub fn host<N: Node>(rt: Runtime, node: N) -> Result<(), NodeError> {
         waking,
         slept: false,
     };
-    serve(&mut transport, node)
+    Ok(run(&mut transport))
 }
 
 /// The first topic still short of its subscribers: (topic, have, need); `None` once every

@@ -1,15 +1,17 @@
 //! `it2track tune`: searches the controller's gains, checkpointing every generation.
 
+mod evaluators;
+pub mod worker;
+
 use crate::output::report::controller_label;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use it2track_iceoryx2::stop_flag;
 use it2track_services::config::gain_file::GainFile;
+use it2track_services::config::zenoh::ZenohSection;
 use it2track_services::tune::config::Tuning;
-use it2track_services::tune::objective::{Evaluation, Objective, Validation};
+use it2track_services::tune::objective::{Evaluation, Validation};
 use it2track_services::tune::optimize::{GenerationSummary, Optimizer};
-use it2track_types::messages::EpisodeReset;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use std::io::Write;
@@ -39,6 +41,10 @@ pub struct TuneArgs {
     seed: Option<u64>,
     #[arg(long, value_enum, default_value = "inproc")]
     backend: Backend,
+    /// Farm every batch out to the tuning workers at these Zenoh endpoints
+    /// (`it2track worker`), as the config's [zenoh] section does when it has endpoints.
+    #[arg(long, value_delimiter = ',', value_name = "ENDPOINT[,ENDPOINT...]")]
+    workers_at: Vec<String>,
     /// Parallel evaluations (default: one per core). Results do not depend on it.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
     workers: Option<u64>,
@@ -86,60 +92,6 @@ struct HistoryRow {
     #[serde(flatten)]
     summary: GenerationSummary,
     elapsed_s: f64,
-}
-
-/// Scores batches of candidates.
-pub trait Evaluator {
-    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>>;
-}
-
-/// The in-process simulator on a pool of worker threads; order is preserved, so the
-/// result is the same for any pool size.
-struct Inproc {
-    pool: rayon::ThreadPool,
-    objective: Objective,
-}
-
-impl Evaluator for Inproc {
-    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
-        let objective = &self.objective;
-        Ok(self.pool.install(|| {
-            batch
-                .par_iter()
-                .map(|x| objective.evaluate(x))
-                .collect::<Result<Vec<_>, _>>()
-        })?)
-    }
-}
-
-/// The live pipeline: each candidate's episodes are resets of the running services.
-struct ThroughPipeline {
-    pipeline: crate::supervisor::Pipeline,
-    objective: Objective,
-}
-
-impl Evaluator for ThroughPipeline {
-    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
-        let mut evaluations = Vec::with_capacity(batch.len());
-        for candidate in batch {
-            let mut episodes = Vec::new();
-            for (index, scenario) in self.objective.scenarios().enumerate() {
-                // The pipeline numbers the episodes.
-                let reset = EpisodeReset::with_parameters(0, index as u32, candidate)
-                    .context("more parameters than an episode reset carries")?;
-                episodes.push(
-                    self.pipeline
-                        .complete_episode(reset, scenario.steps, None)?
-                        .0,
-                );
-            }
-            evaluations.push(Evaluation {
-                cost: self.objective.cost(&episodes),
-                episodes,
-            });
-        }
-        Ok(evaluations)
-    }
 }
 
 fn write_atomically(path: &Path, text: &str) -> Result<()> {
@@ -221,6 +173,19 @@ fn progress_bar(optimizer: &Optimizer) -> ProgressBar {
     bar
 }
 
+/// The `[zenoh]` session that reaches the workers, if the batches go to workers.
+fn workers_at(args: &TuneArgs, tuning: &Tuning) -> Result<Option<ZenohSection>> {
+    let mut section = tuning.file.zenoh.clone();
+    if !args.workers_at.is_empty() {
+        section.connect = args.workers_at.clone();
+        section
+            .validate()
+            .map_err(|(_, problem)| anyhow::anyhow!("--workers-at: {problem}"))?;
+    }
+    let farmed = !(section.connect.is_empty() && section.listen.is_empty());
+    Ok(farmed.then_some(section))
+}
+
 pub fn run(args: TuneArgs) -> Result<()> {
     if let Some(gains) = &args.evaluate {
         return evaluate(&args.config, gains);
@@ -231,27 +196,20 @@ pub fn run(args: TuneArgs) -> Result<()> {
         || std::thread::available_parallelism().map_or(1, |n| n.get()),
         |w| w as usize,
     );
-    let mut evaluator: Box<dyn Evaluator> = match args.backend {
-        Backend::Pipeline => Box::new(ThroughPipeline {
-            pipeline: crate::supervisor::Pipeline::start(
-                &crate::supervisor::services::Launch::plan(vec![
-                    "--tuning".to_string(),
-                    crate::cli::run::absolute_arg(&state.config_source),
-                ]),
-                &dir.join("pipeline"),
-                crate::supervisor::START_TIMEOUT,
-            )?,
-            objective: tuning.objective.clone(),
-        }),
-        Backend::Inproc => Box::new(Inproc {
-            pool: rayon::ThreadPoolBuilder::new()
-                .num_threads(workers)
-                .build()
-                .context("cannot start the worker threads")?,
-            objective: tuning.objective.clone(),
-        }),
+    let mut evaluator = match workers_at(&args, &tuning)? {
+        Some(section) => evaluators::on_workers(&section, &tuning.objective)?,
+        None => evaluators::local(
+            args.backend,
+            &tuning.objective,
+            &state.config_source,
+            &dir.join("pipeline"),
+            workers,
+        )?,
     };
     let stop = stop_flag()?;
+    if state.history.is_empty() {
+        write_atomically(&dir.join(CHECKPOINT_FILE), &serde_json::to_string(&state)?)?;
+    }
     let bar = progress_bar(&state.optimizer);
     let started = Instant::now();
     let elapsed_before = state.elapsed_s;
@@ -275,7 +233,13 @@ pub fn run(args: TuneArgs) -> Result<()> {
                 interrupted = true;
                 break;
             }
-            other => other?,
+            other => other.map_err(|e| {
+                anyhow::anyhow!(
+                    "{e:#}\nthe checkpoint keeps the {} finished generation(s): continue with --resume {}",
+                    state.optimizer.generation(),
+                    dir.display()
+                )
+            })?,
         };
         let costs: Vec<f64> = evaluations.iter().map(|e| e.cost).collect();
         let best_before = state.optimizer.best().map(|b| b.1);
@@ -300,8 +264,11 @@ pub fn run(args: TuneArgs) -> Result<()> {
             let held_out = validation.as_ref().map_or(String::new(), |v| {
                 format!("  held-out {:.4e} ({} diverged)", v.aggregate, v.diverged)
             });
+            let status = evaluator
+                .status()
+                .map_or(String::new(), |s| format!("  {s}"));
             bar.set_message(format!(
-                "best {:.4e}{held_out}  {rate:.0} eval/s",
+                "best {:.4e}{held_out}  {rate:.0} eval/s{status}",
                 summary.best
             ));
             bar.set_position(summary.generation as u64);
@@ -328,7 +295,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         cost,
         evaluation: &evaluation,
         validation: validation.as_ref(),
-        backend: args.backend,
+        backend: evaluator.name(),
         workers,
         wall_s,
         evaluations_this_run: state.optimizer.evaluations() - evaluations_before,
@@ -372,7 +339,7 @@ struct Report<'a> {
     cost: f64,
     evaluation: &'a Evaluation,
     validation: Option<&'a Validation>,
-    backend: Backend,
+    backend: &'static str,
     workers: usize,
     wall_s: f64,
     evaluations_this_run: u64,

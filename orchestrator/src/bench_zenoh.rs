@@ -1,0 +1,204 @@
+//! The bench beyond one host, on loopback Zenoh: evaluations per second on 1, 2 and 4 tuning
+//! workers beside the in-process simulator, and a tick through a remote plant beside a tick
+//! through the local one.
+
+use crate::supervisor::services::Launch;
+use crate::supervisor::{Pipeline, START_TIMEOUT};
+use anyhow::{Context, Result};
+use it2track_services::config::scenario::Scenario;
+use it2track_services::config::supervision::ServiceSpec;
+use it2track_services::config::zenoh::ZenohSection;
+use it2track_services::tune::config::Tuning;
+use it2track_types::messages::EpisodeReset;
+use it2track_zenoh::workers::{fingerprint, WorkerPool};
+use serde_json::{json, Value};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const TUNER: &str = "tune/star";
+const SCENARIO: &str = "paper/infinity-aligned";
+
+/// A child process, killed when dropped.
+struct Spawned(Child);
+
+impl Drop for Spawned {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+fn it2track(args: &[&str]) -> Result<Spawned> {
+    let exe = std::env::current_exe().context("cannot find the it2track executable")?;
+    Ok(Spawned(
+        Command::new(exe)
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("cannot start an it2track process")?,
+    ))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn section(namespace: &str, connect: Vec<String>) -> ZenohSection {
+    ZenohSection {
+        namespace: namespace.to_string(),
+        connect,
+        ..ZenohSection::default()
+    }
+}
+
+/// Evaluations per second of one tune/star batch: in process on one thread and on every
+/// core, and on 1, 2 and 4 workers of one thread each.
+fn workers(repeats: usize) -> Result<Value> {
+    let tuning = Tuning::load(TUNER)?;
+    let batch = tuning
+        .optimizer(tuning.file.tuner.seed)?
+        .ask()
+        .context("the tuner has a first batch")?;
+    let namespace = format!("bench-{}", std::process::id());
+    let endpoints = (0..4)
+        .map(|_| Ok(format!("tcp/127.0.0.1:{}", free_port()?)))
+        .collect::<Result<Vec<_>>>()?;
+    let _workers = endpoints
+        .iter()
+        .map(|e| {
+            it2track(&[
+                "worker",
+                "--config",
+                TUNER,
+                "--threads",
+                "1",
+                "--listen",
+                e,
+                "--namespace",
+                &namespace,
+            ])
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let objective = &tuning.objective;
+    let rate = |evaluate: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
+        evaluate()?;
+        let mut times = Vec::new();
+        for _ in 0..repeats {
+            let start = Instant::now();
+            evaluate()?;
+            times.push(start.elapsed().as_secs_f64());
+        }
+        Ok(batch.len() as f64 / median(times))
+    };
+    let one_thread = rate(&mut || {
+        for x in &batch {
+            objective.evaluate(x)?;
+        }
+        Ok(())
+    })?;
+    let every_core = rate(&mut || {
+        use rayon::prelude::*;
+        batch
+            .par_iter()
+            .map(|x| objective.evaluate(x))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(())
+    })?;
+    let mut on_workers = serde_json::Map::new();
+    for n in [1, 2, 4] {
+        let session = it2track_zenoh::open(&section(&namespace, endpoints[..n].to_vec()))?;
+        let mut pool = WorkerPool::new(
+            session,
+            fingerprint(objective),
+            Duration::from_secs(60),
+            Duration::from_secs(20),
+        )?;
+        let per_s = rate(&mut || {
+            pool.evaluate(&batch)?;
+            Ok(())
+        })?;
+        on_workers.insert(n.to_string(), json!(per_s));
+    }
+    Ok(json!({
+        "batch": batch.len(),
+        "tuner": TUNER,
+        "inproc_one_thread_per_s": one_thread,
+        "inproc_every_core_per_s": every_core,
+        "loopback_workers_one_thread_each_per_s": on_workers,
+    }))
+}
+
+/// Lockstep ticks of 1000-step infinity episodes through a pipeline whose plant is remote
+/// (its bridge and `service plant --zenoh`), in turn with a pipeline whose plant is local.
+fn remote_plant(repeats: usize) -> Result<Value> {
+    let scenario = Scenario::load(SCENARIO)?;
+    let namespace = format!("bench-plant-{}", std::process::id());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let _plant = it2track(&[
+        "service",
+        "plant",
+        "--config",
+        SCENARIO,
+        "--zenoh",
+        &endpoint,
+        "--namespace",
+        &namespace,
+    ])?;
+    let plan = vec!["--config".to_string(), SCENARIO.to_string()];
+    let mut launch = Launch::plan(plan.clone());
+    launch.services.insert(
+        "plant".into(),
+        ServiceSpec {
+            remote: true,
+            args: vec![
+                "--zenoh-listen".into(),
+                endpoint.clone(),
+                "--namespace".into(),
+                namespace.clone(),
+            ],
+            ..ServiceSpec::default()
+        },
+    );
+    let base = std::env::temp_dir().join(format!("it2track-bench-zenoh-{}", std::process::id()));
+    let mut remote = Pipeline::start(&launch, &base.join("remote"), START_TIMEOUT)?;
+    let mut local = Pipeline::start(&Launch::plan(plan), &base.join("local"), START_TIMEOUT)?;
+    let (mut remote_s, mut local_s) = (Vec::new(), Vec::new());
+    for episode in 0..repeats {
+        let reset = EpisodeReset {
+            episode: episode as u64,
+            ..EpisodeReset::default()
+        };
+        for (pipeline, times) in [(&mut local, &mut local_s), (&mut remote, &mut remote_s)] {
+            let start = Instant::now();
+            pipeline.complete_episode(reset, scenario.steps, None)?;
+            times.push(start.elapsed().as_secs_f64() / (scenario.steps + 1) as f64);
+        }
+    }
+    drop(remote);
+    drop(local);
+    let _ = std::fs::remove_dir_all(&base);
+    let (remote, local) = (median(remote_s), median(local_s));
+    Ok(json!({
+        "scenario": SCENARIO,
+        "local_plant_tick_median_s": local,
+        "remote_plant_tick_median_s": remote,
+        "remote_vs_local": remote / local,
+    }))
+}
+
+/// Both measurements; each reports its own failure instead of failing the bench.
+pub fn measure(repeats: usize) -> Value {
+    let report = |r: Result<Value>| r.unwrap_or_else(|e| json!({"unavailable": format!("{e:#}")}));
+    json!({
+        "tuning_workers": report(workers(repeats.min(7))),
+        "remote_plant": report(remote_plant(repeats.min(11))),
+    })
+}

@@ -1,0 +1,155 @@
+//! What scores a batch of candidates: the simulator on this host's cores, the live pipeline,
+//! or tuning workers on other hosts.
+
+use super::Backend;
+use anyhow::{Context, Result};
+use it2track_services::config::zenoh::ZenohSection;
+use it2track_services::tune::objective::{Evaluation, Objective};
+use it2track_types::messages::EpisodeReset;
+use it2track_zenoh::workers::{fingerprint, WorkerPool};
+use rayon::prelude::*;
+use std::path::Path;
+use std::time::Duration;
+
+/// Scores batches of candidates.
+pub trait Evaluator {
+    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>>;
+
+    /// A line for the progress bar, if there is more to say than the rate.
+    fn status(&self) -> Option<String> {
+        None
+    }
+
+    /// What the result file calls this evaluator.
+    fn name(&self) -> &'static str;
+}
+
+/// This host's simulator or pipeline, as `backend` says.
+pub fn local(
+    backend: Backend,
+    objective: &Objective,
+    config_source: &str,
+    pipeline_dir: &Path,
+    threads: usize,
+) -> Result<Box<dyn Evaluator>> {
+    Ok(match backend {
+        Backend::Pipeline => Box::new(ThroughPipeline {
+            pipeline: crate::supervisor::Pipeline::start(
+                &crate::supervisor::services::Launch::plan(vec![
+                    "--tuning".to_string(),
+                    crate::cli::run::absolute_arg(config_source),
+                ]),
+                pipeline_dir,
+                crate::supervisor::START_TIMEOUT,
+            )?,
+            objective: objective.clone(),
+        }),
+        Backend::Inproc => Box::new(Inproc {
+            pool: rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .context("cannot start the worker threads")?,
+            objective: objective.clone(),
+        }),
+    })
+}
+
+/// The tuning workers that `section`'s session reaches.
+pub fn on_workers(section: &ZenohSection, objective: &Objective) -> Result<Box<dyn Evaluator>> {
+    let session = it2track_zenoh::open(section)?;
+    Ok(Box::new(Workers(WorkerPool::new(
+        session,
+        fingerprint(objective),
+        Duration::from_secs_f64(section.request_timeout_s),
+        Duration::from_secs_f64(section.wait_s),
+    )?)))
+}
+
+/// The in-process simulator on a pool of worker threads; order is preserved, so the
+/// result is the same for any pool size.
+struct Inproc {
+    pool: rayon::ThreadPool,
+    objective: Objective,
+}
+
+impl Evaluator for Inproc {
+    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
+        let objective = &self.objective;
+        Ok(self.pool.install(|| {
+            batch
+                .par_iter()
+                .map(|x| objective.evaluate(x))
+                .collect::<Result<Vec<_>, _>>()
+        })?)
+    }
+
+    fn name(&self) -> &'static str {
+        "inproc"
+    }
+}
+
+/// The live pipeline: each candidate's episodes are resets of the running services.
+struct ThroughPipeline {
+    pipeline: crate::supervisor::Pipeline,
+    objective: Objective,
+}
+
+impl Evaluator for ThroughPipeline {
+    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
+        let mut evaluations = Vec::with_capacity(batch.len());
+        for candidate in batch {
+            let mut episodes = Vec::new();
+            for (index, scenario) in self.objective.scenarios().enumerate() {
+                // The pipeline numbers the episodes.
+                let reset = EpisodeReset::with_parameters(0, index as u32, candidate)
+                    .context("more parameters than an episode reset carries")?;
+                episodes.push(
+                    self.pipeline
+                        .complete_episode(reset, scenario.steps, None)?
+                        .0,
+                );
+            }
+            evaluations.push(Evaluation {
+                cost: self.objective.cost(&episodes),
+                episodes,
+            });
+        }
+        Ok(evaluations)
+    }
+
+    fn name(&self) -> &'static str {
+        "pipeline"
+    }
+}
+
+struct Workers(WorkerPool);
+
+impl Evaluator for Workers {
+    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
+        Ok(self.0.evaluate(batch)?)
+    }
+
+    fn status(&self) -> Option<String> {
+        let workers = self.0.status();
+        let alive = workers.iter().filter(|w| w.alive).count();
+        let rates: Vec<String> = workers
+            .iter()
+            .filter(|w| w.alive)
+            .map(|w| format!("{}: {:.0}/s", short(&w.id), w.per_s))
+            .collect();
+        Some(format!(
+            "{alive} worker(s) alive [{}], {} re-sent",
+            rates.join(", "),
+            self.0.resent()
+        ))
+    }
+
+    fn name(&self) -> &'static str {
+        "zenoh-workers"
+    }
+}
+
+/// A worker's id as the progress bar shows it.
+pub fn short(id: &str) -> &str {
+    &id[..id.len().min(8)]
+}
