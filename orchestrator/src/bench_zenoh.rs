@@ -137,7 +137,8 @@ fn workers(repeats: usize) -> Result<Value> {
 }
 
 /// Lockstep ticks of 1000-step infinity episodes through a pipeline whose plant is remote
-/// (its bridge and `service plant --zenoh`), in turn with a pipeline whose plant is local.
+/// (its bridge and `service plant --zenoh`), after as many through a pipeline whose plant
+/// is local.
 fn remote_plant(repeats: usize) -> Result<Value> {
     let scenario = Scenario::load(SCENARIO)?;
     let namespace = format!("bench-plant-{}", std::process::id());
@@ -168,23 +169,25 @@ fn remote_plant(repeats: usize) -> Result<Value> {
         },
     );
     let base = std::env::temp_dir().join(format!("it2track-bench-zenoh-{}", std::process::id()));
-    let mut remote = Pipeline::start(&launch, &base.join("remote"), START_TIMEOUT)?;
-    let mut local = Pipeline::start(&Launch::plan(plan), &base.join("local"), START_TIMEOUT)?;
-    let (mut remote_s, mut local_s) = (Vec::new(), Vec::new());
-    for episode in 0..repeats {
-        let reset = EpisodeReset {
-            episode: episode as u64,
-            ..EpisodeReset::default()
-        };
-        for (pipeline, times) in [(&mut local, &mut local_s), (&mut remote, &mut remote_s)] {
+    // One pipeline at a time: a process holds one run's iceoryx2 config.
+    let ticks = |launch: &Launch, dir: &str| -> Result<Vec<f64>> {
+        let mut pipeline = Pipeline::start(launch, &base.join(dir), START_TIMEOUT)?;
+        let mut times = Vec::new();
+        for episode in 0..repeats {
+            let reset = EpisodeReset {
+                episode: episode as u64,
+                ..EpisodeReset::default()
+            };
             let start = Instant::now();
             pipeline.complete_episode(reset, scenario.steps, None)?;
             times.push(start.elapsed().as_secs_f64() / (scenario.steps + 1) as f64);
         }
-    }
-    drop(remote);
-    drop(local);
+        Ok(times)
+    };
+    let local_s = ticks(&Launch::plan(plan), "local");
+    let remote_s = ticks(&launch, "remote");
     let _ = std::fs::remove_dir_all(&base);
+    let (local_s, remote_s) = (local_s?, remote_s?);
     let (remote, local) = (median(remote_s), median(local_s));
     Ok(json!({
         "scenario": SCENARIO,

@@ -43,6 +43,13 @@ fn declare(what: String) -> impl FnOnce(zenoh::Error) -> ZenohError {
 
 type Arrival = Result<Sample, String>;
 
+/// How often a bridge looks for samples from the remote side while the run's side is quiet.
+const POLL: Duration = Duration::from_millis(1);
+
+/// How long a bridge waits for the answer to a sample that wakes the remote service, before
+/// it looks at the run's side again.
+const REPLY_WAIT: Duration = Duration::from_millis(5);
+
 /// Subscribes to `key`; every sample goes to `arrivals` as a sample of `topic`.
 fn subscribe(
     session: &Session,
@@ -300,10 +307,27 @@ pub fn bridge(
         });
     }
     let pid = std::process::id();
+    let wakes_it = |topic: Topic| {
+        wiring
+            .subscribes
+            .iter()
+            .any(|i| i.topic == topic && i.wakes == Wakes::Always)
+    };
     let mut carry = |local: &mut dyn Transport| -> Result<(), BridgeError> {
         let mut received = Vec::new();
+        let pass_on = |local: &mut dyn Transport, arrival: Arrival| -> Result<(), BridgeError> {
+            match arrival.map_err(NodeError::Transport)? {
+                Sample::Heartbeat(beat) if beat.service != service.index() => {}
+                Sample::Heartbeat(mut beat) => {
+                    beat.pid = pid;
+                    local.send(Sample::Heartbeat(beat))?;
+                }
+                sample => local.send(sample)?,
+            }
+            Ok(())
+        };
         loop {
-            local.wait(None, Duration::from_millis(1))?;
+            local.wait(None, POLL)?;
             if stop.load(Ordering::SeqCst) || local.should_stop() {
                 return Ok(());
             }
@@ -317,20 +341,21 @@ pub fn bridge(
             local.receive(&mut received)?;
             // The tick last: what it announces has arrived when it does.
             received.sort_by_key(|s| s.topic() == Topic::Tick);
+            let mut woke_it = false;
             for sample in received.drain(..) {
                 if let Some((_, p)) = publishers.iter().find(|(t, _)| *t == sample.topic()) {
                     put(p, &sample)?;
+                    woke_it |= wakes_it(sample.topic());
+                }
+            }
+            // A sample that wakes the service is usually answered at once: wait for that.
+            if woke_it {
+                if let Ok(arrival) = arrivals.recv_timeout(REPLY_WAIT) {
+                    pass_on(local, arrival)?;
                 }
             }
             while let Ok(arrival) = arrivals.try_recv() {
-                match arrival.map_err(NodeError::Transport)? {
-                    Sample::Heartbeat(beat) if beat.service != service.index() => {}
-                    Sample::Heartbeat(mut beat) => {
-                        beat.pid = pid;
-                        local.send(Sample::Heartbeat(beat))?;
-                    }
-                    sample => local.send(sample)?,
-                }
+                pass_on(local, arrival)?;
             }
         }
     };
