@@ -166,7 +166,13 @@ impl Supervisor {
     ) -> Result<Option<TickDone>, Interruption> {
         let start = Instant::now();
         loop {
-            for d in self.receive()? {
+            // Heartbeats and results are read once per supervision slice.
+            let done = if self.supervised.elapsed() >= SUPERVISION_SLICE {
+                self.receive()?
+            } else {
+                self.receive_done()?
+            };
+            for d in done {
                 if d.episode == episode && (d.tick == tick || d.episode_over == 1) {
                     return Ok(Some(d));
                 }

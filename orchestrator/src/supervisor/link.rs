@@ -7,7 +7,7 @@ use super::status::RunStatus;
 use anyhow::{anyhow, bail, Result};
 use it2track_iceoryx2::{missing_subscribers, Ports};
 use it2track_services::config::supervision::{FaultAction, ProcessFault};
-use it2track_types::graph::{participants, Sample};
+use it2track_types::graph::{participants, Sample, Topic};
 use it2track_types::messages::{EpisodeResultMsg, TickDone};
 use nix::sys::signal::Signal;
 use std::path::PathBuf;
@@ -122,6 +122,21 @@ impl Supervisor {
         }
         self.received = received;
         self.services.note_heartbeats(&beats);
+        Ok(done)
+    }
+
+    /// Takes in the acknowledgements alone; heartbeats and results wait for [`Supervisor::receive`].
+    pub fn receive_done(&mut self) -> Result<Vec<TickDone>, Interruption> {
+        let mut received = std::mem::take(&mut self.received);
+        self.ports.receive_from(Topic::TickDone, &mut received)?;
+        let done = received
+            .drain(..)
+            .filter_map(|s| match s {
+                Sample::TickDone(d) => Some(d),
+                _ => None,
+            })
+            .collect();
+        self.received = received;
         Ok(done)
     }
 

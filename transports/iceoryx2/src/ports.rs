@@ -138,6 +138,18 @@ impl Ports {
         Ok(())
     }
 
+    /// What `topic`'s input received since the last call, oldest first.
+    pub fn receive_from(&self, topic: Topic, into: &mut Vec<Sample>) -> Result<(), TransportError> {
+        match self.inputs.iter().find(|(t, _, _)| *t == topic) {
+            Some((_, _, input)) => input.drain_into(topic, into),
+            None => Err(TransportError(format!(
+                "{} does not subscribe to {}",
+                self.wiring.name,
+                topic.name()
+            ))),
+        }
+    }
+
     fn input(&self, topic: Topic) -> Result<&dyn AnyInput, TransportError> {
         self.inputs
             .iter()
