@@ -6,8 +6,9 @@
 use crate::cli::{it2track, scratch_dir, stdout_json};
 use crate::driver::wait_for_ticks;
 use serde_json::Value;
+use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, ChildStderr, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// A port on 127.0.0.1 that was free a moment ago.
@@ -48,19 +49,46 @@ fn tuner_config(dir: &Path, label: &str, steps: u64, generations: usize) -> Stri
 }
 
 /// A worker process, killed when dropped.
-struct Worker(Child);
+struct Worker(Child, BufReader<ChildStderr>);
 
 impl Worker {
     fn start(config: &str, port: u16, namespace: &str) -> Worker {
-        Worker(
-            Command::new(env!("CARGO_BIN_EXE_it2track"))
-                .args(["worker", "--config", config, "--threads", "1"])
-                .args(["--listen", &endpoint(port), "--namespace", namespace])
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .expect("a worker starts"),
-        )
+        Worker::on(config, port, namespace, "inproc")
+    }
+
+    /// Started, and serving once this returns.
+    fn on(config: &str, port: u16, namespace: &str, backend: &str) -> Worker {
+        let out = std::env::temp_dir().join(format!("it2track-test-worker-{namespace}-{port}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_it2track"))
+            .args([
+                "worker",
+                "--config",
+                config,
+                "--threads",
+                "1",
+                "--backend",
+                backend,
+            ])
+            .args([
+                "--listen",
+                &endpoint(port),
+                "--namespace",
+                namespace,
+                "--out",
+            ])
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("a worker starts");
+        let mut stderr = BufReader::new(child.stderr.take().unwrap());
+        let mut line = String::new();
+        stderr.read_line(&mut line).unwrap();
+        assert!(
+            line.contains("serving") && line.contains(backend),
+            "the worker said {line:?}"
+        );
+        Worker(child, stderr)
     }
 
     fn signal(&self, signal: &str) {
@@ -125,16 +153,17 @@ fn same_run(a: &Value, a_dir: &Path, b: &Value, b_dir: &Path) {
     );
 }
 
+/// One worker evaluates in process, the other through a live pipeline of its own.
 #[test]
 fn two_workers_give_the_in_process_run_bit_for_bit() {
     let dir = scratch_dir("zenoh-workers");
     let namespace = format!("test-{}-two", std::process::id());
     let config = in_namespace(&tuner_config(&dir, "two", 150, 5), &namespace);
     let ports = [free_port(), free_port()];
-    let _workers: Vec<Worker> = ports
-        .iter()
-        .map(|&p| Worker::start(&config, p, &namespace))
-        .collect();
+    let _workers = [
+        Worker::on(&config, ports[0], &namespace, "inproc"),
+        Worker::on(&config, ports[1], &namespace, "pipeline"),
+    ];
     let local = dir.join("local");
     let farmed = dir.join("farmed");
     let a = stdout_json(&tune(&config, &local, &[]).output().unwrap());
