@@ -49,7 +49,11 @@ fn tuner_config(dir: &Path, label: &str, steps: u64, generations: usize) -> Stri
 }
 
 /// A worker process, killed when dropped.
-struct Worker(Child, BufReader<ChildStderr>);
+struct Worker {
+    child: Child,
+    /// Kept open: the worker reports refusals on it.
+    _stderr: BufReader<ChildStderr>,
+}
 
 impl Worker {
     fn start(config: &str, port: u16, namespace: &str) -> Worker {
@@ -88,12 +92,15 @@ impl Worker {
             line.contains("serving") && line.contains(backend),
             "the worker said {line:?}"
         );
-        Worker(child, stderr)
+        Worker {
+            child,
+            _stderr: stderr,
+        }
     }
 
     fn signal(&self, signal: &str) {
         let status = Command::new("kill")
-            .args([signal, &self.0.id().to_string()])
+            .args([signal, &self.child.id().to_string()])
             .status()
             .unwrap();
         assert!(status.success());
@@ -103,8 +110,8 @@ impl Worker {
 impl Drop for Worker {
     fn drop(&mut self) {
         self.signal("-CONT");
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        let _ = self.child.kill();
+        let _ = self.child.wait();
     }
 }
 
