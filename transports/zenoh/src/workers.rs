@@ -278,6 +278,15 @@ impl WorkerPool {
         Ok(request)
     }
 
+    /// Frees the worker busy with `request`, also one of an earlier batch; true if there was one.
+    fn release(&mut self, request: u64) -> bool {
+        self.workers
+            .values_mut()
+            .find(|w| w.busy == Some(request))
+            .map(|w| w.busy = None)
+            .is_some()
+    }
+
     /// Scores `batch` on the live workers, in batch order.
     pub fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>, PoolError> {
         let usable = self.usable().count().max(1);
@@ -331,13 +340,11 @@ impl WorkerPool {
                     }
                 }
                 Event::Reply(request, bytes) => {
+                    self.release(request);
                     let Some((id, chunk)) = requests.get(&request).cloned() else {
                         continue;
                     };
                     let worker = self.workers.entry(id.clone()).or_default();
-                    if worker.busy == Some(request) {
-                        worker.busy = None;
-                    }
                     let reply = bytes.and_then(|b| decode::<Reply>(&b));
                     match reply {
                         Ok(Reply::Evaluated(e)) if e.len() == chunks[chunk].len() => {
@@ -364,14 +371,10 @@ impl WorkerPool {
                     }
                 }
                 Event::Finished(request) => {
-                    let Some((id, chunk)) = requests.get(&request).cloned() else {
-                        continue;
-                    };
-                    let worker = self.workers.entry(id).or_default();
-                    if worker.busy == Some(request) {
-                        // Over without a reply: timed out, or the worker went away.
-                        worker.busy = None;
-                        if results[chunk].is_none() && !pending.contains(&chunk) {
+                    // Over without a reply: timed out, or the worker went away.
+                    let unanswered = self.release(request);
+                    if let Some(&(_, chunk)) = requests.get(&request) {
+                        if unanswered && results[chunk].is_none() && !pending.contains(&chunk) {
                             pending.push_back(chunk);
                             self.resent += 1;
                         }
