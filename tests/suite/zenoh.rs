@@ -441,6 +441,10 @@ fn a_killed_remote_plant_is_reported_and_ends_the_episode_as_configured() {
     let faults = report["supervision"]["faults"].as_array().unwrap();
     assert_eq!(faults.len(), 1, "{report}");
     assert_eq!(faults[0]["service"], "plant", "{report}");
+    assert_eq!(
+        faults[0]["cause"], "(remote) left: its liveliness token it2track/service/plant is gone",
+        "{report}"
+    );
     // 50 lines of ticks.csv: its header and 49 ticks.
     assert!(faults[0]["tick"].as_u64().unwrap() >= 49, "{report}");
     assert_eq!(report["completed"], false, "{report}");

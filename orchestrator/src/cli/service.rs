@@ -14,7 +14,7 @@ use it2track_services::node::plant::PlantNode;
 use it2track_services::node::reference::ReferenceNode;
 use it2track_services::record::{EpisodeSource, RunDirectory};
 use it2track_types::graph::Service;
-use it2track_zenoh::remote::{bridge, BridgeError, RemotePorts};
+use it2track_zenoh::remote::{bridge, BridgeError, RemotePorts, LEFT_EXIT_CODE};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -146,7 +146,7 @@ pub fn run_bridge(args: ServiceArgs) -> Result<()> {
     };
     let session = it2track_zenoh::open(&section)?;
     let stop = stop_flag()?;
-    bridge(
+    let outcome = bridge(
         &session,
         &section.namespace,
         service,
@@ -158,6 +158,10 @@ pub fn run_bridge(args: ServiceArgs) -> Result<()> {
             attach(rt, service.wiring(), |transport| carry(transport))
                 .map_err(|e| BridgeError::Local(e.to_string()))?
         },
-    )
-    .map_err(|e| anyhow!("bridge {}: {e}", service.name()))
+    );
+    if let Err(left @ BridgeError::Left { .. }) = &outcome {
+        eprintln!("error: bridge {}: {left}", service.name());
+        std::process::exit(LEFT_EXIT_CODE);
+    }
+    outcome.map_err(|e| anyhow!("bridge {}: {e}", service.name()))
 }

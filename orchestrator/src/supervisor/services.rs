@@ -8,6 +8,7 @@ use it2track_iceoryx2::{node_states, ORCHESTRATOR_PID_VAR};
 use it2track_services::config::supervision::{RestartPolicy, ServiceSpec};
 use it2track_types::graph::Service;
 use it2track_types::messages::Heartbeat;
+use it2track_zenoh::remote::{token_key, LEFT_EXIT_CODE};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use std::collections::BTreeMap;
@@ -319,9 +320,17 @@ impl Services {
             let pid = slot.child.as_ref().map(Child::id).or(slot.external_pid);
             if let Some(child) = slot.child.as_mut() {
                 if let Some(status) = child.try_wait()? {
+                    let cause = if slot.spec.remote && status.code() == Some(LEFT_EXIT_CODE) {
+                        format!(
+                            "(remote) left: its liveliness token {} is gone",
+                            Service::from_name(slot.name).map_or_else(String::new, token_key)
+                        )
+                    } else {
+                        format!("exited ({status})")
+                    };
                     return Ok(Some(Failure {
                         slot: i,
-                        cause: format!("exited ({status})"),
+                        cause,
                         clean_exit: status.success(),
                         status: Some(status),
                         pid,

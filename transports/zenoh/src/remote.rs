@@ -29,6 +29,9 @@ pub fn input_key(service: Service, topic: Topic) -> String {
     )
 }
 
+/// How a bridge exits when its remote service left, so the orchestrator can say so.
+pub const LEFT_EXIT_CODE: i32 = 3;
+
 /// The liveliness token `service` holds while it runs.
 pub fn token_key(service: Service) -> String {
     format!("it2track/service/{}", service.name())
