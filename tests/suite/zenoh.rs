@@ -51,6 +51,8 @@ fn tuner_config(dir: &Path, label: &str, steps: u64, generations: usize) -> Stri
 /// A worker process, killed when dropped.
 struct Worker {
     child: Child,
+    /// A pipeline worker's run.
+    out: std::path::PathBuf,
     /// Kept open: the worker reports refusals on it.
     _stderr: BufReader<ChildStderr>,
 }
@@ -94,6 +96,7 @@ impl Worker {
         );
         Worker {
             child,
+            out,
             _stderr: stderr,
         }
     }
@@ -112,6 +115,7 @@ impl Drop for Worker {
         self.signal("-CONT");
         let _ = self.child.kill();
         let _ = self.child.wait();
+        let _ = std::fs::remove_dir_all(&self.out);
     }
 }
 
