@@ -110,6 +110,7 @@ import sys
 import iceoryx2 as iox
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
 from it2track_plant import (
+    Commands,
     TICK_FINAL,
     TICK_JOIN,
     TICK_RESET,
@@ -494,9 +495,6 @@ def run():
     watchdog_ticks = plant["watchdog_ticks"]
     check_robot(plant["robot"], period)
 
-    def wheels_ok(right, left):
-        return all(math.isfinite(v) and abs(v) <= max_wheel_speed for v in (right, left))
-
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
@@ -509,14 +507,11 @@ def run():
 
     episode = None  # current episode, None before the first reset
     pose = initial_pose
-    last, missed = (0.0, 0.0), 0  # the last good command, and periods since one arrived
-    next_wheel = 0  # tick of the next WheelMsg expected in this episode
-    rejected, missing = 0, 0  # this episode's refused samples and skipped ticks
-    inbox = []  # received WheelMsg samples not applied yet
+    commands = Commands(watchdog_ticks, max_wheel_speed)
     resets = {}  # received EpisodeReset samples by episode
 
     while True:
-        ports.heartbeat(episode, rejected, missing)
+        ports.heartbeat(episode, commands.rejected, commands.missing)
         try:
             ports.tick_listener.timed_wait(iox.Duration.from_millis(50))
         except iox.ListenerWaitError:
@@ -525,7 +520,7 @@ def run():
             stats.finish(completed=False)
             return 0
         ticks = receive_all(ports.ticks, Tick)
-        inbox.extend(receive_all(ports.wheels, WheelMsg))
+        commands.receive(receive_all(ports.wheels, WheelMsg))
 
         for tick in ticks:
             if tick.kind == TICK_SHUTDOWN:
@@ -552,10 +547,8 @@ def run():
                 # A join (never sent to a plant: a failed plant's episode runs again from tick
                 # 0) enters at its tick from the initial pose, as the Rust plant node would.
                 start = tick.tick if tick.kind == TICK_JOIN else 0
-                episode, pose, next_wheel = tick.episode, initial_pose, start
-                last, missed = (0.0, 0.0), 0
-                rejected, missing = 0, 0
-                inbox = [w for w in inbox if w.episode >= episode]
+                episode, pose = tick.episode, initial_pose
+                commands.start(episode, start)
                 robot.reset(initial_pose)
                 stats.start(episode, robot)
             elif tick.kind in (TICK_STEP, TICK_FINAL):
@@ -568,33 +561,11 @@ def run():
                         f"it2track/tick: expected episode {episode}, got episode "
                         f"{tick.episode} tick {tick.tick} before its reset"
                     )
-                # The command of tick k-1, when tick k arrives; a missing or refused one is
-                # replaced by the last good one for `watchdog_ticks` periods, then by zero.
-                # Counted as docs/interfaces.md says: skipped ticks missing; earlier
-                # episodes', repeated, late and unusable commands refused.
                 if tick.tick > 0:
-                    fresh = None
-                    for wheel in inbox:
-                        if wheel.episode > episode:
-                            continue  # kept for its episode
-                        if wheel.episode < episode or wheel.tick < next_wheel:
-                            rejected += 1
-                            continue
-                        missing += wheel.tick - next_wheel
-                        next_wheel = wheel.tick + 1
-                        if wheel.tick + 1 == tick.tick and wheels_ok(wheel.right, wheel.left):
-                            fresh = (wheel.right, wheel.left)
-                        else:
-                            rejected += 1
-                    if fresh is not None:
-                        last, missed = fresh, 0
-                    else:
-                        missed += 1
-                    command = last if missed <= watchdog_ticks else (0.0, 0.0)
+                    command = commands.command(tick.tick)
                     wheels = applied(*command, plant)
                     pose, saturated = robot.drive(*wheels)
                     stats.tick(command, wheels, saturated, robot)
-                    inbox = [w for w in inbox if w.episode > episode]
                 ports.send_pose(episode, tick.tick, pose)
                 if tick.kind == TICK_FINAL:
                     stats.finish(completed=True)

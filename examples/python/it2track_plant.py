@@ -1,5 +1,6 @@
 """The plant's side of the it2track service interface (docs/interfaces.md) for Python drivers:
-the payloads, the ports' QoS, the resolved scenario and the constants every plant driver needs.
+the payloads, the ports' QoS, the resolved scenario, the wheel commands' watchdog and counts,
+and the constants every plant driver needs.
 `plant_driver.py` (the kinematic model) and `../mujoco/plant_driver.py` (MuJoCo) use it.
 
 Requires `pip install iceoryx2==0.10.0` and Python 3.11 or newer.
@@ -7,6 +8,7 @@ Requires `pip install iceoryx2==0.10.0` and Python 3.11 or newer.
 
 import ctypes
 import json
+import math
 import os
 import time
 
@@ -89,6 +91,57 @@ class Heartbeat(ctypes.Structure):
 
 class DriverError(Exception):
     pass
+
+
+class Commands:
+    """The wheel commands of the plant's episode, as docs/interfaces.md says: the command of
+    tick k-1 is applied when tick k arrives; a missing or refused one is replaced by the last
+    good one for `watchdog_ticks` periods, then by zero. Counted: skipped ticks `missing`;
+    earlier episodes', repeated, late and unusable (not finite, beyond `max_wheel_speed`)
+    commands `rejected`."""
+
+    def __init__(self, watchdog_ticks, max_wheel_speed):
+        self.watchdog_ticks = watchdog_ticks
+        self.max_wheel_speed = max_wheel_speed
+        self.inbox = []  # received WheelMsg samples not applied yet
+        self.episode, self.next_wheel = None, 0
+        self.last, self.missed = (0.0, 0.0), 0  # the last good command, periods since one came
+        self.rejected, self.missing = 0, 0  # this episode's counts
+
+    def receive(self, wheels):
+        self.inbox.extend(wheels)
+
+    def start(self, episode, tick):
+        """Episode `episode` starts (or is entered) at `tick`."""
+        self.episode, self.next_wheel = episode, tick
+        self.last, self.missed = (0.0, 0.0), 0
+        self.rejected, self.missing = 0, 0
+        self.inbox = [w for w in self.inbox if w.episode >= episode]
+
+    def _usable(self, right, left):
+        return all(math.isfinite(v) and abs(v) <= self.max_wheel_speed for v in (right, left))
+
+    def command(self, tick):
+        """The (right, left) command to apply when tick `tick` (> 0) of the episode arrives."""
+        episode, fresh = self.episode, None
+        for wheel in self.inbox:
+            if wheel.episode > episode:
+                continue  # kept for its episode
+            if wheel.episode < episode or wheel.tick < self.next_wheel:
+                self.rejected += 1
+                continue
+            self.missing += wheel.tick - self.next_wheel
+            self.next_wheel = wheel.tick + 1
+            if wheel.tick + 1 == tick and self._usable(wheel.right, wheel.left):
+                fresh = (wheel.right, wheel.left)
+            else:
+                self.rejected += 1
+        self.inbox = [w for w in self.inbox if w.episode > episode]
+        if fresh is not None:
+            self.last, self.missed = fresh, 0
+        else:
+            self.missed += 1
+        return self.last if self.missed <= self.watchdog_ticks else (0.0, 0.0)
 
 
 def resolved_scenario():

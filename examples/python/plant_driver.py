@@ -50,6 +50,7 @@ import sys
 
 import iceoryx2 as iox
 from it2track_plant import (
+    Commands,
     TICK_FINAL,
     TICK_JOIN,
     TICK_RESET,
@@ -109,9 +110,6 @@ def run():
         raise DriverError(f"IT2TRACK_SERVICE={service!r}: this driver only replaces the plant")
     initial_pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed = load_scenario()
 
-    def wheels_ok(right, left):
-        return all(math.isfinite(v) and abs(v) <= max_wheel_speed for v in (right, left))
-
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
@@ -120,14 +118,11 @@ def run():
 
     episode = None  # current episode, None before the first reset
     pose = initial_pose
-    last, missed = (0.0, 0.0), 0  # the last good command, and periods since one arrived
-    next_wheel = 0  # tick of the next WheelMsg expected in this episode
-    rejected, missing = 0, 0  # this episode's refused samples and skipped ticks
-    inbox = []  # received WheelMsg samples not integrated yet
+    commands = Commands(watchdog_ticks, max_wheel_speed)
     resets = {}  # received EpisodeReset samples by episode
 
     while True:
-        ports.heartbeat(episode, rejected, missing)
+        ports.heartbeat(episode, commands.rejected, commands.missing)
         try:
             ports.tick_listener.timed_wait(iox.Duration.from_millis(50))
         except iox.ListenerWaitError:
@@ -135,7 +130,7 @@ def run():
         if stop or os.getppid() != PARENT_PID:
             return 0
         ticks = receive_all(ports.ticks, Tick)
-        inbox.extend(receive_all(ports.wheels, WheelMsg))
+        commands.receive(receive_all(ports.wheels, WheelMsg))
 
         for tick in ticks:
             if tick.kind == TICK_SHUTDOWN:
@@ -151,10 +146,8 @@ def run():
                         f"it2track/episode: episode {tick.episode} selects scenario "
                         f"{reset.scenario}; this driver only knows the run's scenario (0)"
                     )
-                episode, pose, next_wheel = tick.episode, initial_pose, 0
-                last, missed = (0.0, 0.0), 0
-                rejected, missing = 0, 0
-                inbox = [w for w in inbox if w.episode >= episode]
+                episode, pose = tick.episode, initial_pose
+                commands.start(episode, 0)
             elif tick.kind == TICK_JOIN:
                 # A restarted service enters the running episode; the plant is already in it
                 # (it is not one that rejoins: docs/interfaces.md).
@@ -170,31 +163,9 @@ def run():
                         f"it2track/tick: expected episode {episode}, got episode {tick.episode} "
                         f"tick {tick.tick} before its reset"
                     )
-                # The command of tick k-1, when tick k arrives; a missing or refused one is
-                # replaced by the last good one for `watchdog_ticks` periods, then by zero.
-                # Counted as docs/interfaces.md says: skipped ticks missing; earlier
-                # episodes', repeated, late and unusable commands refused.
                 if tick.tick > 0:
-                    fresh = None
-                    for wheel in inbox:
-                        if wheel.episode > episode:
-                            continue  # kept for its episode
-                        if wheel.episode < episode or wheel.tick < next_wheel:
-                            rejected += 1
-                            continue
-                        missing += wheel.tick - next_wheel
-                        next_wheel = wheel.tick + 1
-                        if wheel.tick + 1 == tick.tick and wheels_ok(wheel.right, wheel.left):
-                            fresh = (wheel.right, wheel.left)
-                        else:
-                            rejected += 1
-                    if fresh is not None:
-                        last, missed = fresh, 0
-                    else:
-                        missed += 1
-                    right, left = last if missed <= watchdog_ticks else (0.0, 0.0)
+                    right, left = commands.command(tick.tick)
                     pose = integrate(pose, right, left, half_wheelbase, period)
-                    inbox = [w for w in inbox if w.episode > episode]
                 ports.send_pose(episode, tick.tick, pose)
             else:
                 raise DriverError(f"it2track/tick: unknown kind {tick.kind}")

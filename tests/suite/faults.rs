@@ -27,7 +27,7 @@ fn kill_at(service: &str, tick: u64) -> String {
 }
 
 /// Ticks of a tick log CSV, in order.
-fn logged_ticks(csv: &Path) -> Vec<u64> {
+pub fn logged_ticks(csv: &Path) -> Vec<u64> {
     let text = std::fs::read_to_string(csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
     text.lines()
         .skip(1)
@@ -36,7 +36,7 @@ fn logged_ticks(csv: &Path) -> Vec<u64> {
 }
 
 /// The run's orchestrator pid, from the iceoryx2 prefix `it2t<pid>_` in its config.
-fn orchestrator_pid(run_dir: &Path) -> u32 {
+pub fn orchestrator_pid(run_dir: &Path) -> u32 {
     let config = std::fs::read_to_string(run_dir.join("iceoryx2.toml")).unwrap();
     let start = config.find("it2t").unwrap() + 4;
     let digits: String = config[start..]

@@ -4,6 +4,7 @@
 //! a killed driver is restarted and its episode runs again.
 
 use crate::cli::{run_json, scratch_dir};
+use crate::faults::{logged_ticks, orchestrator_pid};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -60,25 +61,6 @@ fn scenario(dir: &Path, name: &str, robot: &[(&str, &str)], extra: &str) -> Stri
 fn mujoco_json(out: &Path) -> Value {
     let text = std::fs::read_to_string(out.join("mujoco.json")).unwrap();
     serde_json::from_str(&text).unwrap()
-}
-
-fn logged_ticks(csv: &Path) -> Vec<u64> {
-    let text = std::fs::read_to_string(csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
-    text.lines()
-        .skip(1)
-        .map(|l| l.split(',').next().unwrap().parse().unwrap())
-        .collect()
-}
-
-/// The run's orchestrator pid, from the iceoryx2 prefix `it2t<pid>_` in its config.
-fn orchestrator_pid(out: &Path) -> u32 {
-    let config = std::fs::read_to_string(out.join("iceoryx2.toml")).unwrap();
-    let start = config.find("it2t").unwrap() + 4;
-    let digits: String = config[start..]
-        .chars()
-        .take_while(char::is_ascii_digit)
-        .collect();
-    digits.parse().unwrap()
 }
 
 fn service<'a>(run: &'a Value, name: &str) -> &'a Value {

@@ -33,10 +33,6 @@ pub fn open(section: &ZenohSection) -> Result<Session, ZenohError> {
         ("connect/endpoints", json!(section.connect)),
         ("namespace", json!(section.namespace)),
         ("transport/link/tx/lease", json!(section.lease_ms)),
-        (
-            "queries_default_timeout",
-            json!((section.request_timeout_s * 1000.0) as u64),
-        ),
     ];
     for (key, value) in settings {
         config
