@@ -9,6 +9,7 @@ use it2track_services::config::scenario::Scenario;
 use it2track_services::config::supervision::ServiceSpec;
 use it2track_services::config::zenoh::ZenohSection;
 use it2track_services::tune::config::Tuning;
+use it2track_services::tune::objective::Trial;
 use it2track_types::messages::EpisodeReset;
 use it2track_zenoh::workers::{fingerprint, WorkerPool};
 use serde_json::{json, Value};
@@ -67,6 +68,8 @@ fn workers(repeats: usize) -> Result<Value> {
         .optimizer(tuning.file.tuner.seed)?
         .ask()
         .context("the tuner has a first batch")?;
+    // The first batch is the whole population: every episode of every candidate runs.
+    let trials = Trial::batch(batch.clone(), &vec![f64::INFINITY; batch.len()]);
     let namespace = format!("bench-{}", std::process::id());
     let endpoints = (0..4)
         .map(|_| Ok(format!("tcp/127.0.0.1:{}", free_port()?)))
@@ -122,7 +125,7 @@ fn workers(repeats: usize) -> Result<Value> {
             Duration::from_secs(20),
         )?;
         let per_s = rate(&mut || {
-            pool.evaluate(&batch)?;
+            pool.evaluate(&trials)?;
             Ok(())
         })?;
         on_workers.insert(n.to_string(), json!(per_s));

@@ -223,10 +223,10 @@ impl<S: RecordSink> Simulation<S> {
                 None => {
                     unacknowledged += 1;
                     if unacknowledged >= MAX_CONSECUTIVE_LOST {
-                        return Err(NodeError::Protocol(format!(
-                            "no tick completed from tick {} to {k}: every sample is being lost",
-                            k + 1 - unacknowledged
-                        )));
+                        return Err(NodeError::NothingGetsThrough {
+                            from: k + 1 - unacknowledged,
+                            to: k,
+                        });
                     }
                 }
             }

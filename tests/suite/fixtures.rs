@@ -105,7 +105,21 @@ fn committed_gain_sets_reproduce_their_provenance_and_beat_the_paper() {
             4.135e-3,
         ),
         (
+            "type1-star-monte-carlo",
+            "type1/star",
+            "type1/star-robust",
+            3.0401e-5,
+            4.135e-3,
+        ),
+        (
             "tuned-infinity",
+            "paper/infinity-aligned",
+            "paper/infinity-robust",
+            5.0333e-7,
+            1.793e-3,
+        ),
+        (
+            "tuned-infinity-monte-carlo",
             "paper/infinity-aligned",
             "paper/infinity-robust",
             5.0333e-7,
@@ -134,6 +148,20 @@ fn committed_gain_sets_reproduce_their_provenance_and_beat_the_paper() {
         ),
         (
             "kanayama-infinity",
+            "paper/infinity-aligned",
+            "paper/infinity-robust",
+            5.0333e-7,
+            1.793e-3,
+        ),
+        (
+            "kanayama-star-monte-carlo",
+            "paper/star",
+            "paper/star-robust",
+            3.0401e-5,
+            4.135e-3,
+        ),
+        (
+            "kanayama-infinity-monte-carlo",
             "paper/infinity-aligned",
             "paper/infinity-robust",
             5.0333e-7,
@@ -171,31 +199,57 @@ fn feed_forward_tracks_the_nominal_paths_exactly() {
 }
 
 #[test]
-fn the_monte_carlo_tuned_set_holds_up_on_draws_it_was_not_tuned_on() {
-    // tune/star-monte-carlo scored 32 draws of seed 1 and validated on seed 2; seed 3 is new.
-    let dir = crate::cli::scratch_dir("held-out");
-    let json = crate::cli::stdout_json(&crate::cli::it2track(&[
-        "study",
-        "monte-carlo",
-        "--config",
-        "paper/star-robust",
-        "--gains",
-        "table2",
-        "--gains",
-        "tuned-star-monte-carlo",
-        "--runs",
-        "200",
-        "--seed",
-        "3",
-        "--json",
-        "--out",
-        dir.to_str().unwrap(),
-    ]));
-    let [table2, tuned] = [0, 1].map(|i| json["sets"][i].clone());
-    let q = |set: &serde_json::Value, k: &str| set["mse_path"][k].as_f64().unwrap();
-    assert_eq!(tuned["diverged"], 0, "{json}");
-    assert!(q(&tuned, "p95") <= q(&table2, "p95"), "{json}");
-    assert!(q(&tuned, "max") <= q(&table2, "max"), "{json}");
-    assert!(q(&tuned, "p50") <= 0.5 * q(&table2, "p50"), "{json}");
-    std::fs::remove_dir_all(dir).unwrap();
+fn the_monte_carlo_tuned_sets_hold_up_on_draws_they_were_not_tuned_on() {
+    // Each was tuned on 32 draws of seed 1 and validated on seed 2; seed 3 is new. The
+    // paper's two cases must meet the targets too: (nominal, its target, robust, its target).
+    for (tuned, nominal, nominal_target, scenario, robust_target) in [
+        (
+            "tuned-star-monte-carlo",
+            "paper/star",
+            2.0e-5,
+            "paper/star-robust",
+            1.5e-3,
+        ),
+        (
+            "tuned-infinity-monte-carlo",
+            "paper/infinity-aligned",
+            3.0e-7,
+            "paper/infinity-robust",
+            9.0e-4,
+        ),
+    ] {
+        assert!(
+            mse_with(nominal, tuned) <= nominal_target,
+            "{tuned} on {nominal}"
+        );
+        assert!(
+            mse_with(scenario, tuned) <= robust_target,
+            "{tuned} on {scenario}"
+        );
+        let dir = crate::cli::scratch_dir("held-out");
+        let json = crate::cli::stdout_json(&crate::cli::it2track(&[
+            "study",
+            "monte-carlo",
+            "--config",
+            scenario,
+            "--gains",
+            "table2",
+            "--gains",
+            tuned,
+            "--runs",
+            "200",
+            "--seed",
+            "3",
+            "--json",
+            "--out",
+            dir.to_str().unwrap(),
+        ]));
+        let [table2, tuned] = [0, 1].map(|i| json["sets"][i].clone());
+        let q = |set: &serde_json::Value, k: &str| set["mse_path"][k].as_f64().unwrap();
+        assert_eq!(tuned["diverged"], 0, "{json}");
+        assert!(q(&tuned, "p95") <= q(&table2, "p95"), "{json}");
+        assert!(q(&tuned, "max") <= q(&table2, "max"), "{json}");
+        assert!(q(&tuned, "p50") <= 0.5 * q(&table2, "p50"), "{json}");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 }

@@ -2,6 +2,8 @@
 //! resumes, interruption, and bad configs.
 
 use crate::cli::{it2track, scratch_dir, stdout_json};
+use it2track_services::config::gain_file::GainFile;
+use it2track_services::tune::config::Tuning;
 use it2track_services::tune::optimize::{
     Algorithm, Boundary, Optimizer, Schedule, SearchBox, Settings,
 };
@@ -560,13 +562,24 @@ fn a_monte_carlo_objective_is_the_same_on_any_workers_and_both_backends_and_resu
     let (one, one_dir) = run("one", &["--workers", "1"]);
     let (two, _) = run("two", &["--workers", "2"]);
     let (pipeline, _) = run("pipeline", &["--backend", "pipeline"]);
-    for other in [&two, &pipeline] {
+    let (exact, exact_dir) = run("exact", &["--exact-costs"]);
+    for other in [&two, &pipeline, &exact] {
         assert_eq!(one["gains"], other["gains"]);
         assert_eq!(one["best_cost"], other["best_cost"]);
         assert_eq!(one["validation"], other["validation"]);
     }
-    // Six candidates a generation, three generations.
+    assert_eq!(history(&one_dir), history(&exact_dir));
+    // Six candidates a generation, three generations, five episodes each (a term, four draws);
+    // trials past the member they challenge stop early, the same ones on every backend.
     assert_eq!(one["evaluations"], 18);
+    let episodes =
+        |r: &Value| [&r["episodes_run"], &r["episodes_skipped"]].map(|v| v.as_u64().unwrap());
+    let [ran, skipped] = episodes(&one);
+    assert_eq!(ran + skipped, 18 * 5, "{one}");
+    assert!(skipped > 0, "{one}");
+    assert_eq!(episodes(&pipeline), [ran, skipped]);
+    assert_eq!(episodes(&two), [ran, skipped]);
+    assert_eq!(episodes(&exact), [18 * 5, 0]);
     // The held-out draws are reported, in the result and the gain file's provenance.
     let validation = &one["validation"];
     assert!(validation["aggregate"].as_f64().unwrap() > 0.0, "{one}");
@@ -590,6 +603,51 @@ fn a_monte_carlo_objective_is_the_same_on_any_workers_and_both_backends_and_resu
     let resumed = stopped_and_resumed(&config, &split, 1);
     assert_eq!(resumed["gains"], one["gains"]);
     assert_eq!(resumed["validation"], one["validation"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_partial_cost_is_a_lower_bound_that_grows_with_each_episode() {
+    let tuning = Tuning::load("tune/star-monte-carlo").unwrap();
+    let objective = &tuning.objective;
+    let table2 = objective
+        .candidate_of(GainFile::locate_arg("table2").unwrap())
+        .unwrap();
+    let episodes = objective.evaluate(&table2).unwrap().episodes;
+    assert_eq!(episodes.len(), 34);
+    let bounds: Vec<f64> = (0..=34).map(|k| objective.cost(&episodes[..k])).collect();
+    assert_eq!(bounds[0], 0.0);
+    assert!(bounds.windows(2).all(|w| w[0] <= w[1]), "{bounds:?}");
+    // Past a bound the scoring stops, with a cost above it; below the exact cost it never does.
+    let exact = bounds[34];
+    let stopped = objective
+        .score(bounds[5], |i| Ok::<_, ()>(episodes[i]))
+        .unwrap();
+    assert!(stopped.cost > bounds[5] && stopped.episodes.len() < 34);
+    let full = objective
+        .score(exact, |i| Ok::<_, ()>(episodes[i]))
+        .unwrap();
+    assert_eq!((full.cost, full.episodes.len()), (exact, 34));
+}
+
+#[test]
+fn a_candidate_whose_commands_are_all_refused_is_scored_as_diverged() {
+    // Kanayama gains of tens command wheel speeds beyond [limits] within a few ticks of the
+    // star's first corner; the run goes on, and those candidates cost the divergence penalty.
+    let dir = scratch_dir("tune-refused");
+    let out = dir.join("k");
+    let result = tune(&[
+        "--config",
+        "tune/kanayama-star",
+        "--stop-after",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(result["evaluations"], 20, "{result}");
+    assert!(result["best_cost"].as_f64().unwrap() < 1.0, "{result}");
+    let mean: f64 = history(&out)[1].split(',').nth(3).unwrap().parse().unwrap();
+    assert!(mean > 1.0, "some candidates cost the penalty: {mean}");
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -34,12 +34,12 @@ const CONTENDERS: [Contender; 4] = [
     Contender {
         label: "IT2, tuned",
         config: "paper/star-robust",
-        gains: "tuned-star-robust",
+        gains: "tuned-star-monte-carlo",
     },
     Contender {
         label: "type-1, tuned",
         config: "type1/star-robust",
-        gains: "type1-star-robust",
+        gains: "type1-star-monte-carlo",
     },
     Contender {
         label: "IT2, Table II",
@@ -253,8 +253,8 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
             "Star path from the paper's perturbed start with 0.1 sin(2t) on both wheels (random \
              phase), plus one condition per row; {} draws per condition, the same for every \
              controller. Type-1 is the IT2 controller with zero footprint (type1/star-robust). \
-             The tuned sets come from tune/star-robust and tune/type1-star-robust: the same \
-             objective, algorithm, seed and budget (20 x 700). Median MSE_path, with the number \
+             The tuned sets come from tune/star-monte-carlo and tune/type1-star-monte-carlo: \
+             the same objective (with 32 random starts), algorithm, seed and budget (20 x 150). Median MSE_path, with the number \
              of diverged draws; the last column counts the draws where tuned IT2 beats tuned \
              type-1.",
             args.runs

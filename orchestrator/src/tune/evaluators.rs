@@ -4,16 +4,16 @@
 use super::Backend;
 use anyhow::{Context, Result};
 use it2track_services::config::zenoh::ZenohSection;
-use it2track_services::tune::objective::{Evaluation, Objective};
+use it2track_services::tune::objective::{Evaluation, Objective, Trial};
 use it2track_types::messages::EpisodeReset;
 use it2track_zenoh::workers::{fingerprint, WorkerPool};
 use rayon::prelude::*;
 use std::path::Path;
 use std::time::Duration;
 
-/// Scores batches of candidates.
+/// Scores batches of trials.
 pub trait Evaluator {
-    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>>;
+    fn evaluate(&mut self, batch: &[Trial]) -> Result<Vec<Evaluation>>;
 
     /// A line for the progress bar, if there is more to say than the rate.
     fn status(&self) -> Option<String> {
@@ -73,12 +73,12 @@ struct Inproc {
 }
 
 impl Evaluator for Inproc {
-    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
+    fn evaluate(&mut self, batch: &[Trial]) -> Result<Vec<Evaluation>> {
         let objective = &self.objective;
         Ok(self.pool.install(|| {
             batch
                 .par_iter()
-                .map(|x| objective.evaluate(x))
+                .map(|trial| objective.evaluate_trial(trial))
                 .collect::<Result<Vec<_>, _>>()
         })?)
     }
@@ -95,26 +95,20 @@ struct ThroughPipeline {
 }
 
 impl Evaluator for ThroughPipeline {
-    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
-        let mut evaluations = Vec::with_capacity(batch.len());
-        for candidate in batch {
-            let mut episodes = Vec::new();
-            for (index, scenario) in self.objective.scenarios().enumerate() {
-                // The pipeline numbers the episodes.
-                let reset = EpisodeReset::with_parameters(0, index as u32, candidate)
-                    .context("more parameters than an episode reset carries")?;
-                episodes.push(
-                    self.pipeline
-                        .complete_episode(reset, scenario.steps, None)?
-                        .0,
-                );
-            }
-            evaluations.push(Evaluation {
-                cost: self.objective.cost(&episodes),
-                episodes,
-            });
-        }
-        Ok(evaluations)
+    fn evaluate(&mut self, batch: &[Trial]) -> Result<Vec<Evaluation>> {
+        let steps: Vec<u64> = self.objective.scenarios().map(|s| s.steps).collect();
+        let pipeline = &mut self.pipeline;
+        batch
+            .iter()
+            .map(|trial| {
+                self.objective.score(trial.bound, |index| {
+                    // The pipeline numbers the episodes.
+                    let reset = EpisodeReset::with_parameters(0, index as u32, &trial.candidate)
+                        .context("more parameters than an episode reset carries")?;
+                    Ok(pipeline.complete_episode(reset, steps[index], None)?.0)
+                })
+            })
+            .collect()
     }
 
     fn name(&self) -> &'static str {
@@ -125,7 +119,7 @@ impl Evaluator for ThroughPipeline {
 struct Workers(WorkerPool);
 
 impl Evaluator for Workers {
-    fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>> {
+    fn evaluate(&mut self, batch: &[Trial]) -> Result<Vec<Evaluation>> {
         Ok(self.0.evaluate(batch)?)
     }
 

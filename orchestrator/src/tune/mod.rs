@@ -10,7 +10,7 @@ use it2track_iceoryx2::stop_flag;
 use it2track_services::config::gain_file::GainFile;
 use it2track_services::config::zenoh::ZenohSection;
 use it2track_services::tune::config::Tuning;
-use it2track_services::tune::objective::{Evaluation, Validation};
+use it2track_services::tune::objective::{Evaluation, Trial, Validation};
 use it2track_services::tune::optimize::{GenerationSummary, Optimizer};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -30,10 +30,8 @@ pub enum Backend {
 
 #[derive(clap::Args)]
 pub struct TuneArgs {
-    /// Tuner config file, or the name of an embedded one: tune/NAME for NAME in star,
-    /// star-de, star-ff, star-robust, star-monte-carlo, infinity, infinity-de, infinity-ff, kanayama-star,
-    /// kanayama-infinity, paper-star, paper-star-pairwise, paper-star-de, paper-star-random,
-    /// type1-star-robust.
+    /// Tuner config file, or the name of an embedded one (tune/NAME; `it2track config list`
+    /// names them).
     #[arg(long, default_value = "tune/star", conflicts_with = "resume")]
     config: String,
     /// Seed (default: the config's).
@@ -60,6 +58,10 @@ pub struct TuneArgs {
     /// Stop after this many generations in total, keeping the checkpoint for --resume.
     #[arg(long)]
     stop_after: Option<usize>,
+    /// Run every episode of every trial. By default a trial stops once its cost has passed
+    /// that of the member it challenges, which it then cannot replace: the same run, faster.
+    #[arg(long)]
+    exact_costs: bool,
     /// Print one JSON object at the end.
     #[arg(long)]
     json: bool,
@@ -216,6 +218,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
     let evaluations_before = state.optimizer.evaluations();
     let limit = args.stop_after.unwrap_or(usize::MAX);
     let mut best_episodes: Option<Evaluation> = None;
+    let mut episodes_run = 0u64;
     // The best candidate on the held-out draws, measured whenever the best changes.
     let mut validation: Option<Validation> = None;
     let mut interrupted = false;
@@ -224,9 +227,14 @@ pub fn run(args: TuneArgs) -> Result<()> {
             interrupted = true;
             break;
         }
-        let Some(batch) = state.optimizer.ask() else {
+        let Some(candidates) = state.optimizer.ask() else {
             break;
         };
+        let bounds = match args.exact_costs {
+            true => vec![f64::INFINITY; candidates.len()],
+            false => state.optimizer.bounds(),
+        };
+        let batch = Trial::batch(candidates, &bounds);
         let evaluations = match evaluator.evaluate(&batch) {
             // A Ctrl-C also reaches the pipeline's services; the batch is dropped.
             Err(_) if stop.load(Ordering::SeqCst) => {
@@ -242,6 +250,10 @@ pub fn run(args: TuneArgs) -> Result<()> {
             })?,
         };
         let costs: Vec<f64> = evaluations.iter().map(|e| e.cost).collect();
+        episodes_run += evaluations
+            .iter()
+            .map(|e| e.episodes.len() as u64)
+            .sum::<u64>();
         let best_before = state.optimizer.best().map(|b| b.1);
         let summary = state.optimizer.tell(&costs)?;
         if state.optimizer.best().map(|b| b.1) != best_before {
@@ -250,7 +262,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
             best_episodes = batch
                 .iter()
                 .zip(evaluations)
-                .find(|(x, _)| x.as_slice() == best)
+                .find(|(t, _)| t.candidate.as_slice() == best)
                 .map(|(_, e)| e);
         }
         if let Some(summary) = summary {
@@ -299,6 +311,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         workers,
         wall_s,
         evaluations_this_run: state.optimizer.evaluations() - evaluations_before,
+        episodes_run,
         interrupted,
     };
     let gains = report.gain_file();
@@ -343,6 +356,8 @@ struct Report<'a> {
     workers: usize,
     wall_s: f64,
     evaluations_this_run: u64,
+    /// Episodes this run ran; the rest were trials' episodes past their bound.
+    episodes_run: u64,
     interrupted: bool,
 }
 
@@ -436,6 +451,12 @@ impl Report<'_> {
         self.evaluations_this_run as f64 / self.wall_s.max(1e-9)
     }
 
+    /// Episodes this run did not need to run.
+    fn episodes_skipped(&self) -> u64 {
+        let per_candidate = self.tuning.objective.scenarios().count() as u64;
+        (self.evaluations_this_run * per_candidate).saturating_sub(self.episodes_run)
+    }
+
     fn json(&self, dir: &Path) -> serde_json::Value {
         let names = self.tuning.objective.parameter_names();
         json!({
@@ -449,6 +470,8 @@ impl Report<'_> {
             "best_cost": self.cost,
             "wall_s": self.wall_s,
             "evaluations_per_s": self.rate(),
+            "episodes_run": self.episodes_run,
+            "episodes_skipped": self.episodes_skipped(),
             "interrupted": self.interrupted,
             "complete": self.state.optimizer.is_done(),
             "gains": names.iter().zip(self.best).map(|(n, v)| (n.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
@@ -461,13 +484,15 @@ impl Report<'_> {
     fn table(&self, dir: &Path) -> String {
         let o = &self.state.optimizer;
         let mut out = format!(
-            "{} on {} (seed {}): generation {}/{}, {} evaluations, {:.1} s, {:.0} eval/s on {} worker(s){}\n",
+            "{} on {} (seed {}): generation {}/{}, {} evaluations ({} episodes run, {} skipped past their bound), {:.1} s, {:.0} eval/s on {} worker(s){}\n",
             o.algorithm().name(),
             self.state.config_source,
             self.state.seed,
             o.generation(),
             o.generations(),
             o.evaluations(),
+            self.episodes_run,
+            self.episodes_skipped(),
             self.wall_s,
             self.rate(),
             self.workers,

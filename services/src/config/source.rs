@@ -65,16 +65,18 @@ const SCENARIO_ENTRIES: [(&str, &str); 15] = {
     [a, b, c, d, e, f, g, h, i, j, k, l, m, n, o]
 };
 
-const GAIN_ENTRIES: [(&str, &str); 10] = embed_configs!("gains":
-    "table2", "tuned-star", "tuned-star-robust", "tuned-star-monte-carlo", "type1-star-robust", "tuned-infinity",
-    "tuned-star-ff", "tuned-infinity-ff", "kanayama-star", "kanayama-infinity",
+const GAIN_ENTRIES: [(&str, &str); 14] = embed_configs!("gains":
+    "table2", "tuned-star", "tuned-star-robust", "tuned-star-monte-carlo", "type1-star-robust",
+    "type1-star-monte-carlo", "tuned-infinity",
+    "tuned-infinity-monte-carlo", "tuned-star-ff", "tuned-infinity-ff", "kanayama-star", "kanayama-infinity", "kanayama-star-monte-carlo",
+    "kanayama-infinity-monte-carlo",
 );
 
-const TUNER_ENTRIES: [(&str, &str); 15] = embed_configs!("tune":
+const TUNER_ENTRIES: [(&str, &str); 19] = embed_configs!("tune":
     "star", "star-de", "star-ff", "star-robust", "star-monte-carlo", "infinity", "infinity-de", "infinity-ff",
-    "kanayama-star", "kanayama-infinity",
-    "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
-    "type1-star-robust",
+    "infinity-monte-carlo", "kanayama-star", "kanayama-infinity", "kanayama-star-monte-carlo",
+    "kanayama-infinity-monte-carlo", "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
+    "type1-star-robust", "type1-star-monte-carlo",
 );
 
 const CAMPAIGN_ENTRIES: [(&str, &str); 3] =

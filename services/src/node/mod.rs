@@ -43,6 +43,10 @@ pub enum NodeError {
     /// The transport failed.
     #[error("{0}")]
     Transport(String),
+    /// No tick completed for `MAX_CONSECUTIVE_LOST` ticks in a row, from tick `from`: every
+    /// sample of a stream is being refused or lost.
+    #[error("no tick completed from tick {from} to {to}: every sample is being lost")]
+    NothingGetsThrough { from: u64, to: u64 },
 }
 
 /// Where a node's outputs go.

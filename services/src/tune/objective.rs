@@ -3,10 +3,12 @@
 use crate::config::error::ConfigError;
 use crate::config::gain_file::GainFile;
 use crate::config::scenario::Scenario;
+use crate::model::metrics::EpisodeMetrics;
 use crate::node::NodeError;
 use crate::record::EpisodeResult;
-use crate::sim::simulate;
+use crate::sim::{simulate, MAX_CONSECUTIVE_LOST};
 use crate::tune::monte_carlo::{quantile, Aggregate};
+use it2track_types::Pose;
 use serde::{Deserialize, Serialize};
 
 /// Which controller's parameters are searched.
@@ -61,7 +63,26 @@ pub struct Validation {
     pub diverged: usize,
 }
 
-/// A candidate's score and the episodes behind it.
+/// A candidate to score, and the cost above which its exact cost is not needed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Trial {
+    pub candidate: Vec<f64>,
+    pub bound: f64,
+}
+
+impl Trial {
+    /// The candidates of a batch with their bounds (see `Optimizer::bounds`).
+    pub fn batch(candidates: Vec<Vec<f64>>, bounds: &[f64]) -> Vec<Trial> {
+        candidates
+            .into_iter()
+            .zip(bounds)
+            .map(|(candidate, &bound)| Trial { candidate, bound })
+            .collect()
+    }
+}
+
+/// A candidate's score and the episodes behind it: all of them, or those run until its cost
+/// passed its trial's bound (then `cost` is a lower bound above it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     pub cost: f64,
@@ -107,7 +128,9 @@ impl Objective {
     }
 
     /// The cost of a candidate whose episodes ended as `episodes` (one per scenario of
-    /// [`Objective::scenarios`], in order). Every backend scores through this.
+    /// [`Objective::scenarios`], in order). Every backend scores through this. Given the first
+    /// episodes only, the cost of the rest taken as zero: a lower bound, since no episode
+    /// costs less and every aggregate grows with each draw's cost.
     pub fn cost(&self, episodes: &[EpisodeResult]) -> f64 {
         let mut cost: f64 = self
             .terms
@@ -116,12 +139,14 @@ impl Objective {
             .map(|((scenario, weight), e)| weight * self.episode_cost(scenario, e))
             .sum();
         if let Some(m) = &self.monte_carlo {
-            let draws: Vec<f64> = m
+            let ran = episodes.get(self.terms.len()..).unwrap_or_default();
+            let mut draws: Vec<f64> = m
                 .draws
                 .iter()
-                .zip(&episodes[self.terms.len()..])
+                .zip(ran)
                 .map(|(s, e)| self.episode_cost(s, e))
                 .collect();
+            draws.resize(m.draws.len(), 0.0);
             cost += m.weight * m.aggregate.of(&draws, m.level);
         }
         if cost.is_nan() {
@@ -158,7 +183,6 @@ impl Objective {
         }))
     }
 
-    /// Runs the candidate in-process on every term.
     /// A gain set (and its label, for errors) as a candidate of this objective.
     pub fn candidate_of(&self, (file, label): (GainFile, String)) -> Result<Vec<f64>, ConfigError> {
         Ok(self.terms[0]
@@ -169,13 +193,49 @@ impl Objective {
             .parameters())
     }
 
+    /// Runs the candidate in-process on every term.
     pub fn evaluate(&self, candidate: &[f64]) -> Result<Evaluation, NodeError> {
-        let episodes = (0..self.scenarios().count())
-            .map(|i| simulate(&self.scenario(i, candidate)))
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(Evaluation {
-            cost: self.cost(&episodes),
-            episodes,
+        self.evaluate_trial(&Trial {
+            candidate: candidate.to_vec(),
+            bound: f64::INFINITY,
         })
+    }
+
+    /// Runs the trial in-process until its cost is known or has passed its bound. A
+    /// candidate whose every command (or pose) is refused from some tick on has lost the
+    /// loop there: its episode counts as diverged at that tick.
+    pub fn evaluate_trial(&self, trial: &Trial) -> Result<Evaluation, NodeError> {
+        self.score(trial.bound, |i| {
+            match simulate(&self.scenario(i, &trial.candidate)) {
+                Err(NodeError::NothingGetsThrough { from, .. }) => Ok(EpisodeResult {
+                    metrics: EpisodeMetrics {
+                        steps: from,
+                        ..EpisodeMetrics::default()
+                    },
+                    diverged: true,
+                    final_pose: Pose::default(),
+                    lost_ticks: MAX_CONSECUTIVE_LOST,
+                }),
+                other => other,
+            }
+        })
+    }
+
+    /// Scores a candidate whose episode `i` `run(i)` runs: one after another, until all ran or
+    /// the cost has passed `bound`.
+    pub fn score<E>(
+        &self,
+        bound: f64,
+        mut run: impl FnMut(usize) -> Result<EpisodeResult, E>,
+    ) -> Result<Evaluation, E> {
+        let count = self.scenarios().count();
+        let mut episodes = Vec::with_capacity(count);
+        loop {
+            episodes.push(run(episodes.len())?);
+            let cost = self.cost(&episodes);
+            if episodes.len() == count || cost > bound {
+                return Ok(Evaluation { cost, episodes });
+            }
+        }
     }
 }

@@ -432,6 +432,26 @@ impl Optimizer {
         population
     }
 
+    /// Per candidate of the asked batch, the cost above which its exact cost does not matter:
+    /// a trial that challenges one member replaces it only if it is no worse, so past that
+    /// member's cost it has lost. Infinite where every cost is ranked.
+    pub fn bounds(&self) -> Vec<f64> {
+        match &self.pending {
+            Pending::Trials(trials) => self
+                .cost
+                .iter()
+                .take(trials.len())
+                .map(|&c| cost_key(c))
+                .collect(),
+            Pending::RandomMoves { movers, .. } => {
+                movers.iter().map(|&i| cost_key(self.cost[i])).collect()
+            }
+            Pending::Population(p) => vec![f64::INFINITY; p.len()],
+            Pending::Moves { positions, .. } => vec![f64::INFINITY; positions.len()],
+            Pending::Nothing => Vec::new(),
+        }
+    }
+
     /// The next batch to evaluate, or `None` when the run is over.
     pub fn ask(&mut self) -> Option<Vec<Vec<f64>>> {
         if self.is_done() {

@@ -6,7 +6,7 @@
 //! the candidate, so the run is the same whichever worker answers.
 
 use crate::session::ZenohError;
-use it2track_services::tune::objective::{Evaluation, Objective};
+use it2track_services::tune::objective::{Evaluation, Objective, Trial};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, HashMap, VecDeque};
@@ -35,7 +35,7 @@ pub fn fingerprint(objective: &Objective) -> String {
 struct Request {
     version: String,
     fingerprint: String,
-    candidates: Vec<Vec<f64>>,
+    trials: Vec<Trial>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -71,7 +71,7 @@ pub fn serve(
     session: &Session,
     fingerprint: &str,
     stop: &AtomicBool,
-    mut evaluate: impl FnMut(&[Vec<f64>]) -> Result<Vec<Evaluation>, String>,
+    mut evaluate: impl FnMut(&[Trial]) -> Result<Vec<Evaluation>, String>,
     mut served: impl FnMut(Result<usize, &str>),
 ) -> Result<(), ZenohError> {
     let id = session.zid().to_string();
@@ -99,7 +99,7 @@ pub fn serve(
                 "the request's objective {} is not this worker's {fingerprint}: start the worker with the tuner's config",
                 r.fingerprint
             )),
-            Some(Ok(r)) => match evaluate(&r.candidates) {
+            Some(Ok(r)) => match evaluate(&r.trials) {
                 Ok(evaluations) => Reply::Evaluated(evaluations),
                 Err(e) => Reply::Failed(e),
             },
@@ -247,13 +247,13 @@ impl WorkerPool {
         PoolError::NoWorker(why, waited.as_secs_f64())
     }
 
-    fn send(&mut self, worker: &str, candidates: &[Vec<f64>]) -> Result<u64, ZenohError> {
+    fn send(&mut self, worker: &str, trials: &[Trial]) -> Result<u64, ZenohError> {
         let request = self.next_request;
         self.next_request += 1;
         let payload = encode(&Request {
             version: VERSION.into(),
             fingerprint: self.fingerprint.clone(),
-            candidates: candidates.to_vec(),
+            trials: trials.to_vec(),
         });
         let replies = self.sender.clone();
         let finished = self.sender.clone();
@@ -288,10 +288,10 @@ impl WorkerPool {
     }
 
     /// Scores `batch` on the live workers, in batch order.
-    pub fn evaluate(&mut self, batch: &[Vec<f64>]) -> Result<Vec<Evaluation>, PoolError> {
+    pub fn evaluate(&mut self, batch: &[Trial]) -> Result<Vec<Evaluation>, PoolError> {
         let usable = self.usable().count().max(1);
         let size = batch.len().div_ceil(2 * usable).max(1);
-        let chunks: Vec<&[Vec<f64>]> = batch.chunks(size).collect();
+        let chunks: Vec<&[Trial]> = batch.chunks(size).collect();
         let mut results: Vec<Option<Vec<Evaluation>>> = vec![None; chunks.len()];
         let mut pending: VecDeque<usize> = (0..chunks.len()).collect();
         let mut requests: HashMap<u64, (String, usize)> = HashMap::new();

@@ -122,7 +122,7 @@ impl GaussianColumns {
     }
 }
 
-#[multiversion::multiversion(targets("x86_64+avx512f", "x86_64+avx2"))]
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 fn columns_exponents(columns: &[Vec<f64>; 5], x: f64, out: &mut [Interval]) {
     let [centre_low, centre_high, middle, sigma_lower, sigma_upper] = columns;
     let n = out.len().min(centre_low.len());

@@ -31,8 +31,8 @@ const NARROW: usize = 8;
 /// the upper memberships at once, over whole chunks of the sampled rows (`rows_*[b]` = set
 /// `b`'s memberships, padded with zeros). Branch-free so it vectorises (memberships are
 /// never NaN); min, max and one multiply round identically at every vector width, so the
-/// wider variants give bit-identical results.
-#[multiversion::multiversion(targets("x86_64+avx512f", "x86_64+avx2"))]
+/// AVX2 and the generic variants give bit-identical results.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 fn aggregate(
     footprint: (&mut [f64], &mut [f64]),
     rows: (&[f64], &[f64]),
