@@ -3,6 +3,7 @@
 
 use crate::cli::{it2track, scratch_dir, stdout_json};
 use it2track_services::config::gain_file::GainFile;
+use it2track_services::sim::simulate;
 use it2track_services::tune::config::Tuning;
 use it2track_services::tune::optimize::{
     Algorithm, Boundary, Optimizer, Schedule, SearchBox, Settings,
@@ -613,6 +614,16 @@ fn a_partial_cost_is_a_lower_bound_that_grows_with_each_episode() {
     let table2 = objective
         .candidate_of(GainFile::locate_arg("table2").unwrap())
         .unwrap();
+    // The draws come hardest first, by their own (Table II) gains' cost.
+    let own: Vec<f64> = objective
+        .monte_carlo
+        .as_ref()
+        .unwrap()
+        .draws
+        .iter()
+        .map(|s| simulate(s).unwrap().metrics.mse.path)
+        .collect();
+    assert!(own.windows(2).all(|w| w[0] >= w[1]), "{own:?}");
     let episodes = objective.evaluate(&table2).unwrap().episodes;
     assert_eq!(episodes.len(), 34);
     let bounds: Vec<f64> = (0..=34).map(|k| objective.cost(&episodes[..k])).collect();

@@ -10,6 +10,7 @@ use crate::config::source::{Origin, TUNERS};
 use crate::config::zenoh::ZenohSection;
 use crate::model::fuzzy::FisConfig;
 use crate::model::Invalid;
+use crate::sim::simulate;
 use serde::{Deserialize, Serialize};
 
 pub const POPULATION: Whole = Whole::new(4, 10_000);
@@ -225,12 +226,25 @@ fn monte_carlo_term(
             .collect()
     };
     Ok(MonteCarloTerm {
-        draws: draws(m.seed),
+        draws: hardest_first(draws(m.seed)),
         validation: draws(m.validation_seed.unwrap_or(m.seed.wrapping_add(1))),
         aggregate: m.aggregate,
         level: m.level,
         weight: m.weight,
     })
+}
+
+/// The draws ordered by the cost of their own scenario's gains, highest first. The worst draws
+/// are much the same for any good gain set, so a trial scored in this order passes its bound
+/// (`Optimizer::bounds`) after a few of them; every aggregate is independent of the order.
+fn hardest_first(draws: Vec<Scenario>) -> Vec<Scenario> {
+    let cost = |s: &Scenario| match simulate(s) {
+        Ok(e) if !e.diverged => e.metrics.mse.path,
+        _ => f64::INFINITY,
+    };
+    let mut keyed: Vec<(f64, Scenario)> = draws.into_iter().map(|s| (cost(&s), s)).collect();
+    keyed.sort_by(|a, b| b.0.total_cmp(&a.0));
+    keyed.into_iter().map(|(_, s)| s).collect()
 }
 
 fn default_divergence_penalty() -> f64 {
