@@ -7,12 +7,12 @@ out=docs/figures
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 "$bin" sim --config paper/star --out "$work/star" >/dev/null
-"$bin" sim --config paper/star-robust --gains configs/gains/tuned-star.toml --out "$work/star-robust" >/dev/null
-"$bin" sim --config paper/infinity-robust --gains configs/gains/tuned-infinity.toml --out "$work/infinity-robust" >/dev/null
+"$bin" sim --config paper/star-robust --gains configs/gains/tuned-star-monte-carlo.toml --out "$work/star-robust" >/dev/null
+"$bin" sim --config paper/infinity-robust --gains configs/gains/tuned-infinity-monte-carlo.toml --out "$work/infinity-robust" >/dev/null
 "$bin" plot --fis --out "$work/fis" >/dev/null
 "$bin" tune --config tune/paper-star --out "$work/tune" >/dev/null
 "$bin" plot "$work/tune" >/dev/null
-"$bin" study monte-carlo --config paper/star-robust --gains table2 --gains tuned-star --gains tuned-star-robust --gains kanayama-star --out "$work/mc" >/dev/null
+"$bin" study monte-carlo --config paper/star-robust --gains table2 --gains tuned-star --gains tuned-star-monte-carlo --gains kanayama-star-monte-carlo --out "$work/mc" >/dev/null
 cp "$work/star/plots/path.png" "$out/star-table2-path.png"
 cp "$work/star-robust/plots/path.png" "$out/star-robust-tuned-path.png"
 cp "$work/star-robust/plots/errors.png" "$out/star-robust-tuned-errors.png"

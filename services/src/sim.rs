@@ -118,13 +118,14 @@ impl<S: RecordSink> Simulation<S> {
     }
 
     /// Hands `sample` to its subscribers and schedules those it wakes.
-    fn route(&mut self, sample: Sample) -> Result<(), NodeError> {
+    #[inline]
+    fn route(&mut self, sample: &Sample) -> Result<(), NodeError> {
         let topic = sample.topic() as usize;
         for i in 0..self.routes[topic].len() {
             let (subscriber, wakes) = self.routes[topic][i];
             match subscriber {
                 None => self.orchestrator.push(sample.clone()),
-                Some(service) => self.hand(service, wakes, &sample)?,
+                Some(service) => self.hand(service, wakes, sample)?,
             }
         }
         Ok(())
@@ -146,17 +147,17 @@ impl<S: RecordSink> Simulation<S> {
         self.unread[service as usize] = false;
         self.nodes.wake(service, &mut self.published)?;
         let mut published = std::mem::take(&mut self.published.0);
-        for sample in published.drain(..) {
-            self.route(sample)?;
-        }
+        let routed = published.iter().try_for_each(|sample| self.route(sample));
+        published.clear();
         self.published.0 = published;
+        routed?;
         Ok(())
     }
 
     /// The orchestrator publishes `sample`; every node it wakes acts, and every node they
     /// wake, until the bus is quiet.
     fn publish(&mut self, sample: Sample) -> Result<(), NodeError> {
-        self.route(sample)?;
+        self.route(&sample)?;
         self.settle()
     }
 

@@ -270,6 +270,7 @@ impl Service {
         &WIRINGS[self as usize]
     }
 
+    #[inline]
     pub const fn name(self) -> &'static str {
         self.wiring().name
     }

@@ -29,6 +29,7 @@ pub enum TickKind {
 impl TryFrom<u32> for TickKind {
     type Error = u32;
 
+    #[inline]
     fn try_from(kind: u32) -> Result<Self, u32> {
         Ok(match kind {
             0 => TickKind::Step,

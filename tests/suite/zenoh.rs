@@ -402,7 +402,11 @@ fn a_remote_plant_gives_the_local_plants_mse() {
     let port = free_port();
     let config = remote_plant_scenario(&dir, &namespace, port, "");
     let mut plant = remote_plant(&config, port);
-    let remote = stdout_json(&paced_run(&config, &dir.join("remote")).output().unwrap());
+    let remote_run = paced_run(&config, &dir.join("remote")).output().unwrap();
+    // The remote plant's exit after the shutdown tick is its normal end, not a loss.
+    let stderr = String::from_utf8_lossy(&remote_run.stderr);
+    assert!(!stderr.contains("left"), "{stderr}");
+    let remote = stdout_json(&remote_run);
     let local = stdout_json(
         &paced_run("paper/star-robust", &dir.join("local"))
             .output()

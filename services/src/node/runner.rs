@@ -47,7 +47,6 @@ impl<N: Node> NodeRunner<N> {
 
     /// Acts on the ticks and samples that came since the last wake.
     pub fn wake<O: Outbox>(&mut self, out: &mut O) -> Result<Wake, NodeError> {
-        let name = N::SERVICE.name();
         let mut io = Io {
             out,
             counts: &mut self.counts,
@@ -56,7 +55,8 @@ impl<N: Node> NodeRunner<N> {
             let t = self.ticks[i];
             let kind = TickKind::try_from(t.kind).map_err(|k| {
                 NodeError::Protocol(format!(
-                    "{name}: {}: unknown tick kind {k}",
+                    "{}: {}: unknown tick kind {k}",
+                    N::SERVICE.name(),
                     Topic::Tick.name()
                 ))
             })?;
@@ -76,7 +76,8 @@ impl<N: Node> NodeRunner<N> {
                         .position(|r| r.episode == t.episode)
                         .ok_or_else(|| {
                             NodeError::Protocol(format!(
-                                "{name}: reset tick for episode {} without its episode reset sample",
+                                "{}: reset tick for episode {} without its episode reset sample",
+                                N::SERVICE.name(),
                                 t.episode
                             ))
                         })?;

@@ -11,6 +11,7 @@ use crate::session::ZenohError;
 use it2track_services::node::host::Transport;
 use it2track_services::node::{NodeError, Outbox};
 use it2track_types::graph::{Sample, Service, Topic, Wakes, Wiring};
+use it2track_types::messages::TickKind;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
@@ -329,12 +330,17 @@ pub fn bridge(
             }
             Ok(())
         };
+        // Once the shutdown tick went over, the service's departure is its normal end.
+        let mut shut_down = false;
         loop {
             local.wait(None, POLL)?;
             if stop.load(Ordering::SeqCst) || local.should_stop() {
                 return Ok(());
             }
             presence.update();
+            if !presence.alive && shut_down {
+                return Ok(());
+            }
             if !presence.alive {
                 return Err(BridgeError::Left {
                     service: service.name(),
@@ -347,6 +353,8 @@ pub fn bridge(
             let mut woke_it = false;
             for sample in received.drain(..) {
                 if let Some((_, p)) = publishers.iter().find(|(t, _)| *t == sample.topic()) {
+                    shut_down |=
+                        matches!(&sample, Sample::Tick(t) if t.kind == TickKind::Shutdown as u32);
                     put(p, &sample)?;
                     woke_it |= wakes_it(sample.topic());
                 }
