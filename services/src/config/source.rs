@@ -56,27 +56,28 @@ pub struct Catalogue {
     pub entries: &'static [(&'static str, &'static str)],
 }
 
-const SCENARIO_ENTRIES: [(&str, &str); 15] = {
+const SCENARIO_ENTRIES: [(&str, &str); 17] = {
     let [a, b, c, d, e] = embed_configs!("paper": "star", "infinity", "infinity-aligned", "star-robust", "infinity-robust");
     let [f, g, h, i] =
         embed_configs!("feedforward": "star", "star-robust", "infinity-aligned", "infinity-robust");
     let [j, k, l, m] = embed_configs!("robust-starts": "star-a", "star-b", "star-c", "star-d");
-    let [n, o] = embed_configs!("type1": "star", "star-robust");
-    [a, b, c, d, e, f, g, h, i, j, k, l, m, n, o]
+    let [n, o, p, q] =
+        embed_configs!("type1": "star", "star-robust", "infinity-aligned", "infinity-robust");
+    [a, b, c, d, e, f, g, h, i, j, k, l, m, n, o, p, q]
 };
 
-const GAIN_ENTRIES: [(&str, &str); 14] = embed_configs!("gains":
+const GAIN_ENTRIES: [(&str, &str); 15] = embed_configs!("gains":
     "table2", "tuned-star", "tuned-star-robust", "tuned-star-monte-carlo", "type1-star-robust",
-    "type1-star-monte-carlo", "tuned-infinity",
+    "type1-star-monte-carlo", "type1-infinity-monte-carlo", "tuned-infinity",
     "tuned-infinity-monte-carlo", "tuned-star-ff", "tuned-infinity-ff", "kanayama-star", "kanayama-infinity", "kanayama-star-monte-carlo",
     "kanayama-infinity-monte-carlo",
 );
 
-const TUNER_ENTRIES: [(&str, &str); 19] = embed_configs!("tune":
+const TUNER_ENTRIES: [(&str, &str); 20] = embed_configs!("tune":
     "star", "star-de", "star-ff", "star-robust", "star-monte-carlo", "infinity", "infinity-de", "infinity-ff",
     "infinity-monte-carlo", "kanayama-star", "kanayama-infinity", "kanayama-star-monte-carlo",
     "kanayama-infinity-monte-carlo", "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
-    "type1-star-robust", "type1-star-monte-carlo",
+    "type1-star-robust", "type1-star-monte-carlo", "type1-infinity-monte-carlo",
 );
 
 const CAMPAIGN_ENTRIES: [(&str, &str); 3] =
