@@ -254,9 +254,9 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
              phase), plus one condition per row; {} draws per condition, the same for every \
              controller. Type-1 is the IT2 controller with zero footprint (type1/star-robust). \
              The tuned sets come from tune/star-monte-carlo and tune/type1-star-monte-carlo: \
-             the same objective (with 32 random starts), algorithm, seed and budget (20 x 150). Median MSE_path, with the number \
-             of diverged draws; the last column counts the draws where tuned IT2 beats tuned \
-             type-1.",
+             the same objective (with 32 random starts), algorithm, seed and budget \
+             (20 x 150). Median MSE_path, with the number of diverged draws; the last column \
+             counts the draws where tuned IT2 beats tuned type-1.",
             args.runs
         ),
         table,

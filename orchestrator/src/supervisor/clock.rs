@@ -6,6 +6,7 @@ use super::link::{Interruption, Supervisor};
 use super::rejoin::Rejoin;
 use super::status::STATUS_INTERVAL;
 use anyhow::anyhow;
+use it2track_services::node::NodeError;
 use it2track_services::record::EpisodeResult;
 use it2track_services::sim::MAX_CONSECUTIVE_LOST;
 use it2track_types::graph::{Sample, Topic};
@@ -117,10 +118,10 @@ impl Supervisor {
                 None => {
                     late_ticks += 1;
                     if late_ticks >= MAX_CONSECUTIVE_LOST {
-                        return Err(anyhow!(
-                            "no tick completed from tick {} to {k}: every sample is being lost",
-                            k + 1 - late_ticks
-                        )
+                        return Err(NodeError::NothingGetsThrough {
+                            from: k + 1 - late_ticks,
+                            to: k,
+                        }
                         .into());
                     }
                 }

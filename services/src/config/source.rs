@@ -67,16 +67,17 @@ const SCENARIO_ENTRIES: [(&str, &str); 17] = {
 };
 
 const GAIN_ENTRIES: [(&str, &str); 15] = embed_configs!("gains":
-    "table2", "tuned-star", "tuned-star-robust", "tuned-star-monte-carlo", "type1-star-robust",
-    "type1-star-monte-carlo", "type1-infinity-monte-carlo", "tuned-infinity",
-    "tuned-infinity-monte-carlo", "tuned-star-ff", "tuned-infinity-ff", "kanayama-star", "kanayama-infinity", "kanayama-star-monte-carlo",
-    "kanayama-infinity-monte-carlo",
+    "table2", "tuned-star", "tuned-star-robust", "tuned-star-monte-carlo", "tuned-star-ff",
+    "tuned-infinity", "tuned-infinity-monte-carlo", "tuned-infinity-ff",
+    "type1-star-robust", "type1-star-monte-carlo", "type1-infinity-monte-carlo",
+    "kanayama-star", "kanayama-star-monte-carlo", "kanayama-infinity", "kanayama-infinity-monte-carlo",
 );
 
 const TUNER_ENTRIES: [(&str, &str); 20] = embed_configs!("tune":
-    "star", "star-de", "star-ff", "star-robust", "star-monte-carlo", "infinity", "infinity-de", "infinity-ff",
-    "infinity-monte-carlo", "kanayama-star", "kanayama-infinity", "kanayama-star-monte-carlo",
-    "kanayama-infinity-monte-carlo", "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
+    "star", "star-de", "star-ff", "star-robust", "star-monte-carlo",
+    "infinity", "infinity-de", "infinity-ff", "infinity-monte-carlo",
+    "kanayama-star", "kanayama-star-monte-carlo", "kanayama-infinity", "kanayama-infinity-monte-carlo",
+    "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
     "type1-star-robust", "type1-star-monte-carlo", "type1-infinity-monte-carlo",
 );
 
