@@ -13,9 +13,9 @@ use crate::node::plan::Plan;
 use crate::node::plant::PlantNode;
 use crate::node::reference::ReferenceNode;
 use crate::node::runner::NodeRunner;
-use crate::node::{Counts, NodeError, Outbox};
+use crate::node::{Counts, Node, NodeError, Outbox};
 use crate::record::{Discard, EpisodeResult, EpisodeSource, RecordSink, RunDirectory};
-use it2track_types::graph::{participants, Sample, Service, Topic, Wakes};
+use it2track_types::graph::{Sample, Service, Topic, Wakes, ORCHESTRATOR};
 use it2track_types::messages::{EpisodeReset, EpisodeResultMsg, Tick, TickDone, TickKind};
 use std::collections::VecDeque;
 use std::path::Path;
@@ -25,14 +25,42 @@ use std::sync::Arc;
 /// nothing gets through.
 pub const MAX_CONSECUTIVE_LOST: u64 = 100;
 
-/// Samples published during one node's wake, routed once it returns.
-#[derive(Default)]
-struct Published(Vec<Sample>);
+/// Who a topic's samples reach, from the service graph: a bit per service, in
+/// [`Service::ALL`] order.
+#[derive(Clone, Copy, Default)]
+struct Route {
+    receives: u8,
+    wakes: u8,
+    orchestrator: bool,
+}
 
-impl Outbox for Published {
-    fn send(&mut self, sample: Sample) -> Result<(), NodeError> {
-        self.0.push(sample);
-        Ok(())
+impl Route {
+    fn of(topic: Topic) -> Route {
+        let mut route = Route {
+            orchestrator: ORCHESTRATOR.subscribes.iter().any(|i| i.topic == topic),
+            ..Route::default()
+        };
+        for service in Service::ALL {
+            let bit = 1 << service as u8;
+            let wiring = service.wiring();
+            if let Some(input) = wiring.subscribes.iter().find(|i| i.topic == topic) {
+                route.receives |= bit;
+                if input.wakes == Wakes::Always {
+                    route.wakes |= bit;
+                }
+            }
+        }
+        route
+    }
+
+    #[inline(always)]
+    fn reaches(self, service: Service) -> bool {
+        self.receives & (1 << service as u8) != 0
+    }
+
+    #[inline(always)]
+    fn wakes(self, service: Service) -> bool {
+        self.wakes & (1 << service as u8) != 0
     }
 }
 
@@ -45,60 +73,100 @@ struct Nodes<S: RecordSink> {
     logger: NodeRunner<LoggerNode<S>>,
 }
 
-impl<S: RecordSink> Nodes<S> {
-    #[inline]
-    fn deliver(&mut self, service: Service, sample: &Sample) -> Result<(), NodeError> {
-        match service {
-            Service::Reference => self.reference.deliver(sample),
-            Service::Plant => self.plant.deliver(sample),
-            Service::Disturbance => self.disturbance.deliver(sample),
-            Service::Controller => self.controller.deliver(sample),
-            Service::Logger => self.logger.deliver(sample),
+/// Everything on the bus but the nodes: routes, the wake schedule, and what reached the
+/// orchestrator.
+struct Traffic {
+    routes: [Route; Topic::ALL.len()],
+    /// Nodes to wake, in order, and which of them are queued.
+    scheduled: VecDeque<Service>,
+    queued: [bool; 5],
+    /// Nodes with samples they have not acted on.
+    unread: [bool; 5],
+    orchestrator: Vec<Sample>,
+}
+
+impl Traffic {
+    #[inline(always)]
+    fn received(&mut self, service: Service, wakes: bool) {
+        let at = service as usize;
+        self.unread[at] = true;
+        if wakes && !self.queued[at] {
+            self.queued[at] = true;
+            self.scheduled.push_back(service);
         }
     }
+}
 
-    /// A node's wish to wait for a late input is moot here: everything sent is delivered.
-    fn wake(&mut self, service: Service, out: &mut Published) -> Result<(), NodeError> {
-        match service {
-            Service::Reference => self.reference.wake(out),
-            Service::Plant => self.plant.wake(out),
-            Service::Disturbance => self.disturbance.wake(out),
-            Service::Controller => self.controller.wake(out),
-            Service::Logger => self.logger.wake(out),
+/// The bus as a publisher sees it: every node but the publisher itself, which is taken out
+/// while it acts. A published sample reaches its subscribers at once, in graph order.
+struct Bus<'a, S: RecordSink> {
+    reference: Option<&'a mut NodeRunner<ReferenceNode>>,
+    plant: Option<&'a mut NodeRunner<PlantNode>>,
+    disturbance: Option<&'a mut NodeRunner<DisturbanceNode>>,
+    controller: Option<&'a mut NodeRunner<ControllerNode>>,
+    logger: Option<&'a mut NodeRunner<LoggerNode<S>>>,
+    traffic: &'a mut Traffic,
+}
+
+/// Hands `sample` to `runner` if `route` reaches it, and notes whether that wakes it.
+#[inline(always)]
+fn hand<N: Node>(
+    runner: &mut Option<&mut NodeRunner<N>>,
+    traffic: &mut Traffic,
+    route: Route,
+    sample: &Sample,
+) -> Result<(), NodeError> {
+    if !route.reaches(N::SERVICE) {
+        return Ok(());
+    }
+    let runner = runner.as_deref_mut().ok_or_else(|| {
+        NodeError::Protocol(format!(
+            "{} subscribes to {}, which it publishes",
+            N::SERVICE.name(),
+            sample.topic().name()
+        ))
+    })?;
+    runner.deliver(sample)?;
+    traffic.received(N::SERVICE, route.wakes(N::SERVICE));
+    Ok(())
+}
+
+impl<S: RecordSink> Outbox for Bus<'_, S> {
+    fn send(&mut self, sample: Sample) -> Result<(), NodeError> {
+        let route = self.traffic.routes[sample.topic() as usize];
+        hand(&mut self.reference, self.traffic, route, &sample)?;
+        hand(&mut self.plant, self.traffic, route, &sample)?;
+        hand(&mut self.disturbance, self.traffic, route, &sample)?;
+        hand(&mut self.controller, self.traffic, route, &sample)?;
+        hand(&mut self.logger, self.traffic, route, &sample)?;
+        if route.orchestrator {
+            self.traffic.orchestrator.push(sample);
         }
-        .map(|_| ())
+        Ok(())
+    }
+}
+
+/// Lets `runner` act on what it has, publishing on `bus`. A node's wish to wait for a late
+/// input is moot here: everything sent is delivered.
+fn act<N: Node, O: Outbox>(
+    runner: Option<&mut NodeRunner<N>>,
+    bus: &mut O,
+) -> Result<(), NodeError> {
+    match runner {
+        Some(runner) => runner.wake(bus).map(|_| ()),
+        None => Ok(()),
     }
 }
 
 /// The five nodes and the bus between them.
 pub struct Simulation<S: RecordSink> {
     nodes: Nodes<S>,
-    /// Per topic, who subscribes (a service, or the orchestrator) and whether it wakes them.
-    routes: Vec<Vec<(Option<Service>, bool)>>,
-    /// Nodes to wake, in order, and which of them are queued.
-    scheduled: VecDeque<Service>,
-    queued: [bool; 5],
-    /// Nodes with samples they have not acted on.
-    unread: [bool; 5],
-    published: Published,
-    /// What reached the orchestrator.
-    orchestrator: Vec<Sample>,
+    traffic: Traffic,
     next_episode: u64,
 }
 
 impl<S: RecordSink> Simulation<S> {
     pub fn new(plan: Arc<Plan>, sink: S, source: EpisodeSource) -> Self {
-        let routes = Topic::ALL
-            .iter()
-            .map(|topic| {
-                participants()
-                    .filter_map(|w| {
-                        let input = w.subscribes.iter().find(|input| input.topic == *topic)?;
-                        Some((Service::from_name(w.name), input.wakes == Wakes::Always))
-                    })
-                    .collect()
-            })
-            .collect();
         Simulation {
             nodes: Nodes {
                 reference: NodeRunner::new(ReferenceNode::new(plan.clone())),
@@ -107,63 +175,57 @@ impl<S: RecordSink> Simulation<S> {
                 controller: NodeRunner::new(ControllerNode::new(plan.clone())),
                 logger: NodeRunner::new(LoggerNode::new(plan, sink, source)),
             },
-            routes,
-            scheduled: VecDeque::new(),
-            queued: [false; 5],
-            unread: [false; 5],
-            published: Published::default(),
-            orchestrator: Vec::new(),
+            traffic: Traffic {
+                routes: Topic::ALL.map(Route::of),
+                scheduled: VecDeque::with_capacity(Service::ALL.len()),
+                queued: [false; 5],
+                unread: [false; 5],
+                orchestrator: Vec::new(),
+            },
             next_episode: 0,
         }
     }
 
-    /// Hands `sample` to its subscribers and schedules those it wakes.
-    #[inline]
-    fn route(&mut self, sample: &Sample) -> Result<(), NodeError> {
-        let topic = sample.topic() as usize;
-        for i in 0..self.routes[topic].len() {
-            let (subscriber, wakes) = self.routes[topic][i];
-            match subscriber {
-                None => self.orchestrator.push(sample.clone()),
-                Some(service) => self.hand(service, wakes, sample)?,
-            }
+    fn bus(&mut self) -> Bus<'_, S> {
+        let Nodes {
+            reference,
+            plant,
+            disturbance,
+            controller,
+            logger,
+        } = &mut self.nodes;
+        Bus {
+            reference: Some(reference),
+            plant: Some(plant),
+            disturbance: Some(disturbance),
+            controller: Some(controller),
+            logger: Some(logger),
+            traffic: &mut self.traffic,
         }
-        Ok(())
-    }
-
-    #[inline]
-    fn hand(&mut self, service: Service, wakes: bool, sample: &Sample) -> Result<(), NodeError> {
-        self.nodes.deliver(service, sample)?;
-        let at = service as usize;
-        self.unread[at] = true;
-        if wakes && !self.queued[at] {
-            self.queued[at] = true;
-            self.scheduled.push_back(service);
-        }
-        Ok(())
     }
 
     fn wake(&mut self, service: Service) -> Result<(), NodeError> {
-        self.unread[service as usize] = false;
-        self.nodes.wake(service, &mut self.published)?;
-        let mut published = std::mem::take(&mut self.published.0);
-        let routed = published.iter().try_for_each(|sample| self.route(sample));
-        published.clear();
-        self.published.0 = published;
-        routed?;
-        Ok(())
+        self.traffic.unread[service as usize] = false;
+        let mut bus = self.bus();
+        match service {
+            Service::Reference => act(bus.reference.take(), &mut bus),
+            Service::Plant => act(bus.plant.take(), &mut bus),
+            Service::Disturbance => act(bus.disturbance.take(), &mut bus),
+            Service::Controller => act(bus.controller.take(), &mut bus),
+            Service::Logger => act(bus.logger.take(), &mut bus),
+        }
     }
 
     /// The orchestrator publishes `sample`; every node it wakes acts, and every node they
     /// wake, until the bus is quiet.
     fn publish(&mut self, sample: Sample) -> Result<(), NodeError> {
-        self.route(&sample)?;
+        self.bus().send(sample)?;
         self.settle()
     }
 
     fn settle(&mut self) -> Result<(), NodeError> {
-        while let Some(service) = self.scheduled.pop_front() {
-            self.queued[service as usize] = false;
+        while let Some(service) = self.traffic.scheduled.pop_front() {
+            self.traffic.queued[service as usize] = false;
             self.wake(service)?;
         }
         Ok(())
@@ -173,7 +235,7 @@ impl<S: RecordSink> Simulation<S> {
     /// each wakes on its own and reads what it has not acted on. False if none had anything.
     fn poll(&mut self) -> Result<bool, NodeError> {
         let mut polled = false;
-        while let Some(p) = self.unread.iter().position(|u| *u) {
+        while let Some(p) = self.traffic.unread.iter().position(|u| *u) {
             self.wake(Service::ALL[p])?;
             self.settle()?;
             polled = true;
@@ -183,7 +245,7 @@ impl<S: RecordSink> Simulation<S> {
 
     /// The acknowledgement of tick `k` of `episode` (or of the episode's end), if it came.
     fn acknowledgement(&self, episode: u64, k: u64) -> Option<TickDone> {
-        self.orchestrator.iter().find_map(|s| match s {
+        self.traffic.orchestrator.iter().find_map(|s| match s {
             Sample::TickDone(d) if d.episode == episode && (d.tick == k || d.episode_over == 1) => {
                 Some(*d)
             }
@@ -206,7 +268,7 @@ impl<S: RecordSink> Simulation<S> {
             } else {
                 TickKind::Step
             };
-            self.orchestrator.clear();
+            self.traffic.orchestrator.clear();
             self.publish(Sample::Tick(Tick::new(episode, k, kind)))?;
             let mut done = self.acknowledgement(episode, k);
             while done.is_none() && self.poll()? {
@@ -238,7 +300,7 @@ impl<S: RecordSink> Simulation<S> {
     }
 
     fn result(&self, episode: u64) -> Option<EpisodeResult> {
-        self.orchestrator.iter().find_map(|s| match s {
+        self.traffic.orchestrator.iter().find_map(|s| match s {
             Sample::EpisodeResult(r) if r.episode == episode => {
                 Some(EpisodeResult::from(&**r as &EpisodeResultMsg))
             }
