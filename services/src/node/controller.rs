@@ -2,7 +2,7 @@
 
 use super::inbox::Inbox;
 use super::plan::Plan;
-use super::{unexpected, Io, Node, NodeError, Outbox, Wake};
+use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::model::controller::Controller;
 use crate::model::limits::Limits;
 use it2track_types::graph::{Sample, Service, Topic};
@@ -84,41 +84,55 @@ impl ControllerNode {
 impl Node for ControllerNode {
     const SERVICE: Service = Service::Controller;
 
-    fn reset(&mut self, reset: &EpisodeReset, from: u64) -> Result<(), NodeError> {
+    fn reset(
+        &mut self,
+        reset: &EpisodeReset,
+        from: u64,
+        counts: &mut Counts,
+    ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         let controller = scenario.controller().map_err(|e| NodeError::Plan(e.0))?;
         self.state = Some((controller, scenario.limits));
-        self.references.reset(reset.episode, from)?;
-        self.poses.reset(reset.episode, from)?;
         self.inputs = ControllerInputs::default();
+        let (episode, mut early) = (reset.episode, Vec::new());
+        self.references
+            .reset(episode, from, Sample::Reference, &mut early)?;
+        self.poses
+            .reset(episode, from, Sample::MeasuredPose, &mut early)?;
+        for sample in &early {
+            self.receive(sample, counts)?;
+        }
         Ok(())
     }
 
-    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError> {
-        match sample {
-            Sample::Reference(r) => self.references.push(*r),
-            Sample::MeasuredPose(p) => self.poses.push(*p),
-            other => Err(unexpected(Self::SERVICE, other)),
+    fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {
+        let inputs = &mut self.inputs;
+        match *sample {
+            Sample::Reference(r) => {
+                if let Some(r) = self.references.admit(r, counts)? {
+                    inputs.references_through = Some(r.tick);
+                    inputs.references.push_back(r);
+                }
+            }
+            Sample::MeasuredPose(p) => {
+                if let Some(p) = self.poses.admit(p, counts)? {
+                    inputs.poses_through = Some(p.tick);
+                    match &self.state {
+                        Some((_, limits)) if limits.pose_ok(&p.pose) => inputs.poses.push_back(p),
+                        _ => counts.rejected += 1,
+                    }
+                }
+            }
+            ref other => return Err(unexpected(Self::SERVICE, other)),
         }
+        Ok(())
     }
 
     fn wake<O: Outbox>(&mut self, io: &mut Io<O>) -> Result<Wake, NodeError> {
-        let Some((controller, limits)) = self.state.as_mut() else {
+        let Some((controller, _)) = self.state.as_mut() else {
             return Ok(Wake::Done);
         };
         let inputs = &mut self.inputs;
-        for &r in self.references.take(io.counts)? {
-            inputs.references_through = Some(r.tick);
-            inputs.references.push_back(r);
-        }
-        for &p in self.poses.take(io.counts)? {
-            inputs.poses_through = Some(p.tick);
-            if limits.pose_ok(&p.pose) {
-                inputs.poses.push_back(p);
-            } else {
-                io.counts.rejected += 1;
-            }
-        }
         // Step every tick for which both inputs are here, in order.
         while let Some((reference, pose)) = inputs.next() {
             let o = controller.step(&reference.reference, &pose.pose);

@@ -3,7 +3,7 @@
 
 use super::inbox::Inbox;
 use super::plan::Plan;
-use super::{unexpected, Io, Node, NodeError, Outbox, Wake};
+use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::model::disturbance::Disturbance;
 use crate::model::limits::Limits;
 use it2track_types::graph::{Sample, Service, Topic};
@@ -31,20 +31,31 @@ impl DisturbanceNode {
 impl Node for DisturbanceNode {
     const SERVICE: Service = Service::Disturbance;
 
-    fn reset(&mut self, reset: &EpisodeReset, from: u64) -> Result<(), NodeError> {
+    fn reset(
+        &mut self,
+        reset: &EpisodeReset,
+        from: u64,
+        counts: &mut Counts,
+    ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         self.state = Some((
             Disturbance::new(scenario.disturbance, scenario.period),
             scenario.limits,
         ));
-        self.poses.reset(reset.episode, from)?;
-        self.commands.reset(reset.episode, from)
+        let (episode, mut early) = (reset.episode, Vec::new());
+        self.poses.reset(episode, from, Sample::Pose, &mut early)?;
+        self.commands
+            .reset(episode, from, Sample::Control, &mut early)?;
+        for sample in &early {
+            self.receive(sample, counts)?;
+        }
+        Ok(())
     }
 
-    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError> {
+    fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {
         match sample {
-            Sample::Pose(p) => self.poses.push(*p),
-            Sample::Control(c) => self.commands.push(*c),
+            Sample::Pose(p) => self.poses.push(*p, counts),
+            Sample::Control(c) => self.commands.push(*c, counts),
             other => Err(unexpected(Self::SERVICE, other)),
         }
     }
@@ -53,7 +64,7 @@ impl Node for DisturbanceNode {
         let Some((injector, limits)) = self.state.as_mut() else {
             return Ok(Wake::Done);
         };
-        for &p in self.poses.take(io.counts)? {
+        for &p in self.poses.take() {
             if !limits.pose_ok(&p.pose) {
                 io.counts.rejected += 1;
                 continue;
@@ -63,7 +74,7 @@ impl Node for DisturbanceNode {
                     .send(Sample::MeasuredPose(PoseMsg { tick, pose, ..p }))?;
             }
         }
-        for &c in self.commands.take(io.counts)? {
+        for &c in self.commands.take() {
             if !limits.wheels_ok(&c.command) {
                 io.counts.rejected += 1;
                 continue;

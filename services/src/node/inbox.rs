@@ -1,8 +1,8 @@
-//! A node's input streams: samples kept until their episode starts, then handed out in
-//! order, with stale, repeated and late samples refused and skipped ticks counted.
+//! A node's input streams: samples kept until their episode starts, then admitted in order,
+//! with stale, repeated and late samples refused and skipped ticks counted.
 
 use super::{Counts, NodeError};
-use it2track_types::graph::{Service, Topic};
+use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{ControlMsg, PoseMsg, ReferenceMsg, WheelMsg};
 
 /// Where a stream of samples stands: the current episode and the tick expected next.
@@ -98,21 +98,20 @@ macro_rules! stamped {
 }
 stamped!(ReferenceMsg, PoseMsg, ControlMsg, WheelMsg);
 
-/// Samples of one input received but not yet handled: those of the current episode are
-/// placed in the stream as they come (stale, repeated and late ones refused and counted,
-/// skipped ticks counted), later episodes' kept until their reset.
+/// One input's stream: samples of the current episode are admitted in order as they come
+/// (stale, repeated and late ones refused and counted, skipped ticks counted), later
+/// episodes' kept until their reset. A node acts on each sample as it is admitted
+/// ([`Inbox::admit`]), or keeps it for its next step ([`Inbox::push`], [`Inbox::take`]).
 #[derive(Debug, Clone)]
 pub struct Inbox<T> {
     service: Service,
     topic: Topic,
     /// Samples of an episode that has not started here yet.
     later: Vec<T>,
-    /// Samples admitted, not yet taken.
+    /// Samples pushed and admitted, not yet taken.
     ready: Vec<T>,
     /// What the last [`Inbox::take`] handed out, kept to reuse its allocation.
     taken: Vec<T>,
-    /// The counts of the samples placed since the last take.
-    pending: Counts,
     sequence: Sequence,
 }
 
@@ -124,35 +123,42 @@ impl<T: Stamped> Inbox<T> {
             later: Vec::new(),
             ready: Vec::new(),
             taken: Vec::new(),
-            pending: Counts::default(),
             sequence: Sequence::default(),
         }
     }
 
     /// Enters `episode` at tick `from`: samples of earlier episodes and ticks are dropped,
-    /// and those of this episode that came early are placed.
-    pub fn reset(&mut self, episode: u64, from: u64) -> Result<(), NodeError> {
+    /// and those of this episode that came early are appended to `early`, in order and
+    /// made samples by `wrap`, for the node to take in again.
+    pub fn reset(
+        &mut self,
+        episode: u64,
+        from: u64,
+        wrap: impl Fn(T) -> Sample,
+        early: &mut Vec<Sample>,
+    ) -> Result<(), NodeError> {
         self.sequence.reset_from(self.service, episode, from)?;
         self.ready.clear();
-        self.pending = Counts::default();
-        let mut later = std::mem::take(&mut self.later);
-        later.retain(|s| s.stamp() >= (episode, from));
-        for s in later.drain(..) {
-            self.push(s)?;
-        }
-        self.later = later;
+        let later = std::mem::take(&mut self.later);
+        early.extend(
+            later
+                .into_iter()
+                .filter(|s| s.stamp() >= (episode, from))
+                .map(wrap),
+        );
         Ok(())
     }
 
-    /// Takes in one received sample.
+    /// The sample, if it is the current episode's next; `None` if it is refused (and
+    /// counted in `counts`) or kept for a later episode. Skipped ticks are counted missing.
     #[inline]
-    pub fn push(&mut self, sample: T) -> Result<(), NodeError> {
+    pub fn admit(&mut self, sample: T, counts: &mut Counts) -> Result<Option<T>, NodeError> {
         let (episode, tick) = sample.stamp();
         match self.sequence.episode() {
             Some(current) if episode <= current => {}
             _ => {
                 self.later.push(sample);
-                return Ok(());
+                return Ok(None);
             }
         }
         match self
@@ -160,23 +166,30 @@ impl<T: Stamped> Inbox<T> {
             .admit(self.service, self.topic, episode, tick)?
         {
             Admit::Current { missing } => {
-                self.pending.missing += missing;
-                self.ready.push(sample);
+                counts.missing += missing;
+                Ok(Some(sample))
             }
-            Admit::Stale | Admit::OutOfOrder => self.pending.rejected += 1,
+            Admit::Stale | Admit::OutOfOrder => {
+                counts.rejected += 1;
+                Ok(None)
+            }
+        }
+    }
+
+    /// Admits one sample and keeps it for the next [`Inbox::take`].
+    #[inline]
+    pub fn push(&mut self, sample: T, counts: &mut Counts) -> Result<(), NodeError> {
+        if let Some(sample) = self.admit(sample, counts)? {
+            self.ready.push(sample);
         }
         Ok(())
     }
 
-    /// The samples of the current episode placed since the last take, in order; the counts
-    /// of what was refused and skipped meanwhile are added to `counts`.
+    /// The samples pushed and admitted since the last take, in order.
     #[inline]
-    pub fn take(&mut self, counts: &mut Counts) -> Result<&[T], NodeError> {
-        counts.rejected += self.pending.rejected;
-        counts.missing += self.pending.missing;
-        self.pending = Counts::default();
+    pub fn take(&mut self) -> &[T] {
         std::mem::swap(&mut self.ready, &mut self.taken);
         self.ready.clear();
-        Ok(&self.taken)
+        &self.taken
     }
 }

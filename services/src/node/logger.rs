@@ -4,9 +4,10 @@
 
 use super::inbox::Inbox;
 use super::plan::Plan;
-use super::{unexpected, Io, Node, NodeError, Outbox, Wake};
+use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::config::scenario::Scenario;
 use crate::model::controller::ControllerOutput;
+use crate::model::limits::Limits;
 use crate::model::metrics::MetricsAccumulator;
 use crate::record::{EpisodeResult, EpisodeSource, LogEnd, LogHeader, RecordSink, TickRecord};
 use it2track_types::graph::{Sample, Service, Topic};
@@ -112,10 +113,37 @@ impl<S: RecordSink> LoggerNode<S> {
     }
 }
 
+impl<S: RecordSink> LoggerNode<S> {
+    /// Places an admitted sample in its tick's parts, if `valid` holds for the episode's
+    /// limits (a refused one is counted) and the tick is not already recorded or lost.
+    #[inline]
+    fn place(
+        &mut self,
+        tick: u64,
+        counts: &mut Counts,
+        valid: impl FnOnce(&Limits) -> bool,
+        put: impl FnOnce(&mut TickParts),
+    ) {
+        let Some(e) = self.current.as_mut() else {
+            return;
+        };
+        if !valid(&e.scenario.limits) {
+            counts.rejected += 1;
+        } else if let Some(part) = e.part(tick) {
+            put(part);
+        }
+    }
+}
+
 impl<S: RecordSink> Node for LoggerNode<S> {
     const SERVICE: Service = Service::Logger;
 
-    fn reset(&mut self, reset: &EpisodeReset, from: u64) -> Result<(), NodeError> {
+    fn reset(
+        &mut self,
+        reset: &EpisodeReset,
+        from: u64,
+        counts: &mut Counts,
+    ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         let header = LogHeader::new(
             reset.episode,
@@ -138,11 +166,20 @@ impl<S: RecordSink> Node for LoggerNode<S> {
             lost_ticks: 0,
             recorded: 0,
         });
-        self.references.reset(reset.episode, from)?;
-        self.poses.reset(reset.episode, from)?;
-        self.measured.reset(reset.episode, from)?;
-        self.controls.reset(reset.episode, from)?;
-        self.wheels.reset(reset.episode, from)
+        let (episode, mut early) = (reset.episode, Vec::new());
+        self.references
+            .reset(episode, from, Sample::Reference, &mut early)?;
+        self.poses.reset(episode, from, Sample::Pose, &mut early)?;
+        self.measured
+            .reset(episode, from, Sample::MeasuredPose, &mut early)?;
+        self.controls
+            .reset(episode, from, Sample::Control, &mut early)?;
+        self.wheels
+            .reset(episode, from, Sample::Wheels, &mut early)?;
+        for sample in &early {
+            self.receive(sample, counts)?;
+        }
+        Ok(())
     }
 
     fn tick<O: Outbox>(&mut self, tick: &Tick, _io: &mut Io<O>) -> Result<(), NodeError> {
@@ -156,63 +193,46 @@ impl<S: RecordSink> Node for LoggerNode<S> {
         Ok(())
     }
 
-    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError> {
-        match sample {
-            Sample::Reference(r) => self.references.push(*r),
-            Sample::Pose(p) => self.poses.push(*p),
-            Sample::MeasuredPose(p) => self.measured.push(*p),
-            Sample::Control(c) => self.controls.push(*c),
-            Sample::Wheels(w) => self.wheels.push(*w),
-            other => Err(unexpected(Self::SERVICE, other)),
+    fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {
+        let any = |_: &Limits| true;
+        match *sample {
+            Sample::Reference(r) => {
+                if let Some(r) = self.references.admit(r, counts)? {
+                    self.place(r.tick, counts, any, |p| p.reference = Some(r));
+                }
+            }
+            Sample::Pose(p) => {
+                if let Some(p) = self.poses.admit(p, counts)? {
+                    self.place(p.tick, counts, any, |t| t.pose = Some(p));
+                }
+            }
+            Sample::MeasuredPose(m) => {
+                if let Some(m) = self.measured.admit(m, counts)? {
+                    let valid = |l: &Limits| l.pose_ok(&m.pose);
+                    self.place(m.tick, counts, valid, |p| p.measured = Some(m));
+                }
+            }
+            Sample::Control(c) => {
+                if let Some(c) = self.controls.admit(c, counts)? {
+                    let valid = |l: &Limits| l.wheels_ok(&c.command);
+                    self.place(c.tick, counts, valid, |p| p.control = Some(c));
+                }
+            }
+            Sample::Wheels(w) => {
+                if let Some(w) = self.wheels.admit(w, counts)? {
+                    let valid = |l: &Limits| l.wheels_ok(&w.command);
+                    self.place(w.tick, counts, valid, |p| p.wheels = Some(w));
+                }
+            }
+            ref other => return Err(unexpected(Self::SERVICE, other)),
         }
+        Ok(())
     }
 
     fn wake<O: Outbox>(&mut self, io: &mut Io<O>) -> Result<Wake, NodeError> {
-        let Some(e) = self.current.as_mut() else {
-            return Ok(Wake::Done);
-        };
-        let limits = e.scenario.limits;
-        for &r in self.references.take(io.counts)? {
-            if let Some(part) = e.part(r.tick) {
-                part.reference = Some(r);
-            }
+        if let Some(e) = self.current.as_mut() {
+            record_complete_ticks(e, &mut self.sink, io.out)?;
         }
-        for &p in self.poses.take(io.counts)? {
-            if let Some(part) = e.part(p.tick) {
-                part.pose = Some(p);
-            }
-        }
-        let measured = self.measured.take(io.counts)?;
-        let controls = self.controls.take(io.counts)?;
-        let wheels = self.wheels.take(io.counts)?;
-        let mut accept = |ok: bool| {
-            if !ok {
-                io.counts.rejected += 1;
-            }
-            ok
-        };
-        for &m in measured {
-            if accept(limits.pose_ok(&m.pose)) {
-                if let Some(part) = e.part(m.tick) {
-                    part.measured = Some(m);
-                }
-            }
-        }
-        for &c in controls {
-            if accept(limits.wheels_ok(&c.command)) {
-                if let Some(part) = e.part(c.tick) {
-                    part.control = Some(c);
-                }
-            }
-        }
-        for &w in wheels {
-            if accept(limits.wheels_ok(&w.command)) {
-                if let Some(part) = e.part(w.tick) {
-                    part.wheels = Some(w);
-                }
-            }
-        }
-        record_complete_ticks(e, &mut self.sink, io.out)?;
         Ok(Wake::Done)
     }
 }

@@ -74,17 +74,23 @@ pub trait Node {
     const SERVICE: Service;
 
     /// Starts episode `reset.episode` at tick `from` (0, or later for a replacement joining a
-    /// running episode).
-    fn reset(&mut self, reset: &EpisodeReset, from: u64) -> Result<(), NodeError>;
+    /// running episode); the episode's samples that came early are taken in, counted in
+    /// `counts`.
+    fn reset(
+        &mut self,
+        reset: &EpisodeReset,
+        from: u64,
+        counts: &mut Counts,
+    ) -> Result<(), NodeError>;
 
     /// A step or final tick of the current episode.
     fn tick<O: Outbox>(&mut self, _tick: &Tick, _io: &mut Io<O>) -> Result<(), NodeError> {
         Ok(())
     }
 
-    /// Takes in a sample of one of its data inputs (not the clock's); it is acted on at the
-    /// next [`Node::wake`].
-    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError>;
+    /// Takes in a sample of one of its data inputs (not the clock's), counting what it
+    /// refuses or finds skipped in `counts`; it is acted on at the next [`Node::wake`].
+    fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError>;
 
     /// Acts on what has come.
     fn wake<O: Outbox>(&mut self, io: &mut Io<O>) -> Result<Wake, NodeError>;

@@ -4,7 +4,7 @@
 
 use super::inbox::Inbox;
 use super::plan::Plan;
-use super::{unexpected, Io, Node, NodeError, Outbox, Wake};
+use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::config::scenario::Scenario;
 use crate::model::plant::Watchdog;
 use it2track_types::graph::{Sample, Service, Topic};
@@ -31,11 +31,22 @@ impl PlantNode {
 impl Node for PlantNode {
     const SERVICE: Service = Service::Plant;
 
-    fn reset(&mut self, reset: &EpisodeReset, from: u64) -> Result<(), NodeError> {
+    fn reset(
+        &mut self,
+        reset: &EpisodeReset,
+        from: u64,
+        counts: &mut Counts,
+    ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         let pose = scenario.initial_pose;
         self.state = Some((scenario, pose, Watchdog::default()));
-        self.wheels.reset(reset.episode, from)
+        let mut early = Vec::new();
+        self.wheels
+            .reset(reset.episode, from, Sample::Wheels, &mut early)?;
+        for sample in &early {
+            self.receive(sample, counts)?;
+        }
+        Ok(())
     }
 
     fn tick<O: Outbox>(&mut self, tick: &Tick, io: &mut Io<O>) -> Result<(), NodeError> {
@@ -46,7 +57,7 @@ impl Node for PlantNode {
         // The command of tick k arrives before tick k+1: integrate it first.
         if tick.tick > 0 {
             let mut fresh = None;
-            for &w in self.wheels.take(io.counts)? {
+            for &w in self.wheels.take() {
                 if w.tick + 1 == tick.tick && scenario.limits.wheels_ok(&w.command) {
                     fresh = Some(w.command);
                 } else {
@@ -63,9 +74,9 @@ impl Node for PlantNode {
         }))
     }
 
-    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError> {
+    fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {
         match sample {
-            Sample::Wheels(w) => self.wheels.push(*w),
+            Sample::Wheels(w) => self.wheels.push(*w, counts),
             other => Err(unexpected(Self::SERVICE, other)),
         }
     }

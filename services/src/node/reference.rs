@@ -1,7 +1,7 @@
 //! The reference generator: the reference sample of each tick.
 
 use super::plan::Plan;
-use super::{unexpected, Io, Node, NodeError, Outbox, Wake};
+use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::model::trajectory::Reference;
 use it2track_types::graph::{Sample, Service};
 use it2track_types::messages::{EpisodeReset, ReferenceMsg, Tick};
@@ -24,7 +24,7 @@ impl ReferenceNode {
 impl Node for ReferenceNode {
     const SERVICE: Service = Service::Reference;
 
-    fn reset(&mut self, reset: &EpisodeReset, _from: u64) -> Result<(), NodeError> {
+    fn reset(&mut self, reset: &EpisodeReset, _: u64, _: &mut Counts) -> Result<(), NodeError> {
         self.reference = Some(self.plan.scenario(reset)?.reference());
         Ok(())
     }
@@ -41,7 +41,7 @@ impl Node for ReferenceNode {
         }))
     }
 
-    fn receive(&mut self, sample: &Sample) -> Result<(), NodeError> {
+    fn receive(&mut self, sample: &Sample, _: &mut Counts) -> Result<(), NodeError> {
         Err(unexpected(Self::SERVICE, sample))
     }
 

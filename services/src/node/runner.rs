@@ -40,7 +40,7 @@ impl<N: Node> NodeRunner<N> {
             Sample::Heartbeat(_) | Sample::TickDone(_) | Sample::EpisodeResult(_) => {
                 return Err(unexpected(N::SERVICE, sample))
             }
-            data => self.node.receive(data)?,
+            data => self.node.receive(data, &mut self.counts)?,
         }
         Ok(())
     }
@@ -86,7 +86,7 @@ impl<N: Node> NodeRunner<N> {
                     let from = if kind == TickKind::Join { t.tick } else { 0 };
                     self.clock.reset_from(N::SERVICE, t.episode, from)?;
                     *io.counts = Counts::default();
-                    self.node.reset(&reset, from)?;
+                    self.node.reset(&reset, from, io.counts)?;
                 }
                 // A restarted process sees the running episode's ticks before its join tick.
                 TickKind::Step | TickKind::Final if self.clock.episode().is_none() => {}
