@@ -88,21 +88,16 @@ impl Node for ControllerNode {
         &mut self,
         reset: &EpisodeReset,
         from: u64,
-        counts: &mut Counts,
+        early: &mut Vec<Sample>,
     ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         let controller = scenario.controller().map_err(|e| NodeError::Plan(e.0))?;
         self.state = Some((controller, scenario.limits));
         self.inputs = ControllerInputs::default();
-        let (episode, mut early) = (reset.episode, Vec::new());
         self.references
-            .reset(episode, from, Sample::Reference, &mut early)?;
+            .reset(reset.episode, from, Sample::Reference, early)?;
         self.poses
-            .reset(episode, from, Sample::MeasuredPose, &mut early)?;
-        for sample in &early {
-            self.receive(sample, counts)?;
-        }
-        Ok(())
+            .reset(reset.episode, from, Sample::MeasuredPose, early)
     }
 
     fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {

@@ -35,21 +35,16 @@ impl Node for DisturbanceNode {
         &mut self,
         reset: &EpisodeReset,
         from: u64,
-        counts: &mut Counts,
+        early: &mut Vec<Sample>,
     ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         self.state = Some((
             Disturbance::new(scenario.disturbance, scenario.period),
             scenario.limits,
         ));
-        let (episode, mut early) = (reset.episode, Vec::new());
-        self.poses.reset(episode, from, Sample::Pose, &mut early)?;
+        self.poses.reset(reset.episode, from, Sample::Pose, early)?;
         self.commands
-            .reset(episode, from, Sample::Control, &mut early)?;
-        for sample in &early {
-            self.receive(sample, counts)?;
-        }
-        Ok(())
+            .reset(reset.episode, from, Sample::Control, early)
     }
 
     fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {

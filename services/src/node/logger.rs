@@ -142,7 +142,7 @@ impl<S: RecordSink> Node for LoggerNode<S> {
         &mut self,
         reset: &EpisodeReset,
         from: u64,
-        counts: &mut Counts,
+        early: &mut Vec<Sample>,
     ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         let header = LogHeader::new(
@@ -166,20 +166,14 @@ impl<S: RecordSink> Node for LoggerNode<S> {
             lost_ticks: 0,
             recorded: 0,
         });
-        let (episode, mut early) = (reset.episode, Vec::new());
+        let episode = reset.episode;
         self.references
-            .reset(episode, from, Sample::Reference, &mut early)?;
-        self.poses.reset(episode, from, Sample::Pose, &mut early)?;
+            .reset(episode, from, Sample::Reference, early)?;
+        self.poses.reset(episode, from, Sample::Pose, early)?;
         self.measured
-            .reset(episode, from, Sample::MeasuredPose, &mut early)?;
-        self.controls
-            .reset(episode, from, Sample::Control, &mut early)?;
-        self.wheels
-            .reset(episode, from, Sample::Wheels, &mut early)?;
-        for sample in &early {
-            self.receive(sample, counts)?;
-        }
-        Ok(())
+            .reset(episode, from, Sample::MeasuredPose, early)?;
+        self.controls.reset(episode, from, Sample::Control, early)?;
+        self.wheels.reset(episode, from, Sample::Wheels, early)
     }
 
     fn tick<O: Outbox>(&mut self, tick: &Tick, _io: &mut Io<O>) -> Result<(), NodeError> {

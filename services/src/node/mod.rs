@@ -74,13 +74,13 @@ pub trait Node {
     const SERVICE: Service;
 
     /// Starts episode `reset.episode` at tick `from` (0, or later for a replacement joining a
-    /// running episode); the episode's samples that came early are taken in, counted in
-    /// `counts`.
+    /// running episode); the episode's samples that came early go to `early`, to be received
+    /// again.
     fn reset(
         &mut self,
         reset: &EpisodeReset,
         from: u64,
-        counts: &mut Counts,
+        early: &mut Vec<Sample>,
     ) -> Result<(), NodeError>;
 
     /// A step or final tick of the current episode.

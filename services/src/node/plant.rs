@@ -35,18 +35,13 @@ impl Node for PlantNode {
         &mut self,
         reset: &EpisodeReset,
         from: u64,
-        counts: &mut Counts,
+        early: &mut Vec<Sample>,
     ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         let pose = scenario.initial_pose;
         self.state = Some((scenario, pose, Watchdog::default()));
-        let mut early = Vec::new();
         self.wheels
-            .reset(reset.episode, from, Sample::Wheels, &mut early)?;
-        for sample in &early {
-            self.receive(sample, counts)?;
-        }
-        Ok(())
+            .reset(reset.episode, from, Sample::Wheels, early)
     }
 
     fn tick<O: Outbox>(&mut self, tick: &Tick, io: &mut Io<O>) -> Result<(), NodeError> {

@@ -24,7 +24,12 @@ impl ReferenceNode {
 impl Node for ReferenceNode {
     const SERVICE: Service = Service::Reference;
 
-    fn reset(&mut self, reset: &EpisodeReset, _: u64, _: &mut Counts) -> Result<(), NodeError> {
+    fn reset(
+        &mut self,
+        reset: &EpisodeReset,
+        _: u64,
+        _: &mut Vec<Sample>,
+    ) -> Result<(), NodeError> {
         self.reference = Some(self.plan.scenario(reset)?.reference());
         Ok(())
     }

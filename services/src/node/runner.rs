@@ -86,7 +86,11 @@ impl<N: Node> NodeRunner<N> {
                     let from = if kind == TickKind::Join { t.tick } else { 0 };
                     self.clock.reset_from(N::SERVICE, t.episode, from)?;
                     *io.counts = Counts::default();
-                    self.node.reset(&reset, from, io.counts)?;
+                    let mut early = Vec::new();
+                    self.node.reset(&reset, from, &mut early)?;
+                    for sample in &early {
+                        self.node.receive(sample, io.counts)?;
+                    }
                 }
                 // A restarted process sees the running episode's ticks before its join tick.
                 TickKind::Step | TickKind::Final if self.clock.episode().is_none() => {}
