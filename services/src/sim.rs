@@ -15,7 +15,7 @@ use crate::node::reference::ReferenceNode;
 use crate::node::runner::NodeRunner;
 use crate::node::{Counts, Node, NodeError, Outbox};
 use crate::record::{Discard, EpisodeResult, EpisodeSource, RecordSink, RunDirectory};
-use it2track_types::graph::{Sample, Service, Topic, Wakes, ORCHESTRATOR};
+use it2track_types::graph::{Input, Sample, Service, Topic, Wakes, ORCHESTRATOR};
 use it2track_types::messages::{EpisodeReset, EpisodeResultMsg, Tick, TickDone, TickKind};
 use std::collections::VecDeque;
 use std::path::Path;
@@ -27,42 +27,72 @@ pub const MAX_CONSECUTIVE_LOST: u64 = 100;
 
 /// Who a topic's samples reach, from the service graph: a bit per service, in
 /// [`Service::ALL`] order.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy)]
 struct Route {
     receives: u8,
     wakes: u8,
     orchestrator: bool,
 }
 
+/// The first of `inputs` on `topic`, if any.
+const fn input_on(inputs: &[Input], topic: Topic) -> Option<Input> {
+    let mut i = 0;
+    while i < inputs.len() {
+        if inputs[i].topic as u8 == topic as u8 {
+            return Some(inputs[i]);
+        }
+        i += 1;
+    }
+    None
+}
+
 impl Route {
-    fn of(topic: Topic) -> Route {
+    const fn of(topic: Topic) -> Route {
         let mut route = Route {
-            orchestrator: ORCHESTRATOR.subscribes.iter().any(|i| i.topic == topic),
-            ..Route::default()
+            receives: 0,
+            wakes: 0,
+            orchestrator: input_on(ORCHESTRATOR.subscribes, topic).is_some(),
         };
-        for service in Service::ALL {
-            let bit = 1 << service as u8;
-            let wiring = service.wiring();
-            if let Some(input) = wiring.subscribes.iter().find(|i| i.topic == topic) {
+        let mut s = 0;
+        while s < Service::ALL.len() {
+            let bit = 1 << s;
+            if let Some(input) = input_on(Service::ALL[s].wiring().subscribes, topic) {
                 route.receives |= bit;
-                if input.wakes == Wakes::Always {
+                if matches!(input.wakes, Wakes::Always) {
                     route.wakes |= bit;
                 }
             }
+            s += 1;
         }
         route
     }
 
     #[inline(always)]
-    fn reaches(self, service: Service) -> bool {
+    const fn reaches(self, service: Service) -> bool {
         self.receives & (1 << service as u8) != 0
     }
 
     #[inline(always)]
-    fn wakes(self, service: Service) -> bool {
+    const fn wakes(self, service: Service) -> bool {
         self.wakes & (1 << service as u8) != 0
     }
 }
+
+/// Every topic's route, by [`Topic::ALL`] index, known when the binary is built: a node's
+/// send of a sample of a known topic compiles to the hand-overs to its subscribers.
+const ROUTES: [Route; Topic::ALL.len()] = {
+    let mut routes = [Route {
+        receives: 0,
+        wakes: 0,
+        orchestrator: false,
+    }; Topic::ALL.len()];
+    let mut t = 0;
+    while t < routes.len() {
+        routes[t] = Route::of(Topic::ALL[t]);
+        t += 1;
+    }
+    routes
+};
 
 /// The five nodes, by their place on the bus.
 struct Nodes<S: RecordSink> {
@@ -73,10 +103,8 @@ struct Nodes<S: RecordSink> {
     logger: NodeRunner<LoggerNode<S>>,
 }
 
-/// Everything on the bus but the nodes: routes, the wake schedule, and what reached the
-/// orchestrator.
+/// Everything on the bus but the nodes: the wake schedule, and what reached the orchestrator.
 struct Traffic {
-    routes: [Route; Topic::ALL.len()],
     /// Nodes to wake, in order, and which of them are queued.
     scheduled: VecDeque<Service>,
     queued: [bool; 5],
@@ -132,8 +160,9 @@ fn hand<N: Node>(
 }
 
 impl<S: RecordSink> Outbox for Bus<'_, S> {
+    #[inline(always)]
     fn send(&mut self, sample: Sample) -> Result<(), NodeError> {
-        let route = self.traffic.routes[sample.topic() as usize];
+        let route = ROUTES[sample.topic() as usize];
         hand(&mut self.reference, self.traffic, route, &sample)?;
         hand(&mut self.plant, self.traffic, route, &sample)?;
         hand(&mut self.disturbance, self.traffic, route, &sample)?;
@@ -176,7 +205,6 @@ impl<S: RecordSink> Simulation<S> {
                 logger: NodeRunner::new(LoggerNode::new(plan, sink, source)),
             },
             traffic: Traffic {
-                routes: Topic::ALL.map(Route::of),
                 scheduled: VecDeque::with_capacity(Service::ALL.len()),
                 queued: [false; 5],
                 unread: [false; 5],

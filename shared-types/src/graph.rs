@@ -76,6 +76,7 @@ macro_rules! topics {
         }
 
         impl Sample {
+            #[inline]
             pub fn topic(&self) -> Topic {
                 match self {
                     $(Sample::$variant(_) => Topic::$variant,)*

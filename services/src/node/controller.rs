@@ -100,6 +100,7 @@ impl Node for ControllerNode {
             .reset(reset.episode, from, Sample::MeasuredPose, early)
     }
 
+    #[inline(always)]
     fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {
         let inputs = &mut self.inputs;
         match *sample {

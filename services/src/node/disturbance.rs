@@ -47,6 +47,7 @@ impl Node for DisturbanceNode {
             .reset(reset.episode, from, Sample::Control, early)
     }
 
+    #[inline(always)]
     fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {
         match sample {
             Sample::Pose(p) => self.poses.push(*p, counts),

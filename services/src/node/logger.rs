@@ -187,6 +187,7 @@ impl<S: RecordSink> Node for LoggerNode<S> {
         Ok(())
     }
 
+    #[inline(always)]
     fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {
         let any = |_: &Limits| true;
         match *sample {

@@ -69,6 +69,7 @@ impl Node for PlantNode {
         }))
     }
 
+    #[inline(always)]
     fn receive(&mut self, sample: &Sample, counts: &mut Counts) -> Result<(), NodeError> {
         match sample {
             Sample::Wheels(w) => self.wheels.push(*w, counts),
