@@ -3,6 +3,7 @@
 use super::reduce::{self, Reduced, Switch, TypeReducer};
 use super::sets::{GaussianColumns, Interval, It2Set};
 use crate::model::Invalid;
+use aligned_vec::{avec, AVec, CACHELINE_ALIGN};
 use serde::{Deserialize, Serialize};
 
 /// Conjunction and implication operator.
@@ -274,10 +275,10 @@ pub type FisOutput = Reduced;
 #[derive(Debug, Clone)]
 pub struct It2Fis {
     spec: FisSpec,
-    grid: Vec<f64>,
+    grid: Lines,
     /// Output set memberships on the grid, one row per set padded to whole chunks.
-    output_lower: Vec<f64>,
-    output_upper: Vec<f64>,
+    output_lower: Lines,
+    output_upper: Lines,
     /// Row length of the sampled memberships: the grid rounded up to whole chunks.
     padded: usize,
     /// Centre-of-sets points: the output sets in ascending order of their centroid's left
@@ -296,7 +297,11 @@ pub struct It2Fis {
     switch_memory: SwitchMemory,
 }
 
-#[derive(Debug, Clone, Default)]
+/// Values the vector kernels read and write: cache-line aligned, so that where a buffer lands
+/// in the heap does not decide how many of their loads straddle two lines.
+type Lines = AVec<f64>;
+
+#[derive(Debug, Clone)]
 struct Scratch {
     /// The inputs' [`Grades`] in each input set.
     mu_e: Vec<Interval>,
@@ -304,8 +309,8 @@ struct Scratch {
     firing_by_output: Vec<Interval>,
     /// `(set, firing)` of the output sets that fire.
     firing: Vec<(usize, Interval)>,
-    lower: Vec<f64>,
-    upper: Vec<f64>,
+    lower: Lines,
+    upper: Lines,
 }
 
 impl It2Fis {
@@ -345,9 +350,10 @@ impl It2Fis {
             }
         }
         let n = spec.grid_points;
-        let grid: Vec<f64> = (0..n)
-            .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
-            .collect();
+        let grid = Lines::from_iter(
+            CACHELINE_ALIGN,
+            (0..n).map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64),
+        );
         let padded = n.div_ceil(NARROW) * NARROW;
         let sample = |set: &It2Set| -> (Vec<f64>, Vec<f64>) {
             let (mut lower, mut upper): (Vec<f64>, Vec<f64>) = grid
@@ -394,15 +400,15 @@ impl It2Fis {
             mu_de: vec![Interval::ZERO; spec.input_sets.len()],
             firing_by_output: vec![Interval::ZERO; spec.output_sets.len()],
             firing: Vec::with_capacity(spec.output_sets.len()),
-            lower: vec![0.0; padded.max(2 * m)],
-            upper: vec![0.0; padded.max(2 * m)],
+            lower: avec![0.0; padded.max(2 * m)],
+            upper: avec![0.0; padded.max(2 * m)],
         };
         let switch_memory = SwitchMemory::new(spec.universe);
         Ok(It2Fis {
             spec,
             grid,
-            output_lower: rows_lower.concat(),
-            output_upper: rows_upper.concat(),
+            output_lower: Lines::from_slice(CACHELINE_ALIGN, &rows_lower.concat()),
+            output_upper: Lines::from_slice(CACHELINE_ALIGN, &rows_upper.concat()),
             padded,
             cos_outputs,
             cos_x,
