@@ -15,7 +15,7 @@ use crate::node::reference::ReferenceNode;
 use crate::node::runner::NodeRunner;
 use crate::node::{Counts, Node, NodeError, Outbox};
 use crate::record::{Discard, EpisodeResult, EpisodeSource, RecordSink, RunDirectory};
-use it2track_types::graph::{Input, Sample, Service, Topic, Wakes, ORCHESTRATOR};
+use it2track_types::graph::{Sample, Service, Topic, Wakes, ORCHESTRATOR};
 use it2track_types::messages::{EpisodeReset, EpisodeResultMsg, Tick, TickDone, TickKind};
 use std::collections::VecDeque;
 use std::path::Path;
@@ -34,29 +34,17 @@ struct Route {
     orchestrator: bool,
 }
 
-/// The first of `inputs` on `topic`, if any.
-const fn input_on(inputs: &[Input], topic: Topic) -> Option<Input> {
-    let mut i = 0;
-    while i < inputs.len() {
-        if inputs[i].topic as u8 == topic as u8 {
-            return Some(inputs[i]);
-        }
-        i += 1;
-    }
-    None
-}
-
 impl Route {
     const fn of(topic: Topic) -> Route {
         let mut route = Route {
             receives: 0,
             wakes: 0,
-            orchestrator: input_on(ORCHESTRATOR.subscribes, topic).is_some(),
+            orchestrator: ORCHESTRATOR.input(topic).is_some(),
         };
         let mut s = 0;
         while s < Service::ALL.len() {
             let bit = 1 << s;
-            if let Some(input) = input_on(Service::ALL[s].wiring().subscribes, topic) {
+            if let Some(input) = Service::ALL[s].wiring().input(topic) {
                 route.receives |= bit;
                 if matches!(input.wakes, Wakes::Always) {
                     route.wakes |= bit;
@@ -81,12 +69,8 @@ impl Route {
 /// Every topic's route, by [`Topic::ALL`] index, known when the binary is built: a node's
 /// send of a sample of a known topic compiles to the hand-overs to its subscribers.
 const ROUTES: [Route; Topic::ALL.len()] = {
-    let mut routes = [Route {
-        receives: 0,
-        wakes: 0,
-        orchestrator: false,
-    }; Topic::ALL.len()];
-    let mut t = 0;
+    let mut routes = [Route::of(Topic::ALL[0]); Topic::ALL.len()];
+    let mut t = 1;
     while t < routes.len() {
         routes[t] = Route::of(Topic::ALL[t]);
         t += 1;

@@ -181,6 +181,20 @@ pub struct Wiring {
     pub rejoinable: bool,
 }
 
+impl Wiring {
+    /// Its subscription to `topic`, if it has one.
+    pub const fn input(&self, topic: Topic) -> Option<Input> {
+        let mut i = 0;
+        while i < self.subscribes.len() {
+            if self.subscribes[i].topic as u8 == topic as u8 {
+                return Some(self.subscribes[i]);
+            }
+            i += 1;
+        }
+        None
+    }
+}
+
 /// The orchestrator: it drives the clock and supervises.
 pub const ORCHESTRATOR: Wiring = Wiring {
     name: "orchestrator",
@@ -302,9 +316,7 @@ pub fn participants() -> impl Iterator<Item = &'static Wiring> {
 
 /// How many subscribers `topic` has once everyone is connected.
 pub fn subscribers(topic: Topic) -> usize {
-    participants()
-        .filter(|w| w.subscribes.iter().any(|i| i.topic == topic))
-        .count()
+    participants().filter(|w| w.input(topic).is_some()).count()
 }
 
 /// Who publishes `topic`.

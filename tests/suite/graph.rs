@@ -65,7 +65,7 @@ fn topic_table() -> String {
         let by: Vec<&str> = publishers(topic).map(|w| w.name).collect();
         let to: Vec<String> = participants()
             .filter_map(|w| {
-                let input = w.subscribes.iter().find(|i| i.topic == topic)?;
+                let input = w.input(topic)?;
                 let mark = match input.wakes {
                     Wakes::Always => "*",
                     Wakes::Never => "",

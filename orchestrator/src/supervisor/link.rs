@@ -73,7 +73,7 @@ impl Supervisor {
             self.services.check_alive(&rt.config)?;
             if Instant::now() > deadline {
                 let absent: Vec<&str> = participants()
-                    .filter(|w| w.subscribes.iter().any(|i| i.topic == topic))
+                    .filter(|w| w.input(topic).is_some())
                     .map(|w| w.name)
                     .filter(|n| external.contains(n))
                     .collect();
