@@ -137,7 +137,7 @@ pub enum Wakes {
     Always,
     /// Read when something else wakes it.
     Never,
-    /// Read when something else wakes it, but it may wait for a sample briefly.
+    /// Read when something else wakes it, and wakes it while the node awaits it.
     WhenAwaited,
 }
 

@@ -9,7 +9,6 @@ use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{ControlMsg, EpisodeReset, PoseMsg, ReferenceMsg};
 use std::collections::VecDeque;
 use std::sync::Arc;
-use std::time::Duration;
 
 /// The controller's inputs of one episode: references and valid measured poses, each in the
 /// order of their ticks (their inboxes admit them so).
@@ -55,12 +54,9 @@ impl ControllerInputs {
     }
 }
 
-/// How long the controller waits for the reference of a measured pose that came first.
-pub const LATE_REFERENCE_WAIT: Duration = Duration::from_millis(2);
-
 /// The measured pose wakes the controller: the reference of the same tick went out at the
-/// tick itself, so it is normally here already; if not, the controller asks to wait for it
-/// briefly.
+/// tick itself, so it is normally here already; if not, the controller asks to be woken by
+/// it too.
 pub struct ControllerNode {
     plan: Arc<Plan>,
     state: Option<(Controller, Limits)>,
@@ -141,7 +137,7 @@ impl Node for ControllerNode {
             }))?;
         }
         Ok(if inputs.reference_is_late() {
-            Wake::WaitFor(Topic::Reference, LATE_REFERENCE_WAIT)
+            Wake::WaitFor(Topic::Reference)
         } else {
             Wake::Done
         })

@@ -1,7 +1,7 @@
 //! A node in a process of its own, on any transport: the service loop, written once. It
-//! sleeps until an input that wakes the node has samples (or [`POLL`] passes), hands every
-//! received sample to the node, lets it act, and sends heartbeats, until a shutdown tick,
-//! a signal, or the loss of its parent.
+//! sleeps until an input that wakes the node (or one the node awaits) has samples, or
+//! [`POLL`] passes, hands every received sample to the node, lets it act, and sends
+//! heartbeats, until a shutdown tick, a signal, or the loss of its parent.
 
 use super::runner::NodeRunner;
 use super::{Counts, Node, NodeError, Outbox, Wake};
@@ -20,9 +20,9 @@ pub trait Transport: Outbox {
     /// the node's subscriptions, each input's samples oldest first.
     fn receive(&mut self, into: &mut Vec<Sample>) -> Result<(), NodeError>;
 
-    /// Sleeps until an input that wakes the node (or only `topic`, if given) has samples,
+    /// Sleeps until an input that wakes the node (or `awaited`, if given) has samples,
     /// `timeout` passes, or the process should stop.
-    fn wait(&mut self, topic: Option<Topic>, timeout: Duration) -> Result<(), NodeError>;
+    fn wait(&mut self, awaited: Option<Topic>, timeout: Duration) -> Result<(), NodeError>;
 
     /// True once the process should leave: SIGINT or SIGTERM came, or its parent is gone.
     fn should_stop(&self) -> bool;
@@ -72,25 +72,20 @@ pub fn serve<N: Node, T: Transport>(transport: &mut T, node: N) -> Result<(), No
     };
     let mut received = Vec::new();
     heartbeat.beat(transport, None, Counts::default())?;
+    let mut awaited = None;
     loop {
-        transport.wait(None, POLL)?;
+        transport.wait(awaited, POLL)?;
         if transport.should_stop() {
             return Ok(());
         }
-        let mut waited = false;
-        loop {
-            transport.receive(&mut received)?;
-            for sample in received.drain(..) {
-                runner.deliver(&sample)?;
-            }
-            match runner.wake(transport)? {
-                Wake::WaitFor(topic, timeout) if !waited => {
-                    transport.wait(Some(topic), timeout)?;
-                    waited = true;
-                }
-                _ => break,
-            }
+        transport.receive(&mut received)?;
+        for sample in received.drain(..) {
+            runner.deliver(&sample)?;
         }
+        awaited = match runner.wake(transport)? {
+            Wake::WaitFor(topic) => Some(topic),
+            Wake::Done => None,
+        };
         heartbeat.beat(transport, runner.episode(), runner.counts())?;
         if runner.shut_down() {
             return Ok(());

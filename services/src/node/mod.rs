@@ -17,7 +17,6 @@ use crate::record::LogError;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{EpisodeReset, Tick};
 use serde::{Deserialize, Serialize};
-use std::time::Duration;
 
 /// A receiver's counts within one episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -64,8 +63,8 @@ pub struct Io<'a, O: Outbox> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Wake {
     Done,
-    /// One of its inputs is due: wait for it this long, then wake the node again (once).
-    WaitFor(Topic, Duration),
+    /// One of its inputs is due: wake the node when it comes, as well as on its waking inputs.
+    WaitFor(Topic),
 }
 
 /// One service's logic.

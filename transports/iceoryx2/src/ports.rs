@@ -5,7 +5,6 @@ use crate::port::{open_topic, Input, Output};
 use crate::wait::{wait_on, waitset, Waitable};
 use crate::{Runtime, TransportError};
 use iceoryx2::node::NodeView;
-use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use it2track_services::node::host::{serve, Transport};
 use it2track_services::node::{Node, NodeError, Outbox};
@@ -29,7 +28,6 @@ impl<T: Payload> AnyOutput for Output<T> {
 trait AnyInput: Waitable {
     fn drain_into(&self, topic: Topic, into: &mut Vec<Sample>) -> Result<(), TransportError>;
     fn wait(&self, timeout: Duration) -> Result<(), TransportError>;
-    fn listener(&self) -> Option<&Listener<ipc::Service>>;
 }
 
 impl<T: Payload> AnyInput for Input<T> {
@@ -52,10 +50,6 @@ impl<T: Payload> AnyInput for Input<T> {
 
     fn wait(&self, timeout: Duration) -> Result<(), TransportError> {
         Input::wait(self, timeout)
-    }
-
-    fn listener(&self) -> Option<&Listener<ipc::Service>> {
-        self.waking_listener().ok()
     }
 }
 
@@ -174,11 +168,18 @@ impl Ports {
     }
 }
 
-/// A node's ports with their waking listeners attached to one wait set.
+/// What a node sleeps on: a wait set with the listeners of its inputs attached.
+struct Sleep<'a> {
+    waitset: &'a WaitSet<ipc::Service>,
+    inputs: Vec<&'a dyn Waitable>,
+}
+
+/// A node's ports with their waking listeners attached to one wait set, and for each input
+/// the node may await, one with that input's listener attached too.
 struct Attached<'a> {
     ports: &'a Ports,
-    waitset: &'a WaitSet<ipc::Service>,
-    waking: Vec<&'a dyn Waitable>,
+    waking: Sleep<'a>,
+    awaiting: Vec<(Topic, Sleep<'a>)>,
     slept: bool,
 }
 
@@ -193,11 +194,23 @@ impl Transport for Attached<'_> {
         Ok(self.ports.receive(into)?)
     }
 
-    fn wait(&mut self, topic: Option<Topic>, timeout: Duration) -> Result<(), NodeError> {
-        match topic {
-            Some(topic) => self.ports.wait_for(topic, timeout)?,
-            None => self.slept = wait_on(self.waitset, &self.waking, timeout)?,
-        }
+    fn wait(&mut self, awaited: Option<Topic>, timeout: Duration) -> Result<(), NodeError> {
+        let sleep = match awaited {
+            None => &self.waking,
+            Some(topic) => self
+                .awaiting
+                .iter()
+                .find(|(t, _)| *t == topic)
+                .map(|(_, sleep)| sleep)
+                .ok_or_else(|| {
+                    TransportError(format!(
+                        "{} cannot wait for {}",
+                        self.ports.wiring.name,
+                        topic.name()
+                    ))
+                })?,
+        };
+        self.slept = wait_on(sleep.waitset, &sleep.inputs, timeout)?;
         Ok(())
     }
 
@@ -232,25 +245,51 @@ fn attached<R>(
     run: impl FnOnce(&mut Attached<'_>) -> R,
 ) -> Result<R, NodeError> {
     let ports = Ports::open(rt, wiring)?;
-    let waitset = waitset()?;
-    let waking: Vec<&dyn Waitable> = ports
+    let inputs = |wakes: &dyn Fn(Topic, Wakes) -> bool| -> Vec<&dyn Waitable> {
+        ports
+            .inputs
+            .iter()
+            .filter(|(topic, w, _)| wakes(*topic, *w))
+            .map(|(_, _, input)| input.as_ref() as &dyn Waitable)
+            .collect()
+    };
+    let awaitable: Vec<Topic> = ports
         .inputs
         .iter()
-        .filter(|(_, wakes, _)| *wakes == Wakes::Always)
-        .map(|(_, _, input)| input.as_ref() as &dyn Waitable)
+        .filter(|(_, wakes, _)| *wakes == Wakes::WhenAwaited)
+        .map(|(topic, _, _)| *topic)
         .collect();
-    let _guards = ports
-        .inputs
+    let waitsets = (0..=awaitable.len())
+        .map(|_| waitset())
+        .collect::<Result<Vec<_>, _>>()?;
+    let waking = Sleep {
+        waitset: &waitsets[0],
+        inputs: inputs(&|_, w| w == Wakes::Always),
+    };
+    let awaiting: Vec<(Topic, Sleep)> = awaitable
         .iter()
-        .filter(|(_, wakes, _)| *wakes == Wakes::Always)
-        .filter_map(|(_, _, input)| input.listener())
-        .map(|l| waitset.attach_notification(l))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| TransportError(format!("cannot attach listener: {e:?}")))?;
+        .zip(&waitsets[1..])
+        .map(|(&awaited, waitset)| {
+            let inputs = inputs(&|t, w| w == Wakes::Always || t == awaited);
+            (awaited, Sleep { waitset, inputs })
+        })
+        .collect();
+    let _guards = std::iter::once(&waking)
+        .chain(awaiting.iter().map(|(_, sleep)| sleep))
+        .flat_map(|sleep| {
+            sleep.inputs.iter().map(|input| {
+                let listener = input.waking_listener()?;
+                sleep
+                    .waitset
+                    .attach_notification(listener)
+                    .map_err(|e| TransportError(format!("cannot attach listener: {e:?}")))
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     let mut transport = Attached {
         ports: &ports,
-        waitset: &waitset,
         waking,
+        awaiting,
         slept: false,
     };
     Ok(run(&mut transport))

@@ -150,12 +150,13 @@ impl RemotePorts {
         Ok(())
     }
 
-    fn ready(&self, topic: Option<Topic>) -> bool {
-        self.held.iter().any(|s| match topic {
-            Some(t) => s.topic() == t,
-            None => self
-                .subscription(s.topic())
-                .is_some_and(|i| self.wiring.subscribes[i].wakes == Wakes::Always),
+    /// Whether a sample is held that wakes the node, or one of `awaited`.
+    fn ready(&self, awaited: Option<Topic>) -> bool {
+        self.held.iter().any(|s| {
+            Some(s.topic()) == awaited
+                || self
+                    .subscription(s.topic())
+                    .is_some_and(|i| self.wiring.subscribes[i].wakes == Wakes::Always)
         })
     }
 }
@@ -185,9 +186,9 @@ impl Transport for RemotePorts {
         Ok(())
     }
 
-    fn wait(&mut self, topic: Option<Topic>, timeout: Duration) -> Result<(), NodeError> {
+    fn wait(&mut self, awaited: Option<Topic>, timeout: Duration) -> Result<(), NodeError> {
         let until = Instant::now() + timeout;
-        while !self.ready(topic) && !self.should_stop() {
+        while !self.ready(awaited) && !self.should_stop() {
             let left = until.saturating_duration_since(Instant::now());
             match self.arrivals.recv_timeout(left) {
                 Ok(arrival) => self.take(arrival)?,
