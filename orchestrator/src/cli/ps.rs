@@ -98,7 +98,9 @@ pub fn run(json_output: bool) -> Result<()> {
                 "node": node,
                 "episode": run.episode,
                 "tick": run.tick,
+                "clock_tick": run.clock_tick,
                 "restarts": s.restarts,
+                "fault": s.fault,
                 "last_heartbeat_s": s.heartbeat_time_s.map(|t| now - t),
                 "last_tick_s": run.tick.map(|_| now - run.tick_time_s),
             }));
@@ -139,7 +141,7 @@ pub fn run(json_output: bool) -> Result<()> {
             other => other.to_string(),
         };
         println!(
-            "{:<8} {:<12} {:>8} {:<9} {:>8} {:>6} {:>9} {:>14}",
+            "{:<8} {:<12} {:>8} {:<9} {:>8} {:>6} {:>9} {:>14}{}",
             text("run"),
             text("name"),
             text("pid"),
@@ -149,7 +151,10 @@ pub fn run(json_output: bool) -> Result<()> {
             text("restarts"),
             r["last_heartbeat_s"]
                 .as_f64()
-                .map_or("-".to_string(), |a| format!("{a:.2} ago"))
+                .map_or("-".to_string(), |a| format!("{a:.2} ago")),
+            r["fault"]
+                .as_str()
+                .map_or(String::new(), |f| format!("  being handled: {f}"))
         );
     }
     Ok(())

@@ -52,6 +52,9 @@ impl Supervisor {
         let start = Instant::now();
         let (mut lateness, mut overruns) = (Vec::new(), 0u64);
         let (mut over, mut late_ticks) = (false, 0u64);
+        // The longest a completed tick took, from its tick to its acknowledgement.
+        let mut slowest_tick = Duration::ZERO;
+        let mut last_sent = 0;
         for k in 0..=steps {
             if let Some(period) = pacing {
                 let due = start + Duration::from_secs_f64(period * k as f64);
@@ -80,6 +83,8 @@ impl Supervisor {
             };
             self.ports
                 .send(&Sample::Tick(Tick::new(episode, k, kind)))?;
+            self.status.clock_tick = Some(k);
+            last_sent = k;
             // While a service is away, the clock keeps its schedule and those ticks are lost;
             // a clock already behind it still gives each tick one period, so an overloaded
             // machine does not run out the episode before the service is back.
@@ -91,6 +96,7 @@ impl Supervisor {
                 _ => Instant::now() + tick_deadline,
             };
             let away = rejoin.as_ref().map(|r| r.slot);
+            let sent = Instant::now();
             let done = match self.wait_done(episode, k, deadline, away) {
                 Err(Interruption::Failure(f, at))
                     if pacing.is_some()
@@ -104,7 +110,10 @@ impl Supervisor {
                 other => other?,
             };
             self.status.episode = episode;
-            self.status.tick = Some(k);
+            if done.is_some() {
+                slowest_tick = slowest_tick.max(sent.elapsed());
+                self.status.tick = Some(k);
+            }
             if self.status_written.elapsed() >= STATUS_INTERVAL {
                 self.write_status()?;
             }
@@ -127,9 +136,16 @@ impl Supervisor {
                 }
             }
         }
-        // A service that is not back by the end: the episode runs again.
+        // A service that is not back by the end: the episode runs again. An external one may
+        // have come back in the last ticks (its data ended the episode early).
         if let Some(r) = rejoin {
-            return Err(Interruption::Failure(r.unfinished(), steps));
+            let r = match r.awaits_external() {
+                true => self.advance_rejoin(r, reset, last_sent, faults)?,
+                false => Some(r),
+            };
+            if let Some(r) = r {
+                return Err(Interruption::Failure(r.unfinished(), steps));
+            }
         }
         // The final tick may complete after its deadline: wait for the end of the episode.
         if !over
@@ -151,7 +167,11 @@ impl Supervisor {
             Some(period) => {
                 json!({"mode": "realtime", "timing": jitter_summary(&mut lateness, overruns, period)})
             }
-            None => json!({"mode": "lockstep", "elapsed_s": start.elapsed().as_secs_f64()}),
+            None => json!({
+                "mode": "lockstep",
+                "elapsed_s": start.elapsed().as_secs_f64(),
+                "slowest_tick_s": slowest_tick.as_secs_f64(),
+            }),
         };
         Ok((EpisodeResult::from(&result), timing))
     }

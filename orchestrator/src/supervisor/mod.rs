@@ -93,6 +93,7 @@ impl Pipeline {
             iox_config: iox,
             episode: 0,
             tick: None,
+            clock_tick: None,
             tick_time_s: 0.0,
             services: services.statuses(),
         };
@@ -199,6 +200,8 @@ impl Pipeline {
         let s = self.supervisor.as_mut().expect("a started pipeline");
         let i = failure.slot;
         let name = s.services.slots[i].name;
+        s.services.slots[i].fault = Some(failure.cause.clone());
+        s.write_status()?;
         // A hung process is killed; an exited one is reaped.
         s.services.stop_for_good(i);
         let mut record = FaultRecord {
@@ -233,6 +236,7 @@ impl Pipeline {
             delay.as_millis()
         );
         self.faults.push(record);
+        s.services.slots[i].fault = None;
         s.write_status()?;
         Ok(true)
     }

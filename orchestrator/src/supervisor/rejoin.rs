@@ -33,6 +33,11 @@ pub struct Rejoin {
 }
 
 impl Rejoin {
+    /// Whether it waits for an external service to come back by itself.
+    pub fn awaits_external(&self) -> bool {
+        matches!(self.way, Return::External { .. })
+    }
+
     /// The failure to hand on when the episode ends before the service is back.
     pub fn unfinished(self) -> Failure {
         Failure {
@@ -66,6 +71,7 @@ impl Supervisor {
     ) -> Rejoin {
         let detected = Instant::now();
         let i = failure.slot;
+        self.services.slots[i].fault = Some(failure.cause.clone());
         let record = FaultRecord::new(
             self.services.slots[i].name,
             &failure.cause,
@@ -162,6 +168,7 @@ impl Supervisor {
         r.record.ticks_lost = k - r.record.tick;
         r.record.action = action;
         faults.push(r.record);
+        self.services.slots[r.slot].fault = None;
         self.write_status()?;
         Ok(None)
     }

@@ -88,6 +88,8 @@ pub struct Slot {
     counts: Counts,
     /// For an external service: whether its node has been seen alive.
     seen_alive: bool,
+    /// The fault the supervisor is handling, until the service is back.
+    pub fault: Option<String>,
 }
 
 impl Slot {
@@ -168,6 +170,7 @@ impl Services {
                     heartbeat: None,
                     counts: Counts::default(),
                     seen_alive: false,
+                    fault: None,
                 })
                 .collect(),
             externals_checked: None,
@@ -432,6 +435,7 @@ impl Services {
                 heartbeat_time_s: s.heartbeat.map(|h| h.1),
                 rejected: s.counts.rejected,
                 missing: s.counts.missing,
+                fault: s.fault.clone(),
             })
             .collect()
     }

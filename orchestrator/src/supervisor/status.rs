@@ -19,6 +19,9 @@ pub struct RunStatus {
     pub tick: Option<u64>,
     /// Seconds since the Unix epoch when `tick` completed.
     pub tick_time_s: f64,
+    /// The last tick the clock sent, if any.
+    #[serde(default)]
+    pub clock_tick: Option<u64>,
     pub services: Vec<ServiceStatus>,
 }
 
@@ -42,6 +45,9 @@ pub struct ServiceStatus {
     /// Ticks of its latest episode for which a sample never reached it.
     #[serde(default)]
     pub missing: u64,
+    /// The fault the supervisor is handling, until the service is back.
+    #[serde(default)]
+    pub fault: Option<String>,
 }
 
 /// Seconds since the Unix epoch.
