@@ -22,6 +22,11 @@ pub trait Evaluator {
 
     /// What the result file calls this evaluator.
     fn name(&self) -> &'static str;
+
+    /// What the result file says of the hosts that evaluated, if there is more than a name.
+    fn hosts(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
 }
 
 /// This host's simulator or pipeline, as `backend` says.
@@ -140,6 +145,18 @@ impl Evaluator for Workers {
 
     fn name(&self) -> &'static str {
         "zenoh-workers"
+    }
+
+    fn hosts(&self) -> serde_json::Value {
+        let workers: Vec<serde_json::Value> = self
+            .0
+            .status()
+            .iter()
+            .map(
+                |w| serde_json::json!({"id": w.id, "alive": w.alive, "evaluations": w.evaluations}),
+            )
+            .collect();
+        serde_json::json!({"workers": workers, "requests_resent": self.0.resent()})
     }
 }
 

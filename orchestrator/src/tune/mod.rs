@@ -309,6 +309,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         validation: validation.as_ref(),
         backend: evaluator.name(),
         workers,
+        hosts: evaluator.hosts(),
         wall_s,
         evaluations_this_run: state.optimizer.evaluations() - evaluations_before,
         episodes_run,
@@ -354,6 +355,8 @@ struct Report<'a> {
     validation: Option<&'a Validation>,
     backend: &'static str,
     workers: usize,
+    /// The evaluator's account of its hosts (the Zenoh workers: alive, lost, re-sent).
+    hosts: serde_json::Value,
     wall_s: f64,
     evaluations_this_run: u64,
     /// Episodes this run ran; the rest were trials' episodes past their bound.
@@ -465,6 +468,7 @@ impl Report<'_> {
             "algorithm": self.state.optimizer.algorithm().name(),
             "backend": self.backend,
             "workers": self.workers,
+            "hosts": self.hosts,
             "generations": self.state.optimizer.generation(),
             "evaluations": self.state.optimizer.evaluations(),
             "best_cost": self.cost,
