@@ -53,10 +53,19 @@ from_tick = 400
 ticks = 10
 "#;
 
+/// The lockstep tick deadline of these runs: each lost tick waits it out, and it is far above
+/// the slowest completed tick seen on a loaded 2-core machine (45 ms, with four busy loops and
+/// six pipelines at once: the runs' `clock.slowest_tick_s`), so only the faults lose ticks.
+const TICK_DEADLINE: &str = "tick_deadline_ms = 500";
+
+/// The star with `steps` steps and the tick deadline above.
+fn star(steps: u64) -> String {
+    STAR.replace("steps = 600", &format!("steps = {steps}\n{TICK_DEADLINE}"))
+}
+
 fn write_config(dir: &Path) -> String {
     let path = dir.join("faults.toml");
-    // A short deadline: each lost tick costs one.
-    let star = STAR.replace("steps = 600", "steps = 600\ntick_deadline_ms = 100");
+    let star = star(600);
     std::fs::write(&path, format!("{star}\n{FAULTS}")).unwrap();
     path.display().to_string()
 }
@@ -234,7 +243,7 @@ proptest! {
         faults in prop::collection::vec(any_fault(), 1..6)
     ) {
         let dir = scratch_dir("fault-schedule");
-        let star = STAR.replace("steps = 600", "steps = 40\ntick_deadline_ms = 100");
+        let star = star(40);
         let config = dir.join("faults.toml");
         std::fs::write(&config, format!("{star}\n{}", fault_tables(&faults, 40))).unwrap();
         let config = config.display().to_string();

@@ -3,7 +3,9 @@
 //! connecting on its own as hardware does.
 
 use crate::cli::{it2track, scratch_dir, stdout_json};
+use crate::wait::{assert_near_deadline, until, until_true, PATIENCE};
 use serde_json::Value;
+use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -143,7 +145,7 @@ fn the_python_plant_refuses_and_counts_bad_commands_as_the_rust_plant_does() {
 #[test]
 fn an_external_plant_is_waited_for_and_the_clock_is_paced() {
     let dir = scratch_dir("driver-external");
-    let (orchestrator, mut plant, _) = start_external(&dir);
+    let (orchestrator, mut plant, _) = start_external(&dir, "5");
     let output = orchestrator.wait_with_output().unwrap();
     assert!(
         output.status.success(),
@@ -169,24 +171,17 @@ fn an_external_plant_is_waited_for_and_the_clock_is_paced() {
 /// Waits for the run's iceoryx2 config, which an external driver loads.
 fn iceoryx2_config_of(out: &Path) -> PathBuf {
     let iox = out.join("iceoryx2.toml");
-    let started = Instant::now();
-    while !iox.exists() {
-        assert!(
-            started.elapsed() < Duration::from_secs(20),
-            "no iceoryx2 config"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    until_true("the run's iceoryx2 config", || iox.exists());
     iox
 }
 
-/// Starts a paced run with an external plant, and the Python driver on its own (hardware
-/// is not a child of the orchestrator); returns both and the run directory.
-fn start_external(dir: &Path) -> (Child, Child, PathBuf) {
+/// Starts a run paced at `tick_ms` with an external plant, and the Python driver on its own
+/// (hardware is not a child of the orchestrator); returns both and the run directory.
+fn start_external(dir: &Path, tick_ms: &str) -> (Child, Child, PathBuf) {
     let config = scenario(dir, "[services.plant]\nexternal = true");
     let out = dir.join("run");
     let orchestrator = Command::new(env!("CARGO_BIN_EXE_it2track"))
-        .args(["run", "--config", &config, "--tick-ms", "5", "--json"])
+        .args(["run", "--config", &config, "--tick-ms", tick_ms, "--json"])
         .args(["--no-plots", "--out"])
         .arg(&out)
         .stdout(Stdio::piped())
@@ -207,17 +202,9 @@ fn start_external(dir: &Path) -> (Child, Child, PathBuf) {
 #[test]
 fn an_external_plant_that_dies_stops_the_run_naming_it() {
     let dir = scratch_dir("driver-external-dies");
-    let (orchestrator, mut plant, out) = start_external(&dir);
+    let (orchestrator, mut plant, out) = start_external(&dir, "5");
     // Let the run get going, then pull the plug on the "hardware".
-    let ticks = out.join("ticks.csv");
-    let started = Instant::now();
-    while std::fs::read_to_string(&ticks).map_or(0, |t| t.lines().count()) < 50 {
-        assert!(
-            started.elapsed() < Duration::from_secs(30),
-            "the run never got going"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for_ticks(&out, 50);
     plant.kill().unwrap();
     plant.wait().unwrap();
     let output = orchestrator.wait_with_output().unwrap();
@@ -234,20 +221,17 @@ fn an_external_plant_that_dies_stops_the_run_naming_it() {
 /// Waits until the run has logged `ticks` ticks.
 pub fn wait_for_ticks(out: &Path, ticks: usize) {
     let log = out.join("ticks.csv");
-    let started = Instant::now();
-    while std::fs::read_to_string(&log).map_or(0, |t| t.lines().count()) < ticks {
-        assert!(
-            started.elapsed() < Duration::from_secs(30),
-            "the run never got going"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    until_true(&format!("{ticks} lines in {}", log.display()), || {
+        std::fs::read_to_string(&log).map_or(0, |t| t.lines().count()) >= ticks
+    });
 }
 
 #[test]
 fn a_stopped_external_plant_is_found_by_its_heartbeats_and_comes_back() {
     let dir = scratch_dir("driver-external-stopped");
-    let (orchestrator, mut plant, out) = start_external(&dir);
+    // 10 ms ticks: after the plant is found hung, the rest of the episode takes some 5 s, in
+    // which it is resumed.
+    let (orchestrator, mut plant, out) = start_external(&dir, "10");
     wait_for_ticks(&out, 50);
     let pid = orchestrator.id().to_string();
     let listed = stdout_json(&it2track(&["ps", "--json"]));
@@ -268,7 +252,20 @@ fn a_stopped_external_plant_is_found_by_its_heartbeats_and_comes_back() {
         );
     };
     fault("stop");
-    std::thread::sleep(Duration::from_secs(2));
+    // Resumed once the orchestrator has found it hung and the clock has gone on past what
+    // its tick input holds: those ticks are lost.
+    let held = it2track_iceoryx2::SUBSCRIBER_BUFFER as u64;
+    until("the stopped plant found hung, the clock gone on", || {
+        let ps = stdout_json(&it2track(&["ps", "--json"]));
+        ps["services"].as_array().unwrap().iter().find_map(|r| {
+            let ours = r["run"] == orchestrator.id() && r["name"] == "plant";
+            let hung = r["fault"]
+                .as_str()
+                .is_some_and(|f| f.contains("no heartbeat"));
+            let on = r["clock_tick"].as_u64().unwrap_or(0) > r["tick"].as_u64()? + 2 * held;
+            (ours && hung && on).then_some(())
+        })
+    });
     fault("cont");
     let output = orchestrator.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
@@ -283,8 +280,12 @@ fn a_stopped_external_plant_is_found_by_its_heartbeats_and_comes_back() {
     assert!(f["cause"].as_str().unwrap().contains("no heartbeat"), "{f}");
     // Found at its deadline (1 s after its last heartbeat, up to 100 ms before the stop),
     // back when resumed; the ticks it missed are lost and listed.
-    let detect = f["detect_s"].as_f64().unwrap();
-    assert!((0.8..2.0).contains(&detect), "{f}");
+    assert_near_deadline(
+        "the stopped plant's detection",
+        f["detect_s"].as_f64().unwrap(),
+        Duration::from_secs(1),
+        Duration::from_millis(100),
+    );
     assert!(f["action"].as_str().unwrap().contains("came back"), "{f}");
     assert!(f["ticks_lost"].as_u64().unwrap() >= 1, "{f}");
     let lost = run["lost_ticks"].as_u64().unwrap();
@@ -325,7 +326,12 @@ fn an_external_plant_that_never_comes_times_out_naming_it() {
     let output = orchestrator.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success());
-    assert!(started.elapsed() < Duration::from_secs(20));
+    // It waited out its start timeout, and gave up.
+    let waited = started.elapsed();
+    assert!(
+        (Duration::from_secs(2)..PATIENCE).contains(&waited),
+        "{waited:?}"
+    );
     assert!(
         stderr.contains("connected within 2 s (not connected: plant)"),
         "{stderr}"
@@ -337,21 +343,26 @@ fn an_external_plant_that_never_comes_times_out_naming_it() {
 #[test]
 fn ctrl_c_while_waiting_for_an_external_plant_says_so() {
     let dir = scratch_dir("driver-external-interrupted");
-    let orchestrator = start_without_plant(&dir, 300);
-    iceoryx2_config_of(&dir.join("run"));
-    std::thread::sleep(Duration::from_millis(300));
+    let mut orchestrator = start_without_plant(&dir, 300);
+    // Interrupted once it says it is waiting.
+    let mut stderr = BufReader::new(orchestrator.stderr.take().unwrap());
+    let mut said = String::new();
+    while !said.contains("waiting for external service(s) plant") {
+        let read = stderr.read_line(&mut said).unwrap();
+        assert!(read > 0, "the orchestrator ended without waiting: {said}");
+    }
     let pid = orchestrator.id();
     nix::sys::signal::kill(
         nix::unistd::Pid::from_raw(pid as i32),
         nix::sys::signal::SIGINT,
     )
     .unwrap();
-    let output = orchestrator.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success());
+    stderr.read_to_string(&mut said).unwrap();
+    let status = orchestrator.wait().unwrap();
+    assert!(!status.success());
     assert!(
-        stderr.contains("interrupted during start-up while waiting for external service(s) plant"),
-        "{stderr}"
+        said.contains("interrupted during start-up while waiting for external service(s) plant"),
+        "{said}"
     );
     crate::faults::assert_nothing_left(pid);
     std::fs::remove_dir_all(dir).unwrap();

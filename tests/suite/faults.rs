@@ -3,12 +3,13 @@
 //! `it2track fault` against a running pipeline.
 
 use crate::cli::{it2track, run_json, scratch_dir, sim_json, stdout_json};
+use crate::wait::{assert_near_deadline, until};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const SERVICES: [&str; 5] = ["reference", "plant", "disturbance", "controller", "logger"];
 /// The services that rejoin a paced episode after a restart.
@@ -170,8 +171,12 @@ fn a_stopped_service_is_found_by_its_deadline_and_replaced() {
     );
     assert_eq!(fault["injected"], "stop");
     // The deadline runs from the last heartbeat, at most one interval (0.1 s) before the stop.
-    let detect = fault["detect_s"].as_f64().unwrap();
-    assert!((0.2..2.0).contains(&detect), "found after {detect} s");
+    assert_near_deadline(
+        "the hung controller's detection",
+        fault["detect_s"].as_f64().unwrap(),
+        Duration::from_millis(300),
+        Duration::from_millis(100),
+    );
     assert_eq!(service(&run, "controller")["restarts"], 1);
     assert_nothing_left(orchestrator_pid(&out));
     std::fs::remove_dir_all(dir).unwrap();
@@ -245,25 +250,19 @@ fn the_fault_command_kills_a_service_of_a_running_pipeline() {
         .spawn()
         .unwrap();
     let run_pid = child.id().to_string();
-    // Wait until the run is past tick 20.
-    let start = Instant::now();
-    loop {
+    // A service of the run, by name, in `it2track ps`.
+    let row = |name: &str| -> Option<Value> {
         let ps = stdout_json(&it2track(&["ps", "--json"]));
-        let ours = ps["services"]
+        ps["services"]
             .as_array()
             .unwrap()
             .iter()
-            .find(|r| r["run"].as_u64() == Some(child.id().into()) && r["name"] == "controller")
-            .cloned();
-        if ours.is_some_and(|r| r["tick"].as_u64().unwrap_or(0) > 20) {
-            break;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(20),
-            "the run never got going"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+            .find(|r| r["run"].as_u64() == Some(child.id().into()) && r["name"] == name)
+            .cloned()
+    };
+    until("the run past tick 20", || {
+        row("controller").filter(|r| r["tick"].as_u64().unwrap_or(0) > 20)
+    });
     let bad = it2track(&["fault", "kill", "planet", "--run", &run_pid]);
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no service \"planet\""));
     let kill = it2track(&["fault", "kill", "controller", "--run", &run_pid]);
@@ -273,15 +272,11 @@ fn the_fault_command_kills_a_service_of_a_running_pipeline() {
         String::from_utf8_lossy(&kill.stderr)
     );
     // A plain SIGKILL from outside, once the controller is back.
-    std::thread::sleep(Duration::from_millis(500));
-    let ps = stdout_json(&it2track(&["ps", "--json"]));
-    let disturbance = ps["services"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|r| r["run"].as_u64() == Some(child.id().into()) && r["name"] == "disturbance")
-        .map(|r| r["pid"].to_string())
-        .unwrap();
+    until("the controller restarted and running", || {
+        row("controller")
+            .filter(|r| r["restarts"] == 1 && r["state"] == "running" && r["fault"].is_null())
+    });
+    let disturbance = row("disturbance").unwrap()["pid"].to_string();
     assert!(Command::new("kill")
         .args(["-KILL", &disturbance])
         .status()
@@ -294,8 +289,12 @@ fn the_fault_command_kills_a_service_of_a_running_pipeline() {
     let fault = &run["supervision"]["faults"][0];
     assert_eq!(fault["injected"], "kill", "{fault}");
     assert_eq!(fault["injected_by"], "it2track fault", "{fault}");
-    let detect = fault["detect_s"].as_f64().unwrap();
-    assert!((0.0..1.0).contains(&detect), "{fault}");
+    assert_near_deadline(
+        "the killed controller's detection",
+        fault["detect_s"].as_f64().unwrap(),
+        Duration::ZERO,
+        Duration::ZERO,
+    );
     // A signal's kind shows in the exit status; when it was sent does not.
     let signalled = &run["supervision"]["faults"][1];
     assert_eq!(signalled["service"], "disturbance", "{signalled}");

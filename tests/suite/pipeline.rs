@@ -1,6 +1,7 @@
 //! The multi-process pipeline end to end: real processes through the orchestrator.
 
 use crate::cli::{it2track, scratch_dir, stdout_json};
+use crate::wait::{until, until_true};
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -62,16 +63,9 @@ fn start_slow_run_in(out: &Path, tmp: &Path) -> std::process::Child {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let started = Instant::now();
-    let ticks_logged =
-        || std::fs::read_to_string(out.join("ticks.csv")).map_or(0, |t| t.lines().count());
-    while ticks_logged() < 5 {
-        assert!(
-            started.elapsed() < Duration::from_secs(20),
-            "the run did not start"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    until_true("the slow run started", || {
+        std::fs::read_to_string(out.join("ticks.csv")).map_or(0, |t| t.lines().count()) >= 5
+    });
     child
 }
 
@@ -244,35 +238,42 @@ fn two_runs_at_once_do_not_interfere() {
 #[test]
 fn a_killed_orchestrators_leftovers_are_cleaned_by_the_next_start() {
     let dir = scratch_dir("stale");
+    // Its own runs root: other tests' runs clean the dead runs of theirs at start.
+    let tmp = dir.join("tmp");
+    std::fs::create_dir_all(&tmp).unwrap();
     let out = dir.join("killed");
-    let mut child = start_slow_run(&out);
+    let mut child = start_slow_run_in(&out, &tmp);
     let pid = child.id();
     child.kill().unwrap();
     child.wait().unwrap();
+    let root = tmp
+        .join(format!("it2track-iox-{}", nix::unistd::getuid()))
+        .join(pid.to_string());
+    assert!(root.exists(), "a SIGKILLed orchestrator leaves its root");
     assert!(
         !shm_leftovers(pid).is_empty(),
         "a SIGKILLed orchestrator leaves its shared memory"
     );
     // The orphaned services notice their parent is gone and leave.
     let canonical = out.canonicalize().unwrap().display().to_string();
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while !processes_mentioning(&canonical).is_empty() {
-        assert!(Instant::now() < deadline, "orphaned services kept running");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let next = json_of(&it2track(&[
-        "run",
-        "--config",
-        "paper/star",
-        "--json",
-        "--out",
-        dir.join("next").to_str().unwrap(),
-    ]));
-    assert_eq!(next["steps"], 600);
+    until_true("the orphaned services gone", || {
+        processes_mentioning(&canonical).is_empty()
+    });
+    let next = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .env("TMPDIR", &tmp)
+        .args(["run", "--config", "paper/star", "--json", "--out"])
+        .arg(dir.join("next"))
+        .output()
+        .unwrap();
+    assert_eq!(json_of(&next)["steps"], 600);
     assert_eq!(
         shm_leftovers(pid),
         Vec::<String>::new(),
         "the next start did not clean up"
+    );
+    assert!(
+        !root.exists(),
+        "the next start did not remove the dead run's root"
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -295,22 +296,13 @@ fn ps_lists_a_running_pipeline_and_sees_a_stopped_service() {
     let dir = scratch_dir("ps");
     let mut child = start_slow_run(&dir.join("run"));
     let pid = child.id();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let rows = loop {
+    let rows = until("ps showing five running services", || {
         let rows = ps_rows(pid);
-        if rows.len() == 5
-            && rows
-                .iter()
-                .all(|r| r["state"] == "running" && r["tick"].is_u64())
-        {
-            break rows;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "ps never showed five running services: {rows:?}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+        let running = rows
+            .iter()
+            .all(|r| r["state"] == "running" && r["tick"].is_u64());
+        (rows.len() == 5 && running).then_some(rows)
+    });
     let names: Vec<&str> = rows.iter().map(|r| r["name"].as_str().unwrap()).collect();
     assert_eq!(
         names,
@@ -327,23 +319,16 @@ fn ps_lists_a_running_pipeline_and_sees_a_stopped_service() {
         .unwrap()
         .success());
     // SIGSTOP takes effect when the kernel next handles the process, not when kill returns.
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let stopped = loop {
-        let controller = ps_rows(pid)
-            .into_iter()
-            .find(|r| r["name"] == "controller")
-            .unwrap();
-        if controller["state"] == "stopped" || Instant::now() > deadline {
-            break controller;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    until_true("ps showing the controller stopped", || {
+        ps_rows(pid)
+            .iter()
+            .any(|r| r["name"] == "controller" && r["state"] == "stopped")
+    });
     assert!(Command::new("kill")
         .args(["-CONT", &controller])
         .status()
         .unwrap()
         .success());
-    assert_eq!(stopped["state"], "stopped", "{stopped}");
     let later = ps_rows(pid);
     assert!(later[0]["tick"].as_u64() >= rows[0]["tick"].as_u64());
     let interrupt = Command::new("kill")
@@ -375,11 +360,9 @@ fn a_killed_orchestrators_leftovers_are_listed_and_cleaned() {
     };
     let mut child = start_slow_run_in(&dir.join("run"), &tmp);
     let pid = child.id();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while ps_rows(pid).len() < 5 {
-        assert!(Instant::now() < deadline, "the run never got going");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    until_true("ps listing the run's five services", || {
+        ps_rows(pid).len() == 5
+    });
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(
@@ -401,9 +384,8 @@ fn a_killed_orchestrators_leftovers_are_listed_and_cleaned() {
         "{text}"
     );
     let cleaned = stdout_json(&it2track(&["clean", "--json"]));
-    // A run of another test starting meanwhile cleans dead runs too.
     let listed = cleaned.as_array().unwrap().iter().any(|c| c["run"] == pid);
-    assert!(listed || shm_leftovers(pid).is_empty(), "{cleaned}");
+    assert!(listed, "{cleaned}");
     assert_eq!(shm_leftovers(pid), Vec::<String>::new());
     let root = dead["root"].as_str().map(std::path::PathBuf::from);
     assert!(

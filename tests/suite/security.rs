@@ -2,10 +2,10 @@
 //! run to publish commands into it.
 
 use crate::cli::{scratch_dir, sim_json};
+use crate::wait::until_true;
 use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
 /// A uid no account uses: the second user.
 const INTRUDER_UID: &str = "64123";
@@ -46,8 +46,10 @@ fn another_user_cannot_join_a_run() {
     let dir = scratch_dir("security");
     let out = dir.join("run");
     let nominal = sim_json(&dir, "paper/star", None);
-    let run = Command::new(env!("CARGO_BIN_EXE_it2track"))
-        .args(["run", "--config", "paper/star", "--tick-ms", "5", "--json"])
+    // Paced at 20 ms, the run lasts 12 s at least: the checks below run while it is going,
+    // which the end of the test checks.
+    let mut run = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .args(["run", "--config", "paper/star", "--tick-ms", "20", "--json"])
         .args(["--no-plots", "--out", out.to_str().unwrap()])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -55,14 +57,9 @@ fn another_user_cannot_join_a_run() {
         .unwrap();
     let pid = run.id();
     let iox_config = out.join("iceoryx2.toml");
-    let start = Instant::now();
-    while !iox_config.exists() || start.elapsed() < Duration::from_millis(500) {
-        assert!(
-            start.elapsed() < Duration::from_secs(20),
-            "the run never started"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    until_true("the run's first ticks", || {
+        std::fs::read_to_string(out.join("ticks.csv")).is_ok_and(|t| t.lines().count() > 5)
+    });
     let prefix = format!("it2t{pid}_");
     let shared: Vec<_> = std::fs::read_dir("/dev/shm")
         .unwrap()
@@ -108,6 +105,10 @@ fn another_user_cannot_join_a_run() {
         );
     }
 
+    assert!(
+        run.try_wait().unwrap().is_none() && shared.iter().all(|e| e.path().exists()),
+        "the run ended before the checks were done: they prove nothing"
+    );
     let result: serde_json::Value =
         serde_json::from_slice(&run.wait_with_output().unwrap().stdout).unwrap();
     assert_eq!(result["mse"], nominal["mse"], "the run was disturbed");

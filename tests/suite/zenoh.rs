@@ -1,24 +1,20 @@
-//! Beyond one host, on Zenoh over the loopback interface only: tuning workers give the
-//! in-process result bit for bit, also when one is killed and another hangs mid-run; a
-//! worker refuses another config's requests; a remote plant gives the local plant's MSE,
-//! and its loss is reported.
+//! Beyond one host, on Zenoh over the loopback interface of a network namespace of each
+//! test's own (so its fixed ports are nobody else's): tuning workers give the in-process
+//! result bit for bit, also when one is killed and another hangs mid-run; a worker refuses
+//! another config's requests; a remote plant gives the local plant's MSE, and its loss is
+//! reported.
 
 use crate::cli::{it2track, scratch_dir, stdout_json};
 use crate::driver::wait_for_ticks;
+use crate::netns::Netns;
+use crate::wait::until_true;
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, ChildStderr, Command, Stdio};
-use std::time::{Duration, Instant};
 
-/// A port on 127.0.0.1 that was free a moment ago.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
+/// The first port a test's hosts listen on, in its own namespace.
+const PORT: u16 = 7447;
 
 fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
@@ -58,14 +54,15 @@ struct Worker {
 }
 
 impl Worker {
-    fn start(config: &str, port: u16, namespace: &str) -> Worker {
-        Worker::on(config, port, namespace, "inproc")
+    fn start(netns: &Netns, config: &str, port: u16, namespace: &str) -> Worker {
+        Worker::on(netns, config, port, namespace, "inproc")
     }
 
-    /// Started, and serving once this returns.
-    fn on(config: &str, port: u16, namespace: &str, backend: &str) -> Worker {
+    /// Started in `netns`, and serving once this returns.
+    fn on(netns: &Netns, config: &str, port: u16, namespace: &str, backend: &str) -> Worker {
         let out = std::env::temp_dir().join(format!("it2track-test-worker-{namespace}-{port}"));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        let mut child = netns
+            .it2track()
             .args([
                 "worker",
                 "--config",
@@ -132,8 +129,9 @@ fn history(dir: &Path) -> Vec<String> {
         .collect()
 }
 
-fn tune(config: &str, out: &Path, extra: &[&str]) -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_it2track"));
+/// A tuning run in `netns` (in process, or on workers there).
+fn tune(netns: &Netns, config: &str, out: &Path, extra: &[&str]) -> Command {
+    let mut command = netns.it2track();
     command
         .args(["tune", "--json", "--config", config, "--out"])
         .arg(out)
@@ -168,19 +166,20 @@ fn same_run(a: &Value, a_dir: &Path, b: &Value, b_dir: &Path) {
 #[test]
 fn two_workers_give_the_in_process_run_bit_for_bit() {
     let dir = scratch_dir("zenoh-workers");
+    let netns = Netns::new("two");
     let namespace = format!("test-{}-two", std::process::id());
     let config = in_namespace(&tuner_config(&dir, "two", 150, 5), &namespace);
-    let ports = [free_port(), free_port()];
+    let ports = [PORT, PORT + 1];
     let _workers = [
-        Worker::on(&config, ports[0], &namespace, "inproc"),
-        Worker::on(&config, ports[1], &namespace, "pipeline"),
+        Worker::on(&netns, &config, ports[0], &namespace, "inproc"),
+        Worker::on(&netns, &config, ports[1], &namespace, "pipeline"),
     ];
     let local = dir.join("local");
     let farmed = dir.join("farmed");
-    let a = stdout_json(&tune(&config, &local, &[]).output().unwrap());
+    let a = stdout_json(&tune(&netns, &config, &local, &[]).output().unwrap());
     let at = format!("{},{}", endpoint(ports[0]), endpoint(ports[1]));
     let b = stdout_json(
-        &tune(&config, &farmed, &["--workers-at", &at])
+        &tune(&netns, &config, &farmed, &["--workers-at", &at])
             .output()
             .unwrap(),
     );
@@ -191,45 +190,55 @@ fn two_workers_give_the_in_process_run_bit_for_bit() {
 
 /// Waits until the run in `out` has finished `generations` generations.
 fn wait_for_generations(out: &Path, generations: usize) {
-    let start = Instant::now();
-    while std::fs::read_to_string(out.join("history.csv"))
-        .map_or(0, |h| h.lines().count().saturating_sub(1))
-        < generations
-    {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "no progress in {}",
-            out.display()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    until_true(
+        &format!("{generations} generations in {}", out.display()),
+        || {
+            std::fs::read_to_string(out.join("history.csv"))
+                .map_or(0, |h| h.lines().count().saturating_sub(1))
+                >= generations
+        },
+    );
 }
 
 #[test]
 fn a_killed_and_a_hung_worker_leave_the_result_unchanged() {
     let dir = scratch_dir("zenoh-faults");
+    let netns = Netns::new("faults");
     let namespace = format!("test-{}-faults", std::process::id());
     let config = in_namespace(&tuner_config(&dir, "faults", 1000, 40), &namespace);
-    let ports = [free_port(), free_port(), free_port()];
+    let ports = [PORT, PORT + 1, PORT + 2];
     let workers: Vec<Worker> = ports
         .iter()
-        .map(|&p| Worker::start(&config, p, &namespace))
+        .map(|&p| Worker::start(&netns, &config, p, &namespace))
         .collect();
     let local = dir.join("local");
     let farmed = dir.join("farmed");
     let at: Vec<String> = ports.iter().map(|&p| endpoint(p)).collect();
-    let run = tune(&config, &farmed, &["--workers-at", &at.join(",")])
+    let run = tune(&netns, &config, &farmed, &["--workers-at", &at.join(",")])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     wait_for_generations(&farmed, 3);
+    // The tuner held still while the faults are made, so they fall within its run.
+    let signal = |signal: &str, pid: u32| {
+        let sent = Command::new("kill")
+            .args([signal, &pid.to_string()])
+            .status();
+        assert!(sent.unwrap().success());
+    };
+    signal("-STOP", run.id());
     workers[0].signal("-KILL");
     workers[1].signal("-STOP");
+    signal("-CONT", run.id());
     let b = stdout_json(&run.wait_with_output().unwrap());
-    let a = stdout_json(&tune(&config, &local, &[]).output().unwrap());
+    let a = stdout_json(&tune(&netns, &config, &local, &[]).output().unwrap());
     assert_eq!(b["complete"], true, "{b}");
     same_run(&a, &local, &b, &farmed);
+    // Both faults were met: the killed and the hung worker are known gone.
+    let hosts = b["hosts"]["workers"].as_array().unwrap();
+    let lost = hosts.iter().filter(|w| w["alive"] == false).count();
+    assert_eq!((hosts.len(), lost), (3, 2), "{b}");
     drop(workers);
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -238,13 +247,15 @@ fn a_killed_and_a_hung_worker_leave_the_result_unchanged() {
 fn with_no_worker_left_the_run_stops_with_a_checkpoint_to_resume() {
     let dir = scratch_dir("zenoh-none-left");
     let config = tuner_config(&dir, "alone", 1000, 30);
+    let netns = Netns::new("alone");
     let namespace = format!("test-{}-alone", std::process::id());
-    let port = free_port();
-    let worker = Worker::start(&config, port, &namespace);
+    let port = PORT;
+    let worker = Worker::start(&netns, &config, port, &namespace);
     let farmed = dir.join("farmed");
     let with_short_wait = in_namespace(&config, &namespace);
     std::fs::write(&with_short_wait, read(&with_short_wait) + "wait_s = 1.0\n").unwrap();
     let run = tune(
+        &netns,
         &with_short_wait,
         &farmed,
         &["--workers-at", &endpoint(port)],
@@ -274,7 +285,11 @@ fn with_no_worker_left_the_run_stops_with_a_checkpoint_to_resume() {
         farmed.to_str().unwrap(),
     ]));
     let local = dir.join("local");
-    let a = stdout_json(&tune(&with_short_wait, &local, &[]).output().unwrap());
+    let a = stdout_json(
+        &tune(&netns, &with_short_wait, &local, &[])
+            .output()
+            .unwrap(),
+    );
     same_run(&a, &local, &resumed, &farmed);
     drop(worker);
     std::fs::remove_dir_all(dir).unwrap();
@@ -285,12 +300,14 @@ fn a_worker_refuses_another_configs_requests() {
     let dir = scratch_dir("zenoh-refused");
     let served = tuner_config(&dir, "served", 150, 3);
     let other = tuner_config(&dir, "other", 200, 3);
+    let netns = Netns::new("refused");
     let namespace = format!("test-{}-refused", std::process::id());
-    let port = free_port();
-    let _worker = Worker::start(&served, port, &namespace);
+    let port = PORT;
+    let _worker = Worker::start(&netns, &served, port, &namespace);
     let with_short_wait = in_namespace(&other, &namespace);
     std::fs::write(&with_short_wait, read(&with_short_wait) + "wait_s = 1.0\n").unwrap();
     let out = tune(
+        &netns,
         &with_short_wait,
         &dir.join("out"),
         &["--workers-at", &endpoint(port)],
@@ -362,8 +379,9 @@ fn remote_plant_scenario(dir: &Path, namespace: &str, port: u16, plant: &str) ->
 }
 
 /// `it2track service plant` on the remote host, reaching the run's bridge at `port`.
-fn remote_plant(config: &str, port: u16) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_it2track"))
+fn remote_plant(netns: &Netns, config: &str, port: u16) -> Child {
+    netns
+        .it2track()
         .args([
             "service",
             "plant",
@@ -378,8 +396,8 @@ fn remote_plant(config: &str, port: u16) -> Child {
         .expect("the remote plant starts")
 }
 
-fn paced_run(config: &str, out: &Path) -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_it2track"));
+fn paced_run(netns: &Netns, config: &str, out: &Path) -> Command {
+    let mut command = netns.it2track();
     command
         .args([
             "run",
@@ -398,17 +416,20 @@ fn paced_run(config: &str, out: &Path) -> Command {
 #[test]
 fn a_remote_plant_gives_the_local_plants_mse() {
     let dir = scratch_dir("zenoh-remote-plant");
+    let netns = Netns::new("remote");
     let namespace = format!("test-{}-remote", std::process::id());
-    let port = free_port();
+    let port = PORT;
     let config = remote_plant_scenario(&dir, &namespace, port, "");
-    let mut plant = remote_plant(&config, port);
-    let remote_run = paced_run(&config, &dir.join("remote")).output().unwrap();
+    let mut plant = remote_plant(&netns, &config, port);
+    let remote_run = paced_run(&netns, &config, &dir.join("remote"))
+        .output()
+        .unwrap();
     // The remote plant's exit after the shutdown tick is its normal end, not a loss.
     let stderr = String::from_utf8_lossy(&remote_run.stderr);
     assert!(!stderr.contains("left"), "{stderr}");
     let remote = stdout_json(&remote_run);
     let local = stdout_json(
-        &paced_run("paper/star-robust", &dir.join("local"))
+        &paced_run(&netns, "paper/star-robust", &dir.join("local"))
             .output()
             .unwrap(),
     );
@@ -423,17 +444,18 @@ fn a_remote_plant_gives_the_local_plants_mse() {
 #[test]
 fn a_killed_remote_plant_is_reported_and_ends_the_episode_as_configured() {
     let dir = scratch_dir("zenoh-remote-killed");
+    let netns = Netns::new("killed");
     let namespace = format!("test-{}-killed", std::process::id());
-    let port = free_port();
+    let port = PORT;
     let config = remote_plant_scenario(
         &dir,
         &namespace,
         port,
         "restart = \"never\"\nrequired = false",
     );
-    let mut plant = remote_plant(&config, port);
+    let mut plant = remote_plant(&netns, &config, port);
     let out = dir.join("run");
-    let run = paced_run(&config, &out)
+    let run = paced_run(&netns, &config, &out)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
