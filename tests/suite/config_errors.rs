@@ -513,3 +513,110 @@ fn waypoints_load_from_a_csv_file_beside_the_scenario() {
     assert!(e.contains("missing.csv"), "{e}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn fixed_size_arrays_refuse_extra_values_naming_the_key() {
+    let too_long = "expected an array of 3 values, got 4";
+    for (edit, key, message) in [
+        (
+            replaced("[0.0, 0.0, -4.1243]", "[0.0, 0.0, -4.1243, 1.0]"),
+            "scenario.initial_pose",
+            too_long,
+        ),
+        (
+            replaced("[0.0, 0.0, -4.1243]", "[0.0, 0.0, -4.1243, 1.0, 2.0]"),
+            "scenario.initial_pose",
+            "expected an array of 3 values, got 5",
+        ),
+    ] {
+        assert_error(&error_of(edit), key, &[message]);
+    }
+    let two_of_three = "expected an array of 2 values, got 3";
+    for (table, key, message) in [
+        (
+            "[plant]\nwheel_scale = [1.0, 1.0, 1.0]",
+            "plant.wheel_scale",
+            two_of_three,
+        ),
+        (
+            "[disturbance]\nwheel_bias = [0.0, 0.0, 0.0]",
+            "disturbance.wheel_bias",
+            two_of_three,
+        ),
+        (
+            "[disturbance]\npose_noise_std = [0.0, 0.0, 0.0, 0.0]",
+            "disturbance.pose_noise_std",
+            too_long,
+        ),
+        (
+            "[disturbance]\npose_bias = [0.0, 0.0, 0.0, 0.0]",
+            "disturbance.pose_bias",
+            too_long,
+        ),
+        (
+            "[disturbance]\nwheel_step = { tick = 5, value = [0.1, 0.1, 0.1] }",
+            "disturbance.wheel_step.value",
+            two_of_three,
+        ),
+        (
+            "[disturbance]\npose_step = { tick = 5, value = [0.1, 0.1, 0.1, 0.1] }",
+            "disturbance.pose_step.value",
+            too_long,
+        ),
+    ] {
+        assert_error(&error_of(appended(table)), key, &[message]);
+    }
+    for (trajectory, key, message) in [
+        (
+            "kind = \"circle\"\nradius = 1.0\ncentre = [0.0, 0.0, 0.0]",
+            "trajectory.centre",
+            two_of_three,
+        ),
+        (
+            "kind = \"line\"\nstart = [0.0, 0.0, 0.0]",
+            "trajectory.start",
+            two_of_three,
+        ),
+        (
+            "kind = \"waypoints\"\npoints = [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0]]",
+            "trajectory.points",
+            "[1]: invalid length 4",
+        ),
+    ] {
+        let e = error_of(replaced("kind = \"star\"", trajectory));
+        assert_error(&e, key, &[message]);
+    }
+    // A tuner file.
+    let tuner = "[tuner]\nname = \"t\"\n[search]\nbounds = [-6.0, 6.0, 1.0]\n\
+                 [objective]\n[[objective.scenario]]\nconfig = \"paper/star\"\n";
+    for (from, key) in [("bounds", "search.bounds"), ("init", "search.init")] {
+        let text = tuner.replace("bounds", from);
+        let Err(e) = it2track_services::tune::config::Tuning::from_toml(&text, "bad.toml") else {
+            panic!("a three-value search box was accepted");
+        };
+        let e = e.to_string();
+        assert_error(&e, key, &[two_of_three]);
+    }
+    // A campaign, through its scenario.
+    let dir = crate::cli::scratch_dir("too-long-array");
+    std::fs::write(
+        dir.join("bad.toml"),
+        BASE.replace("[0.0, 0.0, -4.1243]", "[0.0, 0.0, -4.1243, 1.0]"),
+    )
+    .unwrap();
+    let campaign = dir.join("campaign.toml");
+    std::fs::write(
+        &campaign,
+        "[campaign]\nname = \"c\"\nscenario = \"bad.toml\"\n\n[[case]]\nname = \"a\"\nexpect = [\"completed = true\"]\n",
+    )
+    .unwrap();
+    let Err(e) = it2track_services::campaign::Campaign::load(campaign.to_str().unwrap()) else {
+        panic!("a campaign on a scenario with a four-value pose was accepted");
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("bad.toml: scenario.initial_pose: ") && e.contains(too_long),
+        "{e}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -53,6 +53,7 @@ struct ScenarioSection {
     #[serde(default = "default_period")]
     period: f64,
     /// `[x, y, theta]` at tick 0.
+    #[serde(with = "super::arrays")]
     initial_pose: [f64; 3],
     #[serde(default = "default_divergence_limit")]
     divergence_limit: f64,
@@ -111,11 +112,14 @@ struct TrajectorySection {
     amplitude: Option<f64>,
     period_x: Option<f64>,
     period_y: Option<f64>,
+    #[serde(default, with = "super::arrays::option")]
     centre: Option<[f64; 2]>,
     radius: Option<f64>,
+    #[serde(default, with = "super::arrays::option")]
     start: Option<[f64; 2]>,
     heading: Option<f64>,
     speed: Option<f64>,
+    #[serde(default, with = "super::arrays::list")]
     points: Option<Vec<[f64; 3]>>,
     file: Option<String>,
 }

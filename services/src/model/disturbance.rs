@@ -27,25 +27,8 @@ impl Sine {
 #[serde(deny_unknown_fields)]
 pub struct Step<const N: usize> {
     pub tick: u64,
-    #[serde(with = "serde_arrays")]
+    #[serde(with = "crate::config::arrays")]
     pub value: [f64; N],
-}
-
-mod serde_arrays {
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    pub fn serialize<S: Serializer, const N: usize>(v: &[f64; N], s: S) -> Result<S::Ok, S::Error> {
-        v.as_slice().serialize(s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
-        d: D,
-    ) -> Result<[f64; N], D::Error> {
-        let v = Vec::<f64>::deserialize(d)?;
-        let len = v.len();
-        v.try_into()
-            .map_err(|_| serde::de::Error::custom(format!("expected {N} values, got {len}")))
-    }
 }
 
 /// Which output of the injector a data fault acts on.
@@ -141,9 +124,12 @@ pub struct DisturbanceConfig {
     /// Added to both wheels; the paper's robustness runs use 0.1 sin(2t).
     pub wheel_sine: Option<Sine>,
     pub wheel_noise_std: f64,
+    #[serde(with = "crate::config::arrays")]
     pub wheel_bias: [f64; 2],
     pub wheel_step: Option<Step<2>>,
+    #[serde(with = "crate::config::arrays")]
     pub pose_noise_std: [f64; 3],
+    #[serde(with = "crate::config::arrays")]
     pub pose_bias: [f64; 3],
     pub pose_step: Option<Step<3>>,
     pub data_faults: Vec<DataFault>,

@@ -26,6 +26,7 @@ pub struct PlantConfig {
     /// Wheel speeds are clipped to +-this (m/s); absent means unlimited.
     pub max_wheel_speed: Option<f64>,
     /// Actual/nominal scale of each wheel's speed (wheel-radius mismatch), right and left.
+    #[serde(with = "crate::config::arrays")]
     pub wheel_scale: [f64; 2],
     /// Periods the plant keeps driving the last command when no fresh one arrives; then it
     /// stops the wheels until one does.

@@ -63,9 +63,9 @@ pub enum StartPoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SearchSection {
-    #[serde(default = "default_init")]
+    #[serde(default = "default_init", with = "crate::config::arrays")]
     pub init: [f64; 2],
-    #[serde(default = "default_bounds")]
+    #[serde(default = "default_bounds", with = "crate::config::arrays")]
     pub bounds: [f64; 2],
     #[serde(default = "default_boundary")]
     pub boundary: Boundary,
