@@ -524,6 +524,7 @@ def run():
 
         for tick in ticks:
             if tick.kind == TICK_SHUTDOWN:
+                ports.heartbeat(episode, commands.rejected, commands.missing, leaving=True)
                 stats.finish(completed=False)
                 return 0
             if tick.kind == TICK_JOIN and episode is not None and episode >= tick.episode:

@@ -82,6 +82,8 @@ class Heartbeat(ctypes.Structure):
         ("count", ctypes.c_uint64),
         ("rejected", ctypes.c_uint64),
         ("missing", ctypes.c_uint64),
+        ("leaving", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
     ]
 
     @staticmethod
@@ -233,21 +235,23 @@ class PlantPorts:
             open_pubsub(node, "it2track/heartbeat", Heartbeat).publisher_builder().create()
         )
         self.heartbeat_notifier = open_event(node, "it2track/heartbeat").notifier_builder().create()
-        self.beat = Heartbeat(PLANT_SERVICE_INDEX, os.getpid(), NO_EPISODE, 0, 0, 0)
+        self.beat = Heartbeat(PLANT_SERVICE_INDEX, os.getpid(), NO_EPISODE, 0, 0, 0, 0, 0)
         self.last_beat = 0.0
 
     def send_pose(self, episode, tick, pose):
         self.pose_pub.send_copy(PoseMsg(episode, tick, *pose))
         self.pose_notifier.notify()
 
-    def heartbeat(self, episode, rejected, missing):
-        """Every HEARTBEAT_INTERVAL_S, and at once when the counts change."""
+    def heartbeat(self, episode, rejected, missing, leaving=False):
+        """Every HEARTBEAT_INTERVAL_S, at once when the counts change, and the last one
+        (`leaving`) on the shutdown tick, once every command that came before it is counted."""
         beat = self.beat
         episode_id = NO_EPISODE if episode is None else episode
         changed = (beat.episode, beat.rejected, beat.missing) != (episode_id, rejected, missing)
         now = time.monotonic()
-        if changed or now - self.last_beat >= HEARTBEAT_INTERVAL_S:
+        if changed or leaving or now - self.last_beat >= HEARTBEAT_INTERVAL_S:
             beat.episode, beat.rejected, beat.missing = episode_id, rejected, missing
+            beat.leaving = int(leaving)
             beat.count += 1
             self.heartbeat_pub.send_copy(beat)
             self.heartbeat_notifier.notify()

@@ -134,6 +134,7 @@ def run():
 
         for tick in ticks:
             if tick.kind == TICK_SHUTDOWN:
+                ports.heartbeat(episode, commands.rejected, commands.missing, leaving=True)
                 return 0
             if tick.kind == TICK_RESET:
                 for msg in receive_all(ports.episodes, EpisodeReset):

@@ -7,7 +7,7 @@ use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the interface in `docs/interfaces.md`.
-pub const INTERFACE_VERSION: u32 = 3;
+pub const INTERFACE_VERSION: u32 = 4;
 
 /// What a tick asks of the services (`Tick::kind`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -223,8 +223,9 @@ pub struct TickDone {
 }
 
 /// A service's sign of life: sent at least every [`HEARTBEAT_INTERVAL_MS`] while it
-/// runs, and whenever its counts change. The orchestrator counts a service whose
-/// heartbeats stop for its deadline as hung.
+/// runs, whenever its counts change, and a last time when it leaves on the shutdown tick. The
+/// orchestrator counts a service whose heartbeats stop for its deadline as hung, and takes a
+/// run's final counts from the last heartbeats.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
 #[cfg_attr(
     feature = "iceoryx2",
@@ -245,6 +246,10 @@ pub struct Heartbeat {
     pub rejected: u64,
     /// Ticks of this episode for which an expected sample never arrived.
     pub missing: u64,
+    /// 1 in the last heartbeat, sent on the shutdown tick once every sample that came
+    /// before it is counted; else 0.
+    pub leaving: u32,
+    pub reserved: u32,
 }
 
 /// Longest pause between two heartbeats of a waiting service.
@@ -261,5 +266,5 @@ const _: () = {
     assert!(size_of::<WheelMsg>() == 32);
     assert!(size_of::<TickDone>() == 24);
     assert!(size_of::<EpisodeResultMsg>() == 152);
-    assert!(size_of::<Heartbeat>() == 40);
+    assert!(size_of::<Heartbeat>() == 48);
 };

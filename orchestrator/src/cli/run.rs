@@ -84,9 +84,8 @@ pub fn run(options: RunOptions) -> Result<()> {
         &scenario.faults,
     )?;
     let run_dir = pipeline.run_dir.clone();
-    let services = pipeline.services();
     let faults = pipeline.faults.clone();
-    drop(pipeline);
+    let services = pipeline.finish()?;
     let supervision = json!({"services": services, "faults": faults});
     let Some((result, timing)) = outcome else {
         let failed = faults.last().map_or("a service", |f| f.service.as_str());

@@ -20,6 +20,16 @@ pub enum Interruption {
     Error(anyhow::Error),
 }
 
+impl Interruption {
+    /// The interruption as an error, where no failure can be handled.
+    pub fn into_error(self) -> anyhow::Error {
+        match self {
+            Interruption::Error(e) => e,
+            Interruption::Failure(f, tick) => anyhow::anyhow!("{} at tick {tick}", f.cause),
+        }
+    }
+}
+
 impl<E: Into<anyhow::Error>> From<E> for Interruption {
     fn from(e: E) -> Self {
         Interruption::Error(e.into())

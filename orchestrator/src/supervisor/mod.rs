@@ -54,6 +54,12 @@ impl Pipeline {
     /// Starts the services and waits until every topic has all its subscribers; external
     /// services are waited for up to `external_timeout`.
     pub fn start(launch: &Launch, run_dir: &Path, external_timeout: Duration) -> Result<Pipeline> {
+        for (name, _) in launch.services.iter().filter(|(_, s)| s.remote) {
+            crate::remote::require(&format!(
+                "{}: services.{name}.remote, a service on another host,",
+                launch.source
+            ))?;
+        }
         isolation::clean_dead_runs();
         std::fs::create_dir_all(run_dir)
             .with_context(|| format!("cannot create {}", run_dir.display()))?;
@@ -263,12 +269,34 @@ impl Pipeline {
     }
 }
 
+impl Pipeline {
+    /// Asks every service to leave and returns each one's pid, restarts and final counts: from
+    /// its last heartbeat, sent once everything that came before the shutdown is counted.
+    pub fn finish(mut self) -> Result<Vec<ServiceStatus>> {
+        let Some(mut s) = self.supervisor.take() else {
+            return Ok(Vec::new());
+        };
+        s.ports.send(&Sample::Tick(Tick::SHUTDOWN))?;
+        let started = Instant::now();
+        while !s.services.all_left() && started.elapsed() < LEAVE_TIMEOUT {
+            s.receive().map_err(Interruption::into_error)?;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        s.receive().map_err(Interruption::into_error)?;
+        s.services.reap(LEAVE_TIMEOUT);
+        Ok(s.services.statuses())
+    }
+}
+
+/// How long services may take to leave after the shutdown tick.
+const LEAVE_TIMEOUT: Duration = Duration::from_secs(3);
+
 impl Drop for Pipeline {
     /// Asks every service to leave, makes sure they did, and removes the run's resources.
     fn drop(&mut self) {
         if let Some(mut s) = self.supervisor.take() {
             let _ = s.ports.send(&Sample::Tick(Tick::SHUTDOWN));
-            s.services.reap(Duration::from_secs(3));
+            s.services.reap(LEAVE_TIMEOUT);
         }
         self.isolation.remove();
     }

@@ -8,7 +8,6 @@ use it2track_iceoryx2::{node_states, ORCHESTRATOR_PID_VAR};
 use it2track_services::config::supervision::{RestartPolicy, ServiceSpec};
 use it2track_types::graph::Service;
 use it2track_types::messages::Heartbeat;
-use it2track_zenoh::remote::{token_key, LEFT_EXIT_CODE};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use std::collections::BTreeMap;
@@ -90,6 +89,8 @@ pub struct Slot {
     seen_alive: bool,
     /// The fault the supervisor is handling, until the service is back.
     pub fault: Option<String>,
+    /// Its current process sent its last heartbeat: it is leaving on the shutdown tick.
+    left: bool,
 }
 
 impl Slot {
@@ -171,6 +172,7 @@ impl Services {
                     counts: Counts::default(),
                     seen_alive: false,
                     fault: None,
+                    left: false,
                 })
                 .collect(),
             externals_checked: None,
@@ -238,6 +240,7 @@ impl Services {
         })?;
         slot.child = Some(child);
         slot.heartbeat = None;
+        slot.left = false;
         Ok(())
     }
 
@@ -267,6 +270,7 @@ impl Services {
             };
             if current {
                 slot.heartbeat = Some((Instant::now(), epoch_s()));
+                slot.left |= b.leaving == 1;
                 if b.episode != u64::MAX {
                     slot.counts = Counts {
                         rejected: b.rejected,
@@ -323,14 +327,10 @@ impl Services {
             let pid = slot.child.as_ref().map(Child::id).or(slot.external_pid);
             if let Some(child) = slot.child.as_mut() {
                 if let Some(status) = child.try_wait()? {
-                    let cause = if slot.spec.remote && status.code() == Some(LEFT_EXIT_CODE) {
-                        format!(
-                            "(remote) left: its liveliness token {} is gone",
-                            Service::from_name(slot.name).map_or_else(String::new, token_key)
-                        )
-                    } else {
-                        format!("exited ({status})")
-                    };
+                    let left = Service::from_name(slot.name)
+                        .filter(|_| slot.spec.remote)
+                        .and_then(|s| crate::remote::left_cause(s, status.code()));
+                    let cause = left.unwrap_or_else(|| format!("exited ({status})"));
                     return Ok(Some(Failure {
                         slot: i,
                         cause,
@@ -438,6 +438,16 @@ impl Services {
                 fault: s.fault.clone(),
             })
             .collect()
+    }
+
+    /// Whether every service's process has sent its last heartbeat or exited.
+    pub fn all_left(&mut self) -> bool {
+        self.slots.iter_mut().all(|s| {
+            s.left
+                || s.child
+                    .as_mut()
+                    .is_some_and(|c| c.try_wait().ok().flatten().is_some())
+        })
     }
 
     /// Waits for every service to exit, killing those still running after `grace`.

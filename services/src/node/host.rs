@@ -28,8 +28,8 @@ pub trait Transport: Outbox {
     fn should_stop(&self) -> bool;
 }
 
-/// A service's heartbeats: one at least every [`HEARTBEAT_INTERVAL_MS`] / 2 of activity, and
-/// one whenever its counts change.
+/// A service's heartbeats: one at least every [`HEARTBEAT_INTERVAL_MS`] / 2 of activity, one
+/// whenever its counts change, and the last one when it leaves.
 struct HeartbeatSender {
     beat: Heartbeat,
     sent: Option<Instant>,
@@ -41,17 +41,19 @@ impl HeartbeatSender {
         transport: &mut T,
         episode: Option<u64>,
         counts: Counts,
+        leaving: bool,
     ) -> Result<(), NodeError> {
         let due = Duration::from_millis(HEARTBEAT_INTERVAL_MS / 2);
         let episode = episode.unwrap_or(u64::MAX);
         let changed = (self.beat.episode, self.beat.rejected, self.beat.missing)
             != (episode, counts.rejected, counts.missing);
-        if !changed && self.sent.is_some_and(|t| t.elapsed() < due) {
+        if !changed && !leaving && self.sent.is_some_and(|t| t.elapsed() < due) {
             return Ok(());
         }
         self.beat.episode = episode;
         self.beat.rejected = counts.rejected;
         self.beat.missing = counts.missing;
+        self.beat.leaving = leaving.into();
         self.beat.count += 1;
         self.sent = Some(Instant::now());
         transport.send(Sample::Heartbeat(self.beat))
@@ -71,7 +73,7 @@ pub fn serve<N: Node, T: Transport>(transport: &mut T, node: N) -> Result<(), No
         sent: None,
     };
     let mut received = Vec::new();
-    heartbeat.beat(transport, None, Counts::default())?;
+    heartbeat.beat(transport, None, Counts::default(), false)?;
     let mut awaited = None;
     loop {
         transport.wait(awaited, POLL)?;
@@ -86,8 +88,9 @@ pub fn serve<N: Node, T: Transport>(transport: &mut T, node: N) -> Result<(), No
             Wake::WaitFor(topic) => Some(topic),
             Wake::Done => None,
         };
-        heartbeat.beat(transport, runner.episode(), runner.counts())?;
-        if runner.shut_down() {
+        let leaving = runner.shut_down();
+        heartbeat.beat(transport, runner.episode(), runner.counts(), leaving)?;
+        if leaving {
             return Ok(());
         }
     }
