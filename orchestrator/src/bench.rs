@@ -458,7 +458,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let repeats = args.repeats.max(3);
     if args.zenoh {
-        let report = json!({"zenoh": crate::bench_zenoh::measure(repeats)});
+        let report = json!({"zenoh": crate::remote::bench(repeats)});
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
@@ -503,7 +503,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         "episode_infinity_1000_steps": episodes,
         "pyit2fls_0_9_block_km": {"timing": peer, "times_centroid_km": peer_ratio},
         "pipeline": pipeline,
-        "zenoh": crate::bench_zenoh::measure(repeats),
+        "zenoh": crate::remote::bench(repeats),
     });
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())

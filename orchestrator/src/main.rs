@@ -1,9 +1,11 @@
 //! `it2track`: simulate, run, tune, inspect and benchmark the IT2 fuzzy-PID tracking loop.
 
 mod bench;
+#[cfg(feature = "zenoh")]
 mod bench_zenoh;
 mod cli;
 mod output;
+mod remote;
 mod study;
 mod supervisor;
 mod tune;
@@ -168,7 +170,7 @@ fn main() {
             tick_ms,
         }),
         Command::Service(args) => cli::service::run(args),
-        Command::Bridge(args) => cli::service::run_bridge(args),
+        Command::Bridge(args) => remote::bridge(args),
         Command::Tune(args) => tune::run(args),
         Command::Worker(args) => tune::worker::run(args),
         Command::Replay { dir, json, prefix } => cli::replay::run(&dir, json, prefix),

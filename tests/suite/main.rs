@@ -11,6 +11,7 @@ mod fixtures;
 mod graph;
 mod mcap_log;
 mod metric;
+#[cfg(feature = "zenoh")]
 mod netns;
 mod physics;
 mod pipeline;
@@ -22,4 +23,6 @@ mod report;
 mod security;
 mod tuner;
 mod wait;
+// Built with the zenoh feature, as tests/run does.
+#[cfg(feature = "zenoh")]
 mod zenoh;

@@ -43,6 +43,7 @@ pub fn until_true(what: &str, mut check: impl FnMut() -> bool) {
 pub fn assert_near_deadline(what: &str, seconds: f64, deadline: Duration, early: Duration) {
     let low = deadline.saturating_sub(early).as_secs_f64();
     let high = (deadline + LOADED_MARGIN).as_secs_f64();
+    eprintln!("{what}: {seconds} s, with a deadline of {deadline:?}");
     assert!(
         (low..=high).contains(&seconds),
         "{what}: {seconds} s, outside {low}..={high} s (the deadline {deadline:?} less {early:?}, \

@@ -1,20 +1,18 @@
 //! `it2track service NAME`: one service's node in a process of its own, on the run's shared
-//! memory (the orchestrator starts these), or on another host through Zenoh (`--zenoh`);
-//! and `it2track bridge NAME`, which stands in for a remote service on the run's host.
+//! memory (the orchestrator starts these), or on another host through Zenoh (`--zenoh`,
+//! [`crate::remote`]).
 
 use anyhow::{anyhow, bail, Result};
-use it2track_iceoryx2::{attach, host, stop_flag, Runtime};
+use it2track_iceoryx2::{host, Runtime};
 use it2track_services::config::zenoh::ZenohSection;
 use it2track_services::node::controller::ControllerNode;
 use it2track_services::node::disturbance::DisturbanceNode;
-use it2track_services::node::host::serve;
 use it2track_services::node::logger::LoggerNode;
 use it2track_services::node::plan::Plan;
 use it2track_services::node::plant::PlantNode;
 use it2track_services::node::reference::ReferenceNode;
 use it2track_services::record::{EpisodeSource, RunDirectory};
 use it2track_types::graph::Service;
-use it2track_zenoh::remote::{bridge, BridgeError, RemotePorts, LEFT_EXIT_CODE};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -48,7 +46,7 @@ pub struct ServiceArgs {
 }
 
 /// The scenario's `[zenoh]` section, with the endpoints and namespace given on the command line.
-fn zenoh_section(plan: &Plan, args: &ServiceArgs) -> Result<ZenohSection> {
+pub fn zenoh_section(plan: &Plan, args: &ServiceArgs) -> Result<ZenohSection> {
     let mut section = plan
         .scenarios
         .first()
@@ -71,7 +69,7 @@ fn zenoh_section(plan: &Plan, args: &ServiceArgs) -> Result<ZenohSection> {
 }
 
 /// The service named and where its episodes come from.
-fn resolve(args: &ServiceArgs) -> Result<(Service, EpisodeSource)> {
+pub fn resolve(args: &ServiceArgs) -> Result<(Service, EpisodeSource)> {
     let service = Service::from_name(&args.name).ok_or_else(|| {
         anyhow!(
             "unknown service {:?} (services: {})",
@@ -96,29 +94,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         .run_dir
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs/remote"));
-    let fail = |e: it2track_services::node::NodeError| anyhow!("service {}: {e}", service.name());
     if remote {
         let section = zenoh_section(&plan, &args)?;
-        let session = it2track_zenoh::open(&section)?;
-        let mut ports = RemotePorts::open(&session, service, stop_flag()?)?;
-        eprintln!(
-            "{} serving the run through Zenoh (namespace {}, listen {:?}, connect {:?})",
-            service.name(),
-            section.namespace,
-            section.listen,
-            section.connect
-        );
-        return match service {
-            Service::Reference => serve(&mut ports, ReferenceNode::new(plan)),
-            Service::Plant => serve(&mut ports, PlantNode::new(plan)),
-            Service::Disturbance => serve(&mut ports, DisturbanceNode::new(plan)),
-            Service::Controller => serve(&mut ports, ControllerNode::new(plan)),
-            Service::Logger => serve(
-                &mut ports,
-                LoggerNode::new(plan, RunDirectory::new(&run_dir), source),
-            ),
-        }
-        .map_err(fail);
+        return crate::remote::serve_service(service, plan, source, &run_dir, &section);
     }
     let iox_config = args.iox_config.clone().expect("required without --zenoh");
     let rt = Runtime::start(&iox_config, service.name())?;
@@ -132,36 +110,5 @@ pub fn run(args: ServiceArgs) -> Result<()> {
             LoggerNode::new(plan, RunDirectory::new(&run_dir), source),
         ),
     }
-    .map_err(fail)
-}
-
-/// `it2track bridge NAME`: the run's side of a remote service (the orchestrator starts it
-/// in the service's place, with the service's arguments).
-pub fn run_bridge(args: ServiceArgs) -> Result<()> {
-    let (service, source) = resolve(&args)?;
-    let plan = super::plan_of(&source)?;
-    let section = zenoh_section(&plan, &args)?;
-    let Some(iox_config) = args.iox_config.clone() else {
-        bail!("bridge {}: needs the run's --iox-config", service.name());
-    };
-    let session = it2track_zenoh::open(&section)?;
-    let stop = stop_flag()?;
-    let outcome = bridge(
-        &session,
-        &section.namespace,
-        service,
-        std::time::Duration::from_secs_f64(section.wait_s),
-        &stop,
-        |carry| {
-            let rt = Runtime::start(&iox_config, service.name())
-                .map_err(|e| BridgeError::Local(e.to_string()))?;
-            attach(rt, service.wiring(), |transport| carry(transport))
-                .map_err(|e| BridgeError::Local(e.to_string()))?
-        },
-    );
-    if let Err(left @ BridgeError::Left { .. }) = &outcome {
-        eprintln!("error: bridge {}: {left}", service.name());
-        std::process::exit(LEFT_EXIT_CODE);
-    }
-    outcome.map_err(|e| anyhow!("bridge {}: {e}", service.name()))
+    .map_err(|e| anyhow!("service {}: {e}", service.name()))
 }

@@ -3,13 +3,10 @@
 
 use super::Backend;
 use anyhow::{Context, Result};
-use it2track_services::config::zenoh::ZenohSection;
 use it2track_services::tune::objective::{Evaluation, Objective, Trial};
 use it2track_types::messages::EpisodeReset;
-use it2track_zenoh::workers::{fingerprint, WorkerPool};
 use rayon::prelude::*;
 use std::path::Path;
-use std::time::Duration;
 
 /// Scores batches of trials.
 pub trait Evaluator {
@@ -57,17 +54,6 @@ pub fn local(
             objective: objective.clone(),
         }),
     })
-}
-
-/// The tuning workers that `section`'s session reaches.
-pub fn on_workers(section: &ZenohSection, objective: &Objective) -> Result<Box<dyn Evaluator>> {
-    let session = it2track_zenoh::open(section)?;
-    Ok(Box::new(Workers(WorkerPool::new(
-        session,
-        fingerprint(objective),
-        Duration::from_secs_f64(section.request_timeout_s),
-        Duration::from_secs_f64(section.wait_s),
-    )?)))
 }
 
 /// The in-process simulator on a pool of worker threads; order is preserved, so the
@@ -119,48 +105,4 @@ impl Evaluator for ThroughPipeline {
     fn name(&self) -> &'static str {
         "pipeline"
     }
-}
-
-struct Workers(WorkerPool);
-
-impl Evaluator for Workers {
-    fn evaluate(&mut self, batch: &[Trial]) -> Result<Vec<Evaluation>> {
-        Ok(self.0.evaluate(batch)?)
-    }
-
-    fn status(&self) -> Option<String> {
-        let workers = self.0.status();
-        let alive = workers.iter().filter(|w| w.alive).count();
-        let rates: Vec<String> = workers
-            .iter()
-            .filter(|w| w.alive)
-            .map(|w| format!("{}: {:.0}/s", short(&w.id), w.per_s))
-            .collect();
-        Some(format!(
-            "{alive} worker(s) alive [{}], {} re-sent",
-            rates.join(", "),
-            self.0.resent()
-        ))
-    }
-
-    fn name(&self) -> &'static str {
-        "zenoh-workers"
-    }
-
-    fn hosts(&self) -> serde_json::Value {
-        let workers: Vec<serde_json::Value> = self
-            .0
-            .status()
-            .iter()
-            .map(
-                |w| serde_json::json!({"id": w.id, "alive": w.alive, "evaluations": w.evaluations}),
-            )
-            .collect();
-        serde_json::json!({"workers": workers, "requests_resent": self.0.resent()})
-    }
-}
-
-/// A worker's id as the progress bar shows it.
-pub fn short(id: &str) -> &str {
-    &id[..id.len().min(8)]
 }

@@ -1,6 +1,6 @@
 //! `it2track tune`: searches the controller's gains, checkpointing every generation.
 
-mod evaluators;
+pub mod evaluators;
 pub mod worker;
 
 use crate::output::report::controller_label;
@@ -199,7 +199,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         |w| w as usize,
     );
     let mut evaluator = match workers_at(&args, &tuning)? {
-        Some(section) => evaluators::on_workers(&section, &tuning.objective)?,
+        Some(section) => crate::remote::workers(&section, &tuning)?,
         None => evaluators::local(
             args.backend,
             &tuning.objective,

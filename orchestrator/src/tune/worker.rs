@@ -1,11 +1,9 @@
 //! `it2track worker`: serves a tuner config's evaluations to tuners on other hosts.
 
-use super::evaluators::{self, short};
+use super::evaluators;
 use super::Backend;
 use anyhow::{bail, Result};
-use it2track_iceoryx2::stop_flag;
 use it2track_services::tune::config::Tuning;
-use it2track_zenoh::workers::{fingerprint, serve};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -60,7 +58,6 @@ pub fn run(args: WorkerArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("worker-{}", std::process::id())));
-    let stop = stop_flag()?;
     let mut evaluator = evaluators::local(
         args.backend,
         &tuning.objective,
@@ -68,29 +65,5 @@ pub fn run(args: WorkerArgs) -> Result<()> {
         &out.join("pipeline"),
         threads,
     )?;
-    let session = it2track_zenoh::open(&section)?;
-    let objective = fingerprint(&tuning.objective);
-    eprintln!(
-        "worker {} serving {} (objective {}) on the {} backend, namespace {}, listen {:?}, connect {:?}; Ctrl-C stops it",
-        short(&session.zid().to_string()),
-        tuning.source,
-        short(&objective),
-        evaluator.name(),
-        section.namespace,
-        section.listen,
-        section.connect
-    );
-    let mut evaluated = 0u64;
-    serve(
-        &session,
-        &objective,
-        &stop,
-        |batch| evaluator.evaluate(batch).map_err(|e| format!("{e:#}")),
-        |served| match served {
-            Ok(n) => evaluated += n as u64,
-            Err(why) => eprintln!("worker: refused or failed a request: {why}"),
-        },
-    )?;
-    eprintln!("worker stopped after {evaluated} evaluations");
-    Ok(())
+    crate::remote::serve_worker(&section, &tuning, evaluator.as_mut())
 }
