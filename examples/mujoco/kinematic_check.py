@@ -23,10 +23,13 @@ rim contacts scrub in a turn (omega up to 3% slow). It prints one JSON object (t
 physics steps in the transient and after it too) and exits 1 when an error is beyond the
 tolerance.
 
-    .venv/bin/python3 examples/mujoco/kinematic_check.py [--seconds 5] [--tolerance 0.05]
-        [--robot '{"payload_mass": 1.0}']
+    target/release/it2track config resolve paper/star > /tmp/star.json
+    .venv/bin/python3 examples/mujoco/kinematic_check.py --scenario /tmp/star.json
+        [--seconds 5] [--tolerance 0.05] [--robot '{"payload_mass": 1.0}']
 
-`--robot` overrides entries of the default robot ([plant.mujoco], see plant_driver.py).
+`--scenario` is a resolved scenario (`it2track config resolve`, the JSON a driver gets): its
+robot, robot shape and half wheelbase are used (HALF_WHEELBASE must be 0.1 m, the paper's);
+`--robot` overrides entries of its robot ([plant.mujoco], see plant_driver.py).
 """
 
 import argparse
@@ -71,12 +74,21 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--tolerance", type=float, default=0.05)
+    parser.add_argument("--scenario", required=True, help="a resolved scenario (JSON)")
     parser.add_argument("--robot", default="{}", help="JSON object overriding robot entries")
     args = parser.parse_args()
     try:
-        robot = plant_driver.robot_of({**plant_driver.DEFAULT_ROBOT, **json.loads(args.robot)})
-        plant = plant_driver.MujocoPlant(robot, HALF_WHEELBASE, PERIOD)
-    except (plant_driver.DriverError, ValueError) as e:
+        with open(args.scenario) as f:
+            os.environ["IT2TRACK_SCENARIO_JSON"] = f.read()
+        _, _, resolved, _ = plant_driver.load_scenario()
+        if resolved["half_wheelbase"] != HALF_WHEELBASE:
+            raise ValueError(f"the scenario's half wheelbase must be {HALF_WHEELBASE} m")
+        robot = {**resolved["robot"], **{k: float(v) for k, v in json.loads(args.robot).items()}}
+        unknown = sorted(set(robot) - plant_driver.ROBOT_KEYS)
+        if unknown:
+            raise ValueError(f"--robot: unknown entries {unknown}")
+        plant = plant_driver.MujocoPlant(robot, resolved["shape"], HALF_WHEELBASE, PERIOD)
+    except (plant_driver.DriverError, ValueError, OSError) as e:
         print(f"kinematic_check: {e}", file=sys.stderr)
         return 2
 

@@ -26,8 +26,8 @@ and passes these environment variables:
 With `external = true` instead, start it by hand with IT2TRACK_IOX_CONFIG and IT2TRACK_RUN_DIR
 set: it then reads the resolved scenario from <run_dir>/scenario.json.
 
-The robot (`[plant.mujoco]`, services/src/model/plant.rs `MujocoRobot`; without the table the
-defaults below are used):
+The robot (`[plant.mujoco]`, services/src/model/plant.rs `MujocoRobot`) comes resolved in the
+scenario's "robot", its defaults applied:
 
     timestep = 0.002      physics step (s); each command is applied for period / timestep steps
     wheel_radius = 0.05   (m)
@@ -37,14 +37,16 @@ defaults below are used):
     friction = 1.0        sliding friction coefficient of the wheels on the floor
     actuator_gain = 5.0   velocity servo gain of each wheel (N m s / rad)
     force_limit = 2.0     largest torque each wheel's motor gives (N m)
+    armature = 0.005      each wheel's motor rotor inertia, reflected to the wheel (kg m^2)
 
-The MJCF model is built here from those and `plant.half_wheelbase` (L); its shape is not in
-[plant.mujoco] and is fixed here (constants below): a box chassis on a free joint (mass
-chassis_mass + payload_mass, 0.5 m x 0.16 m x 0.04 m with the defaults, its centre 0.5 L behind
-the axle, at axle height); two cylinder wheels (radius wheel_radius, 2 cm wide, mass
-wheel_mass) on hinges at L either side of the chassis origin, each with a reflected motor rotor
-inertia (armature) of 0.005 kg m^2 and driven by a `<velocity>` actuator (kv = actuator_gain,
-forcerange = +-force_limit) whose control is the commanded wheel speed / wheel_radius (rad/s);
+The MJCF model is built here from those, `plant.half_wheelbase` (L) and the scenario's
+"robot_shape" (services/src/model/plant.rs `RobotShape`, which it2track's dynamic plant uses
+too): a box chassis on a free joint (mass chassis_mass + payload_mass, 0.5 m x 0.16 m x 0.04 m
+with the defaults, its centre 0.5 L behind the axle, at axle height); two cylinder wheels
+(radius wheel_radius, 2 cm wide, mass wheel_mass) on hinges at L either side of the chassis
+origin, each with the reflected motor rotor inertia (armature) and driven by a `<velocity>`
+actuator (kv = actuator_gain, forcerange = +-force_limit) whose control is the commanded wheel
+speed / wheel_radius (rad/s);
 a frictionless caster sphere 2.8 L behind the axle on the floor, and a frictionless anti-tip
 skid 1.8 L ahead of it, 3 mm clear of the floor; a floor plane with sliding friction
 `friction`. Why:
@@ -141,43 +143,42 @@ def import_mujoco():
 
 STATS_FILE = "mujoco.json"
 
-# services/src/model/plant.rs, `MujocoRobot::default()`: used when the scenario has no
-# [plant.mujoco] table.
-DEFAULT_ROBOT = {
-    "timestep": 0.002,
-    "wheel_radius": 0.05,
-    "chassis_mass": 2.0,
-    "payload_mass": 0.0,
-    "wheel_mass": 0.2,
-    "friction": 1.0,
-    "actuator_gain": 5.0,
-    "force_limit": 2.0,
-}
 SETTLE_S = 0.5  # at zero command, once, before the first reset
+ROBOT_KEYS = {
+    "timestep",
+    "wheel_radius",
+    "chassis_mass",
+    "payload_mass",
+    "wheel_mass",
+    "friction",
+    "actuator_gain",
+    "force_limit",
+    "armature",
+}
+SHAPE_KEYS = {
+    "wheel_width",
+    "chassis_centre",
+    "chassis_size",
+    "caster",
+    "caster_radius",
+    "skid",
+    "skid_clearance",
+}
 
 
-def robot_of(mujoco_table, source="scenario"):
-    """The robot's parameters: the resolved `plant.mujoco` table, or the defaults for None."""
-    if mujoco_table is None:
-        return dict(DEFAULT_ROBOT)
-    table = dict(mujoco_table)
-    unknown = sorted(set(table) - set(DEFAULT_ROBOT))
-    if unknown:
-        raise DriverError(f"{source}: plant.mujoco.{', '.join(unknown)} not known to this driver")
-    robot = dict(DEFAULT_ROBOT)
-    for key, value in table.items():
-        robot[key] = float(value)
-    for key, value in robot.items():
-        low_ok = value >= 0.0 if key == "payload_mass" else value > 0.0
-        if not (low_ok and math.isfinite(value)):
-            raise DriverError(f"{source}: plant.mujoco.{key} = {value} is out of range")
-    return robot
+def keys_of(table, keys, what, source):
+    """`table` (a dict of numbers, or a list of them) when it has exactly `keys`."""
+    if not isinstance(table, dict) or set(table) != keys:
+        got = sorted(table) if isinstance(table, dict) else type(table).__name__
+        raise DriverError(f"{source}: {what} must have {sorted(keys)} (got {got})")
+    return table
 
 
 def load_scenario():
     """Returns (initial_pose, period, plant, max_wheel_speed) from the resolved scenario
     (IT2TRACK_SCENARIO_JSON, or <IT2TRACK_RUN_DIR>/scenario.json); `plant` holds
-    half_wheelbase, watchdog_ticks, max_wheel_speed (None: unlimited), wheel_scale and robot."""
+    half_wheelbase, watchdog_ticks, max_wheel_speed (None: unlimited), wheel_scale, the robot
+    (`robot`: [plant.mujoco] resolved) and its shape (`robot_shape`)."""
     scenario, source = resolved_scenario()
     try:
         pose = tuple(float(v) for v in scenario["initial_pose"])
@@ -191,36 +192,35 @@ def load_scenario():
             "wheel_scale": tuple(float(v) for v in table.pop("wheel_scale")),
         }
         table.pop("integration")  # how the kinematic plant integrates; not a physics plant's
-        plant["robot"] = robot_of(table.pop("mujoco", None), source)
+        table.pop("mujoco")  # resolved in scenario["robot"]
+        model = table.pop("model")
+        robot = keys_of(scenario["robot"], ROBOT_KEYS, "robot", source)
+        plant["robot"] = {k: float(v) for k, v in robot.items()}
+        plant["shape"] = keys_of(scenario["robot_shape"], SHAPE_KEYS, "robot_shape", source)
         max_wheel_speed = float(scenario["limits"]["max_wheel_speed"])
     except (KeyError, TypeError, ValueError) as e:
         raise DriverError(f"{source}: not a resolved it2track scenario ({type(e).__name__}: {e})")
     if len(pose) != 3 or len(plant["wheel_scale"]) != 2:
         raise DriverError(f"{source}: initial_pose needs 3 values and plant.wheel_scale 2")
+    if model != "kinematic":
+        raise DriverError(
+            f"{source}: plant.model = {model!r} describes it2track's own plant; this driver "
+            "is the plant here (leave plant.model out)"
+        )
     # Refuse plant options this driver does not know rather than silently ignoring them.
     if table:
         raise DriverError(f"{source}: plant.{', '.join(sorted(table))} not supported by this driver")
     return pose, period, plant, max_wheel_speed
 
 
-# The robot's shape, which [plant.mujoco] does not set (L = half_wheelbase, r = wheel_radius):
-WHEEL_HALF_WIDTH = 0.1  # x L: 2 cm wide wheels with L = 0.1 m
-CHASSIS_X, CHASSIS_HALF_LENGTH = -0.5, 2.5  # x L: the box spans -3 L .. +2 L along the heading
-CHASSIS_HALF_HEIGHT = 0.4  # x r, centred at axle height
-CASTER_RADIUS = 0.4  # x r
-CASTER_X = -2.8  # x L: the rear caster, on the floor
-SKID_X, SKID_CLEARANCE = 1.8, 0.003  # x L, m: the front anti-tip skid, clear of the floor
-# Rotor inertia of each wheel's geared motor, reflected to the wheel (kg m^2).
-ARMATURE = 0.005
-
-
-def robot_xml(robot, half_wheelbase):
+def robot_xml(robot, shape, half_wheelbase):
     """The MJCF model of the robot on its floor (see the module docstring)."""
     r, L = robot["wheel_radius"], half_wheelbase
-    w = WHEEL_HALF_WIDTH * L
-    hx, hy, hz = CHASSIS_HALF_LENGTH * L, L - 2.0 * w, CHASSIS_HALF_HEIGHT * r
-    bx = CHASSIS_X * L
-    rc = CASTER_RADIUS * r
+    w = 0.5 * shape["wheel_width"]
+    length, width, height = shape["chassis_size"]
+    hx, hy, hz = 0.5 * length, 0.5 * width, 0.5 * height
+    bx = shape["chassis_centre"]
+    rc = shape["caster_radius"]
     m = robot["chassis_mass"] + robot["payload_mass"]
     ixx = m / 12.0 * ((2 * hy) ** 2 + (2 * hz) ** 2)
     iyy = m / 12.0 * ((2 * hx) ** 2 + (2 * hz) ** 2)
@@ -236,7 +236,7 @@ def robot_xml(robot, half_wheelbase):
 
     def wheel(name, y):
         return f"""<body name="{name}" pos="0 {y!r} 0">
-        <joint name="{name}" type="hinge" axis="0 1 0" armature="{ARMATURE!r}"/>
+        <joint name="{name}" type="hinge" axis="0 1 0" armature="{robot['armature']!r}"/>
         <geom name="{name}" type="cylinder" size="{r!r} {w!r}" zaxis="0 1 0"
               mass="{robot['wheel_mass']!r}" friction="{mu!r} 0 0"/>
       </body>"""
@@ -257,8 +257,8 @@ def robot_xml(robot, half_wheelbase):
       <freejoint name="chassis"/>
       <inertial pos="{bx!r} 0 0" mass="{m!r}" diaginertia="{ixx!r} {iyy!r} {izz!r}"/>
       <geom name="chassis" type="box" pos="{bx!r} 0 0" size="{hx!r} {hy!r} {hz!r}"/>
-      {sphere("caster", CASTER_X * L, 0.0)}
-      {sphere("skid", SKID_X * L, SKID_CLEARANCE)}
+      {sphere("caster", shape["caster"], 0.0)}
+      {sphere("skid", shape["skid"], shape["skid_clearance"])}
       <!-- The paper's convention, omega = (v_L - v_R) / 2L: the left command's wheel at -L. -->
       {wheel("right", L)}
       {wheel("left", -L)}
@@ -290,7 +290,7 @@ def check_robot(robot, period):
     # A velocity servo at its torque limit changes the wheel's speed by force_limit *
     # timestep / J in one step; beyond twice the band in which it is not saturated
     # (force_limit / actuator_gain either side) it overshoots every step and chatters.
-    inertia = 0.5 * robot["wheel_mass"] * robot["wheel_radius"] ** 2 + ARMATURE
+    inertia = 0.5 * robot["wheel_mass"] * robot["wheel_radius"] ** 2 + robot["armature"]
     if inertia < 0.5 * robot["actuator_gain"] * robot["timestep"]:
         raise DriverError(
             f"plant.mujoco.actuator_gain {robot['actuator_gain']} with timestep "
@@ -304,11 +304,11 @@ def check_robot(robot, period):
 class MujocoPlant:
     """The robot in MuJoCo: `reset(pose)`, then `drive(right, left)` once per period."""
 
-    def __init__(self, robot, half_wheelbase, period):
+    def __init__(self, robot, shape, half_wheelbase, period):
         self.robot = robot
         self.steps_per_tick = check_robot(robot, period)
         import_mujoco()
-        self.xml = robot_xml(robot, half_wheelbase)
+        self.xml = robot_xml(robot, shape, half_wheelbase)
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
         except ValueError as e:
@@ -323,8 +323,8 @@ class MujocoPlant:
         # How far the full reaction torque of both motors is from lifting the wheels off the
         # floor about the rear caster: (weight x lever) / (2 force_limit); above 1, it cannot.
         total = robot["chassis_mass"] + robot["payload_mass"] + 2.0 * robot["wheel_mass"]
-        com_x = CHASSIS_X * half_wheelbase * (total - 2.0 * robot["wheel_mass"]) / total
-        lever = com_x - CASTER_X * half_wheelbase
+        com_x = shape["chassis_centre"] * (total - 2.0 * robot["wheel_mass"]) / total
+        lever = com_x - shape["caster"]
         self.tip_margin = total * 9.81 * lever / (2.0 * robot["force_limit"])
         # Settle once from wheel-and-caster contact at the nominal height.
         for _ in range(round(SETTLE_S / robot["timestep"])):
@@ -410,7 +410,6 @@ class Stats:
         self.run_dir = os.environ.get("IT2TRACK_RUN_DIR")
         self.header = {
             "steps_per_tick": robot.steps_per_tick,
-            "armature": ARMATURE,
             "tip_margin": robot.tip_margin,
             "timestep": robot.robot["timestep"],
             "robot": robot.robot,
@@ -502,7 +501,7 @@ def run():
     ports = PlantPorts()
     # The model after the ports: a restarted plant connects sooner (importing mujoco takes
     # 0.3 s); ticks wait in the subscriber's buffer meanwhile.
-    robot = MujocoPlant(plant["robot"], plant["half_wheelbase"], period)
+    robot = MujocoPlant(plant["robot"], plant["shape"], plant["half_wheelbase"], period)
     stats = Stats(plant, robot)
 
     episode = None  # current episode, None before the first reset

@@ -29,20 +29,47 @@ fn example(name: &str) -> PathBuf {
         .unwrap()
 }
 
-/// configs/physics/star-mujoco.toml with the driver started by the venv's Python at its
-/// absolute path, `robot` replacing entries of its [plant.mujoco] table and `extra` appended.
+/// Where a physics scenario's robot is simulated.
+#[derive(Clone, Copy)]
+enum Engine {
+    /// The MuJoCo driver, started by the venv's Python at its absolute path.
+    Mujoco,
+    /// The Rust dynamic plant (`[plant] model = "dynamic"`) with the same robot.
+    Dynamic,
+}
+
+/// The plant table of configs/physics/*-mujoco.toml.
+const MUJOCO_PLANT: &str =
+    "[services.plant]\ncommand = [\".venv/bin/python3\", \"examples/mujoco/plant_driver.py\"]";
+
+/// configs/physics/star-mujoco.toml on `engine`, `robot` replacing entries of its
+/// [plant.mujoco] table and `extra` appended.
 fn scenario(dir: &Path, name: &str, robot: &[(&str, &str)], extra: &str) -> String {
     let base = include_str!("../../configs/physics/star-mujoco.toml");
-    let command = r#"command = [".venv/bin/python3", "examples/mujoco/plant_driver.py"]"#;
-    assert!(base.contains(command), "the config's plant command changed");
-    let mut text = base.replace(
-        command,
-        &format!(
-            "command = [{:?}, {:?}]",
+    physics_scenario(base, Engine::Mujoco, dir, name, robot, extra)
+}
+
+fn physics_scenario(
+    base: &str,
+    engine: Engine,
+    dir: &Path,
+    name: &str,
+    robot: &[(&str, &str)],
+    extra: &str,
+) -> String {
+    assert!(
+        base.contains(MUJOCO_PLANT),
+        "the config's plant command changed"
+    );
+    let plant = match engine {
+        Engine::Mujoco => format!(
+            "[services.plant]\ncommand = [{:?}, {:?}]",
             crate::cli::python(),
             example("plant_driver.py")
         ),
-    );
+        Engine::Dynamic => "[plant]\nmodel = \"dynamic\"".to_string(),
+    };
+    let mut text = base.replace(MUJOCO_PLANT, &plant);
     for (key, value) in robot {
         let prefix = format!("{key} = ");
         let line = text
@@ -74,11 +101,23 @@ fn service<'a>(run: &'a Value, name: &str) -> &'a Value {
 
 #[test]
 fn the_mujoco_robot_drives_and_turns_as_the_kinematic_model_at_low_speed() {
+    let dir = scratch_dir("physics-kinematic-check");
+    let resolved = dir.join("star.json");
+    let json = crate::cli::it2track(&["config", "resolve", "paper/star"]);
+    assert!(
+        json.status.success(),
+        "{}",
+        String::from_utf8_lossy(&json.stderr)
+    );
+    std::fs::write(&resolved, &json.stdout).unwrap();
     let output = Command::new(crate::cli::python())
         .arg(example("kinematic_check.py"))
+        .arg("--scenario")
+        .arg(&resolved)
         .args(["--tolerance", &KINEMATIC_TOLERANCE.to_string()])
         .output()
         .unwrap();
+    std::fs::remove_dir_all(dir).unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
         output.status.success(),
@@ -193,5 +232,68 @@ fn a_killed_mujoco_plant_is_restarted_and_its_episode_runs_again() {
         &[],
     );
     assert_eq!(run["mse"], undisturbed["mse"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// MSE_path of the dynamic plant within this fraction of the MuJoCo robot's, where both track.
+const FIDELITY: f64 = 0.25;
+
+#[test]
+fn the_dynamic_plant_agrees_with_mujoco_on_the_infinity_and_the_pipeline_with_the_simulator() {
+    let dir = scratch_dir("physics-dynamic");
+    let base = include_str!("../../configs/physics/infinity-mujoco.toml");
+    for (robot, label) in [(GRIPPY, "grippy"), (&[][..], "default")] {
+        let mujoco = physics_scenario(base, Engine::Mujoco, &dir, label, robot, "");
+        let reference = run_json(&mujoco, &dir.join(format!("{label}-mujoco")), &[]);
+        let dynamic = physics_scenario(base, Engine::Dynamic, &dir, label, robot, "");
+        let run_dir = dir.join(format!("{label}-run"));
+        let run = run_json(&dynamic, &run_dir, &[]);
+        for result in [&reference, &run] {
+            assert_eq!(result["completed"], true, "{result}");
+            assert_eq!(result["diverged"], false, "{result}");
+        }
+        let (m, d) = (
+            reference["mse"]["path"].as_f64().unwrap(),
+            run["mse"]["path"].as_f64().unwrap(),
+        );
+        assert!(
+            (d - m).abs() <= FIDELITY * m,
+            "{label}: dynamic {d}, MuJoCo {m}"
+        );
+
+        let sim_dir = dir.join(format!("{label}-sim"));
+        let sim = crate::cli::stdout_json(&crate::cli::it2track(&[
+            "sim",
+            "--config",
+            &dynamic,
+            "--json",
+            "--no-plots",
+            "--out",
+            sim_dir.to_str().unwrap(),
+        ]));
+        assert_eq!(sim["mse"], run["mse"], "{label}");
+        assert_eq!(
+            std::fs::read(sim_dir.join("ticks.csv")).unwrap(),
+            std::fs::read(run_dir.join("ticks.csv")).unwrap(),
+            "{label}: ticks.csv differs between sim and run"
+        );
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_dynamic_default_robot_cannot_follow_the_papers_star_start_either() {
+    let dir = scratch_dir("physics-dynamic-default");
+    let base = include_str!("../../configs/physics/star-mujoco.toml");
+    let config = physics_scenario(base, Engine::Dynamic, &dir, "star", &[], "");
+    let run = run_json(&config, &dir.join("run"), &[]);
+    assert_eq!(run["diverged"], true, "{run}");
+    let grippy = physics_scenario(base, Engine::Dynamic, &dir, "grippy", GRIPPY, "");
+    let run = run_json(&grippy, &dir.join("grippy"), &[]);
+    assert_eq!(run["diverged"], false, "{run}");
+    assert!(
+        run["mse"]["path"].as_f64().unwrap() < STAR_MSE_PATH_BOUND,
+        "{run}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }

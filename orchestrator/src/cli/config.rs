@@ -8,6 +8,14 @@ use it2track_services::config::source::{Catalogue, CAMPAIGNS, GAINS, SCENARIOS, 
 pub enum ConfigCommand {
     /// Print the TOML of an embedded scenario, gain set or tuner config.
     Show { name: String },
+    /// Print a scenario (file or embedded name) resolved, every default applied, as the JSON
+    /// a driver gets in IT2TRACK_SCENARIO_JSON.
+    Resolve {
+        scenario: String,
+        /// The gain set the run would use (file or embedded name).
+        #[arg(long)]
+        gains: Option<std::path::PathBuf>,
+    },
     /// List the embedded configs by kind.
     List,
 }
@@ -31,6 +39,10 @@ pub fn run(command: &ConfigCommand) -> Result<()> {
                     many.iter().map(|(w, _)| *w).collect::<Vec<_>>().join(", ")
                 ),
             }
+        }
+        ConfigCommand::Resolve { scenario, gains } => {
+            let scenario = super::load_scenario(scenario, gains.as_ref())?;
+            println!("{}", super::run::driver_json(&scenario));
         }
         ConfigCommand::List => {
             for c in CATALOGUES {

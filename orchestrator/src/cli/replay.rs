@@ -3,6 +3,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use it2track_services::model::disturbance::Disturbance;
+use it2track_services::model::plant::PlantModel;
 use it2track_services::record::{read_binary, TickRecord, BINARY_FILE};
 use it2track_types::messages::EpisodeReset;
 use serde_json::{json, Value};
@@ -78,6 +79,10 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
     let [mut reference_check, mut plant_check, mut disturbance_check, mut controller_check, mut logger_check] =
         <[Check; 5]>::default();
     let mut previous: Option<&TickRecord> = None;
+    let mut plant = scenario
+        .plant
+        .start(scenario.initial_pose, scenario.period)
+        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
     let pose = |p: &it2track_types::Pose| [p.x, p.y, p.theta];
     for row in rows {
         let k = row.tick;
@@ -95,9 +100,14 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
                 logged.omega,
             ],
         );
+        // The kinematic plant's step from each logged pose; the dynamic plant's motion
+        // (velocities, wheel speeds) is not logged, so its replay carries its own.
         let expected_pose = match previous {
             None => scenario.initial_pose,
-            Some(p) => scenario.plant.step(p.pose, p.applied, scenario.period),
+            Some(p) if scenario.plant.model == PlantModel::Kinematic => {
+                scenario.plant.step(p.pose, p.applied, scenario.period)
+            }
+            Some(p) => plant.step(&scenario.plant, p.applied, scenario.period),
         };
         plant_check.compare(k, "pose", &pose(&expected_pose), &pose(&row.pose));
         let measured = disturbance.measure(k, row.pose);

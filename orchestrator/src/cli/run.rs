@@ -5,6 +5,7 @@ use crate::supervisor::services::Launch;
 use crate::supervisor::Pipeline;
 use anyhow::Result;
 use it2track_services::config::scenario::Scenario;
+use it2track_services::model::plant::RobotShape;
 use it2track_types::messages::EpisodeReset;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -32,12 +33,15 @@ pub fn absolute_arg(path_or_name: &str) -> String {
 /// `IT2TRACK_SCENARIO_JSON` (docs/interfaces.md).
 pub fn driver_json(scenario: &Scenario) -> serde_json::Value {
     let p = scenario.initial_pose;
+    let robot = scenario.plant.robot();
     json!({
         "name": scenario.name,
         "period": scenario.period,
         "steps": scenario.steps,
         "initial_pose": [p.x, p.y, p.theta],
         "plant": scenario.plant,
+        "robot": robot,
+        "robot_shape": RobotShape::of(&robot, scenario.plant.half_wheelbase),
         "limits": scenario.limits,
     })
 }

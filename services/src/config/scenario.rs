@@ -468,6 +468,9 @@ impl Scenario {
         file.plant
             .validate()
             .map_err(|(k, p)| fail(&format!("plant.{k}"), p))?;
+        file.plant
+            .start(Pose::default(), s.period)
+            .map_err(|p| fail("plant.mujoco.timestep", p))?;
         file.disturbance
             .validate(s.steps)
             .map_err(|(k, p)| fail(&format!("disturbance.{k}"), p))?;

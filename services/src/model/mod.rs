@@ -3,6 +3,7 @@
 
 pub mod controller;
 pub mod disturbance;
+pub mod dynamics;
 pub mod fuzzy;
 pub mod gains;
 pub mod limits;

@@ -1,7 +1,20 @@
-//! Differential-drive kinematics (paper eqs. 23-25) and its step function.
+//! The plant: differential-drive kinematics (paper eqs. 23-25) and its step function, or the
+//! robot with mass, tyres and motor limits of [`super::dynamics`].
 
+use super::dynamics::{Dynamics, Motion};
 use it2track_types::{Pose, WheelCommand};
 use serde::{Deserialize, Serialize};
+
+/// What the plant is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlantModel {
+    /// The paper's kinematics: any commanded wheel speed at once.
+    #[default]
+    Kinematic,
+    /// The robot of `[plant.mujoco]` with mass, tyres and torque-limited wheel servos.
+    Dynamic,
+}
 
 /// How one sampling period is integrated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -20,8 +33,10 @@ pub enum Integration {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {
+    pub model: PlantModel,
     /// Half the distance between the wheels, L (m); the paper's 2L is 0.2 m.
     pub half_wheelbase: f64,
+    /// How the kinematic model integrates a period (the dynamic one takes physics steps).
     pub integration: Integration,
     /// Wheel speeds are clipped to +-this (m/s); absent means unlimited.
     pub max_wheel_speed: Option<f64>,
@@ -31,14 +46,15 @@ pub struct PlantConfig {
     /// Periods the plant keeps driving the last command when no fresh one arrives; then it
     /// stops the wheels until one does.
     pub watchdog_ticks: u32,
-    /// The physical robot a MuJoCo plant driver simulates (`examples/mujoco`); the kinematic
-    /// plant ignores it.
+    /// The physical robot the dynamic plant and a MuJoCo plant driver (`examples/mujoco`)
+    /// simulate (the defaults when absent); the kinematic plant ignores it.
     pub mujoco: Option<MujocoRobot>,
 }
 
 impl Default for PlantConfig {
     fn default() -> Self {
         PlantConfig {
+            model: PlantModel::Kinematic,
             half_wheelbase: 0.1,
             integration: Integration::EulerNewHeading,
             max_wheel_speed: None,
@@ -68,6 +84,43 @@ pub struct MujocoRobot {
     pub actuator_gain: f64,
     /// Largest torque each wheel's motor gives (N m).
     pub force_limit: f64,
+    /// Each wheel's motor rotor inertia, reflected to the wheel (kg m^2).
+    pub armature: f64,
+}
+
+/// The robot's shape, which `[plant.mujoco]` does not set: fixed proportions of the half
+/// wheelbase L and the wheel radius r, for the MuJoCo model (its driver reads them from the
+/// resolved scenario) and the dynamic plant alike. Lengths in m; x along the heading from
+/// the axle midpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RobotShape {
+    /// Each wheel's width: 0.2 L.
+    pub wheel_width: f64,
+    /// The chassis box's centre: 0.5 L behind the axle, at axle height.
+    pub chassis_centre: f64,
+    /// The chassis box, length, width and height: 5 L x 1.6 L x 0.8 r.
+    pub chassis_size: [f64; 3],
+    /// The frictionless caster sphere on the floor, 2.8 L behind the axle, radius 0.4 r.
+    pub caster: f64,
+    pub caster_radius: f64,
+    /// The frictionless anti-tip skid 1.8 L ahead, 3 mm clear of the floor.
+    pub skid: f64,
+    pub skid_clearance: f64,
+}
+
+impl RobotShape {
+    pub fn of(robot: &MujocoRobot, half_wheelbase: f64) -> RobotShape {
+        let (l, r) = (half_wheelbase, robot.wheel_radius);
+        RobotShape {
+            wheel_width: 0.2 * l,
+            chassis_centre: -0.5 * l,
+            chassis_size: [5.0 * l, 1.6 * l, 0.8 * r],
+            caster: -2.8 * l,
+            caster_radius: 0.4 * r,
+            skid: 1.8 * l,
+            skid_clearance: 0.003,
+        }
+    }
 }
 
 impl Default for MujocoRobot {
@@ -81,6 +134,7 @@ impl Default for MujocoRobot {
             friction: 1.0,
             actuator_gain: 5.0,
             force_limit: 2.0,
+            armature: 0.005,
         }
     }
 }
@@ -101,11 +155,13 @@ impl MujocoRobot {
                 return Err((key, format!("must be positive and finite (got {v})")));
             }
         }
-        if !(self.payload_mass >= 0.0 && self.payload_mass.is_finite()) {
-            return Err((
-                "mujoco.payload_mass",
-                format!("must be 0 or more (got {})", self.payload_mass),
-            ));
+        for (key, v) in [
+            ("mujoco.payload_mass", self.payload_mass),
+            ("mujoco.armature", self.armature),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err((key, format!("must be 0 or more (got {v})")));
+            }
         }
         Ok(())
     }
@@ -156,6 +212,14 @@ impl PlantConfig {
         if let Some(robot) = &self.mujoco {
             robot.validate()?;
         }
+        if self.model == PlantModel::Dynamic && self.integration != Integration::EulerNewHeading {
+            return Err((
+                "integration",
+                "applies to the kinematic model only; the dynamic plant takes the physics \
+                 steps of [plant.mujoco] timestep"
+                    .into(),
+            ));
+        }
         if !self.wheel_scale.iter().all(|s| *s > 0.0 && s.is_finite()) {
             return Err((
                 "wheel_scale",
@@ -174,8 +238,34 @@ impl PlantConfig {
         }
     }
 
-    /// Advances `pose` by one period `dt` under `command`. Note the paper's sign
-    /// convention: `omega = (v_L - v_R) / 2L`.
+    /// The robot `[plant.mujoco]` describes, or the default one.
+    pub fn robot(&self) -> MujocoRobot {
+        self.mujoco.unwrap_or_default()
+    }
+
+    /// The plant at `pose` at the start of an episode sampled every `period`; an error when
+    /// the dynamic robot's physics step does not divide the period.
+    pub fn start(&self, pose: Pose, period: f64) -> Result<PlantState, String> {
+        let motion = match self.model {
+            PlantModel::Kinematic => None,
+            PlantModel::Dynamic => {
+                let robot = self.robot();
+                let dynamics =
+                    Dynamics::new(&robot, self.half_wheelbase, period).ok_or_else(|| {
+                        format!(
+                            "the period {period} s is not a whole number of physics steps of \
+                             {} s (plant.mujoco.timestep)",
+                            robot.timestep
+                        )
+                    })?;
+                Some((dynamics, dynamics.at_rest(pose)))
+            }
+        };
+        Ok(PlantState { pose, motion })
+    }
+
+    /// Advances `pose` by one period `dt` under `command` on the kinematic model. Note the
+    /// paper's sign convention: `omega = (v_L - v_R) / 2L`.
     pub fn step(&self, pose: Pose, command: WheelCommand, dt: f64) -> Pose {
         let wheels = self.applied(command);
         let v = 0.5 * (wheels.left + wheels.right);
@@ -211,6 +301,28 @@ impl PlantConfig {
                 }
             }
         }
+    }
+}
+
+/// The plant within an episode: its pose, and for the dynamic model its motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantState {
+    pose: Pose,
+    motion: Option<(Dynamics, Motion)>,
+}
+
+impl PlantState {
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// One period `dt` under `command` (limited and scaled as [`PlantConfig::applied`] says).
+    pub fn step(&mut self, config: &PlantConfig, command: WheelCommand, dt: f64) -> Pose {
+        self.pose = match &mut self.motion {
+            None => config.step(self.pose, command, dt),
+            Some((dynamics, motion)) => dynamics.drive(motion, config.applied(command)),
+        };
+        self.pose
     }
 }
 

@@ -6,15 +6,14 @@ use super::inbox::Inbox;
 use super::plan::Plan;
 use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::config::scenario::Scenario;
-use crate::model::plant::Watchdog;
+use crate::model::plant::{PlantState, Watchdog};
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{EpisodeReset, PoseMsg, Tick, WheelMsg};
-use it2track_types::Pose;
 use std::sync::Arc;
 
 pub struct PlantNode {
     plan: Arc<Plan>,
-    state: Option<(Scenario, Pose, Watchdog)>,
+    state: Option<(Scenario, PlantState, Watchdog)>,
     wheels: Inbox<WheelMsg>,
 }
 
@@ -38,14 +37,17 @@ impl Node for PlantNode {
         early: &mut Vec<Sample>,
     ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
-        let pose = scenario.initial_pose;
-        self.state = Some((scenario, pose, Watchdog::default()));
+        let plant = scenario
+            .plant
+            .start(scenario.initial_pose, scenario.period)
+            .map_err(NodeError::Plan)?;
+        self.state = Some((scenario, plant, Watchdog::default()));
         self.wheels
             .reset(reset.episode, from, Sample::Wheels, early)
     }
 
     fn tick<O: Outbox>(&mut self, tick: &Tick, io: &mut Io<O>) -> Result<(), NodeError> {
-        let (scenario, pose, watchdog) = self
+        let (scenario, plant, watchdog) = self
             .state
             .as_mut()
             .ok_or_else(|| NodeError::Protocol("plant: tick before reset".into()))?;
@@ -60,12 +62,12 @@ impl Node for PlantNode {
                 }
             }
             let command = watchdog.command(fresh, scenario.plant.watchdog_ticks);
-            *pose = scenario.plant.step(*pose, command, scenario.period);
+            plant.step(&scenario.plant, command, scenario.period);
         }
         io.out.send(Sample::Pose(PoseMsg {
             episode: tick.episode,
             tick: tick.tick,
-            pose: *pose,
+            pose: plant.pose(),
         }))
     }
 
