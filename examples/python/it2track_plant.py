@@ -1,9 +1,12 @@
 """The plant's side of the it2track service interface (docs/interfaces.md) for Python drivers:
-the payloads, the ports' QoS, the resolved scenario, the wheel commands' watchdog and counts,
-and the constants every plant driver needs.
-`plant_driver.py` (the kinematic model) and `../mujoco/plant_driver.py` (MuJoCo) use it.
+the payloads, the resolved scenario, the wheel commands' watchdog and counts, the kinematic
+plant's episodes (`Plant`), the constants every plant driver needs, and the ports on the run's
+iceoryx2 shared memory (`PlantPorts`).
+`plant_driver.py` (the kinematic model on iceoryx2), `../zenoh/plant_driver.py` (the same model
+on another host, through Zenoh) and `../mujoco/plant_driver.py` (MuJoCo) use it.
 
-Requires `pip install iceoryx2==0.10.0` and Python 3.11 or newer.
+The iceoryx2 ports need `pip install iceoryx2==0.10.0` (imported only by them); everything else
+needs Python 3.11 or newer alone.
 """
 
 import ctypes
@@ -11,8 +14,6 @@ import json
 import math
 import os
 import time
-
-import iceoryx2 as iox
 
 TICK_STEP, TICK_FINAL, TICK_SHUTDOWN, TICK_RESET, TICK_JOIN = 0, 1, 2, 3, 4
 PLANT_SERVICE_INDEX = 1  # docs/interfaces.md, it2track::Heartbeat
@@ -40,6 +41,7 @@ class EpisodeReset(ctypes.Structure):
         ("scenario", ctypes.c_uint32),
         ("parameter_count", ctypes.c_uint32),
         ("parameters", ctypes.c_double * 24),
+        ("run", ctypes.c_uint64),
     ]
 
     @staticmethod
@@ -166,6 +168,126 @@ def resolved_scenario():
         raise DriverError(f"{source}: not JSON ({e})")
 
 
+def plant_settings(scenario, source):
+    """(initial_pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed) of a resolved
+    scenario (`source` names it in errors); plant options the kinematic model does not
+    implement are refused rather than ignored."""
+    try:
+        pose = tuple(float(v) for v in scenario["initial_pose"])
+        period = float(scenario["period"])
+        plant = dict(scenario["plant"])
+        half_wheelbase = float(plant.pop("half_wheelbase"))
+        watchdog_ticks = int(plant.pop("watchdog_ticks"))
+        max_wheel_speed = float(scenario["limits"]["max_wheel_speed"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise DriverError(f"{source}: not a resolved it2track scenario ({type(e).__name__}: {e})")
+    if plant.pop("integration") != "euler-new-heading":
+        raise DriverError(f"{source}: plant.integration: only \"euler-new-heading\" is supported")
+    if [float(v) for v in plant.pop("wheel_scale")] != [1.0, 1.0]:
+        raise DriverError(f"{source}: plant.wheel_scale other than [1, 1] is not supported")
+    if plant.pop("max_wheel_speed") is not None:
+        raise DriverError(f"{source}: plant.max_wheel_speed (actuator saturation) is not supported")
+    plant.pop("mujoco", None)  # the physical robot of a physics-engine plant
+    if plant:
+        raise DriverError(f"{source}: plant.{', '.join(sorted(plant))} not supported by this driver")
+    return pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed
+
+
+def integrate(pose, right, left, half_wheelbase, period):
+    """One step of the Rust plant's model; keep the operation order for identical results."""
+    x, y, theta = pose
+    v = 0.5 * (left + right)
+    omega = (left - right) / (2.0 * half_wheelbase)
+    theta = theta + omega * period
+    x = x + v * math.cos(theta) * period
+    y = y + v * math.sin(theta) * period
+    return (x, y, theta)
+
+
+class Plant:
+    """The kinematic plant's episodes, on any transport: it takes the episode resets, wheel
+    commands and ticks that came, in that order, and says what to publish. Replace
+    `integrate` (and the reset to the initial pose) with calls to a real robot to drive one."""
+
+    def __init__(self, scenario, source):
+        (self.initial_pose, self.period, self.half_wheelbase, watchdog_ticks,
+         max_wheel_speed) = plant_settings(scenario, source)
+        self.episode = None  # current episode, None before the first reset
+        self.pose = self.initial_pose
+        self.commands = Commands(watchdog_ticks, max_wheel_speed)
+        self.resets = {}  # received EpisodeReset samples by episode
+
+    def receive(self, resets, wheels):
+        for msg in resets:
+            self.resets[msg.episode] = msg
+        self.commands.receive(wheels)
+
+    def counts(self):
+        return self.commands.rejected, self.commands.missing
+
+    def tick(self, tick):
+        """Acts on one tick: returns the (episode, tick, pose) to publish, None, or
+        TICK_SHUTDOWN when the run is over."""
+        if tick.kind == TICK_SHUTDOWN:
+            return TICK_SHUTDOWN
+        if tick.kind == TICK_RESET:
+            reset = self.resets.pop(tick.episode, None)
+            if reset is None:
+                raise DriverError(f"it2track/episode: no EpisodeReset for episode {tick.episode}")
+            if reset.scenario != 0:
+                raise DriverError(
+                    f"it2track/episode: episode {tick.episode} selects scenario "
+                    f"{reset.scenario}; this driver only knows the run's scenario (0)"
+                )
+            self.episode, self.pose = tick.episode, self.initial_pose
+            self.commands.start(self.episode, 0)
+            return None
+        if tick.kind == TICK_JOIN:
+            # A restarted service enters the running episode; the plant is already in it
+            # (it is not one that rejoins: docs/interfaces.md).
+            if self.episode is None or tick.episode > self.episode:
+                raise DriverError(f"it2track/tick: the plant cannot join running episode {tick.episode}")
+            return None
+        if tick.kind not in (TICK_STEP, TICK_FINAL):
+            raise DriverError(f"it2track/tick: unknown kind {tick.kind}")
+        if self.episode is None:
+            return None  # a running episode's ticks before this process's first reset
+        if tick.episode != self.episode:
+            if tick.episode < self.episode:
+                return None  # a stale tick of an earlier episode
+            raise DriverError(
+                f"it2track/tick: expected episode {self.episode}, got episode {tick.episode} "
+                f"tick {tick.tick} before its reset"
+            )
+        if tick.tick > 0:
+            right, left = self.commands.command(tick.tick)
+            self.pose = integrate(self.pose, right, left, self.half_wheelbase, self.period)
+        return (self.episode, tick.tick, self.pose)
+
+
+class HeartbeatSender:
+    """Heartbeats as docs/interfaces.md asks: every HEARTBEAT_INTERVAL_S, at once when the
+    counts change, and the last one (`leaving`) on the shutdown tick, once every command that
+    came before it is counted. `send` publishes one."""
+
+    def __init__(self, send):
+        self.send = send
+        self.beat = Heartbeat(PLANT_SERVICE_INDEX, os.getpid(), NO_EPISODE, 0, 0, 0, 0, 0)
+        self.last_beat = 0.0
+
+    def __call__(self, episode, rejected, missing, leaving=False):
+        beat = self.beat
+        episode_id = NO_EPISODE if episode is None else episode
+        changed = (beat.episode, beat.rejected, beat.missing) != (episode_id, rejected, missing)
+        now = time.monotonic()
+        if changed or leaving or now - self.last_beat >= HEARTBEAT_INTERVAL_S:
+            beat.episode, beat.rejected, beat.missing = episode_id, rejected, missing
+            beat.leaving = int(leaving)
+            beat.count += 1
+            self.send(beat)
+            self.last_beat = now
+
+
 def receive_all(subscriber, payload_type):
     """Drains a subscriber, returning copies of the payloads in arrival order."""
     out = []
@@ -180,6 +302,8 @@ def receive_all(subscriber, payload_type):
 
 
 def open_pubsub(node, name, payload_type):
+    import iceoryx2 as iox
+
     return (
         node.service_builder(iox.ServiceName.new(name))
         .publish_subscribe(payload_type)
@@ -194,6 +318,8 @@ def open_pubsub(node, name, payload_type):
 
 
 def open_event(node, name):
+    import iceoryx2 as iox
+
     return (
         node.service_builder(iox.ServiceName.new(name))
         .event()
@@ -209,6 +335,8 @@ class PlantPorts:
     opened at once: the orchestrator waits for every subscriber before tick 0."""
 
     def __init__(self):
+        import iceoryx2 as iox
+
         iox_config = os.environ.get("IT2TRACK_IOX_CONFIG")
         if not iox_config:
             raise DriverError("IT2TRACK_IOX_CONFIG is not set (the run's iceoryx2 config file)")
@@ -235,24 +363,12 @@ class PlantPorts:
             open_pubsub(node, "it2track/heartbeat", Heartbeat).publisher_builder().create()
         )
         self.heartbeat_notifier = open_event(node, "it2track/heartbeat").notifier_builder().create()
-        self.beat = Heartbeat(PLANT_SERVICE_INDEX, os.getpid(), NO_EPISODE, 0, 0, 0, 0, 0)
-        self.last_beat = 0.0
+        self.heartbeat = HeartbeatSender(self._send_heartbeat)
+
+    def _send_heartbeat(self, beat):
+        self.heartbeat_pub.send_copy(beat)
+        self.heartbeat_notifier.notify()
 
     def send_pose(self, episode, tick, pose):
         self.pose_pub.send_copy(PoseMsg(episode, tick, *pose))
         self.pose_notifier.notify()
-
-    def heartbeat(self, episode, rejected, missing, leaving=False):
-        """Every HEARTBEAT_INTERVAL_S, at once when the counts change, and the last one
-        (`leaving`) on the shutdown tick, once every command that came before it is counted."""
-        beat = self.beat
-        episode_id = NO_EPISODE if episode is None else episode
-        changed = (beat.episode, beat.rejected, beat.missing) != (episode_id, rejected, missing)
-        now = time.monotonic()
-        if changed or leaving or now - self.last_beat >= HEARTBEAT_INTERVAL_S:
-            beat.episode, beat.rejected, beat.missing = episode_id, rejected, missing
-            beat.leaving = int(leaving)
-            beat.count += 1
-            self.heartbeat_pub.send_copy(beat)
-            self.heartbeat_notifier.notify()
-            self.last_beat = now

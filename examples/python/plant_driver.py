@@ -44,20 +44,15 @@ import os
 # parent that dies during startup is noticed).
 PARENT_PID = int(os.environ.get("IT2TRACK_ORCHESTRATOR_PID") or os.getppid())
 
-import math
 import signal
 import sys
 
 import iceoryx2 as iox
 from it2track_plant import (
-    Commands,
-    TICK_FINAL,
-    TICK_JOIN,
-    TICK_RESET,
     TICK_SHUTDOWN,
-    TICK_STEP,
     DriverError,
     EpisodeReset,
+    Plant,
     PlantPorts,
     Tick,
     WheelMsg,
@@ -66,63 +61,19 @@ from it2track_plant import (
 )
 
 
-def load_scenario():
-    """Returns (initial_pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed) from the
-    resolved scenario: IT2TRACK_SCENARIO_JSON, or <IT2TRACK_RUN_DIR>/scenario.json."""
-    scenario, source = resolved_scenario()
-    try:
-        pose = tuple(float(v) for v in scenario["initial_pose"])
-        period = float(scenario["period"])
-        plant = dict(scenario["plant"])
-        half_wheelbase = float(plant.pop("half_wheelbase"))
-        watchdog_ticks = int(plant.pop("watchdog_ticks"))
-        max_wheel_speed = float(scenario["limits"]["max_wheel_speed"])
-    except (KeyError, TypeError, ValueError) as e:
-        raise DriverError(f"{source}: not a resolved it2track scenario ({type(e).__name__}: {e})")
-
-    # Refuse plant options this driver does not implement rather than silently ignoring them.
-    if plant.pop("integration") != "euler-new-heading":
-        raise DriverError(f"{source}: plant.integration: only \"euler-new-heading\" is supported")
-    if [float(v) for v in plant.pop("wheel_scale")] != [1.0, 1.0]:
-        raise DriverError(f"{source}: plant.wheel_scale other than [1, 1] is not supported")
-    if plant.pop("max_wheel_speed") is not None:
-        raise DriverError(f"{source}: plant.max_wheel_speed (actuator saturation) is not supported")
-    plant.pop("mujoco", None)  # the physical robot of a physics-engine plant
-    if plant:
-        raise DriverError(f"{source}: plant.{', '.join(sorted(plant))} not supported by this driver")
-    return pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed
-
-
-def integrate(pose, right, left, half_wheelbase, period):
-    """One step of the Rust plant's model; keep the operation order for identical results."""
-    x, y, theta = pose
-    v = 0.5 * (left + right)
-    omega = (left - right) / (2.0 * half_wheelbase)
-    theta = theta + omega * period
-    x = x + v * math.cos(theta) * period
-    y = y + v * math.sin(theta) * period
-    return (x, y, theta)
-
-
 def run():
     service = os.environ.get("IT2TRACK_SERVICE", "plant")
     if service != "plant":
         raise DriverError(f"IT2TRACK_SERVICE={service!r}: this driver only replaces the plant")
-    initial_pose, period, half_wheelbase, watchdog_ticks, max_wheel_speed = load_scenario()
+    plant = Plant(*resolved_scenario())
 
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
 
     ports = PlantPorts()
-
-    episode = None  # current episode, None before the first reset
-    pose = initial_pose
-    commands = Commands(watchdog_ticks, max_wheel_speed)
-    resets = {}  # received EpisodeReset samples by episode
-
     while True:
-        ports.heartbeat(episode, commands.rejected, commands.missing)
+        ports.heartbeat(plant.episode, *plant.counts())
         try:
             ports.tick_listener.timed_wait(iox.Duration.from_millis(50))
         except iox.ListenerWaitError:
@@ -130,46 +81,15 @@ def run():
         if stop or os.getppid() != PARENT_PID:
             return 0
         ticks = receive_all(ports.ticks, Tick)
-        commands.receive(receive_all(ports.wheels, WheelMsg))
-
+        # The resets after the ticks: each reset tick's reset came before it.
+        plant.receive(receive_all(ports.episodes, EpisodeReset), receive_all(ports.wheels, WheelMsg))
         for tick in ticks:
-            if tick.kind == TICK_SHUTDOWN:
-                ports.heartbeat(episode, commands.rejected, commands.missing, leaving=True)
+            out = plant.tick(tick)
+            if out == TICK_SHUTDOWN:
+                ports.heartbeat(plant.episode, *plant.counts(), leaving=True)
                 return 0
-            if tick.kind == TICK_RESET:
-                for msg in receive_all(ports.episodes, EpisodeReset):
-                    resets[msg.episode] = msg
-                reset = resets.pop(tick.episode, None)
-                if reset is None:
-                    raise DriverError(f"it2track/episode: no EpisodeReset for episode {tick.episode}")
-                if reset.scenario != 0:
-                    raise DriverError(
-                        f"it2track/episode: episode {tick.episode} selects scenario "
-                        f"{reset.scenario}; this driver only knows the run's scenario (0)"
-                    )
-                episode, pose = tick.episode, initial_pose
-                commands.start(episode, 0)
-            elif tick.kind == TICK_JOIN:
-                # A restarted service enters the running episode; the plant is already in it
-                # (it is not one that rejoins: docs/interfaces.md).
-                if episode is None or tick.episode > episode:
-                    raise DriverError(f"it2track/tick: the plant cannot join running episode {tick.episode}")
-            elif tick.kind in (TICK_STEP, TICK_FINAL):
-                if episode is None:
-                    continue  # a running episode's ticks before this process's first reset
-                if tick.episode != episode:
-                    if tick.episode < episode:
-                        continue  # a stale tick of an earlier episode
-                    raise DriverError(
-                        f"it2track/tick: expected episode {episode}, got episode {tick.episode} "
-                        f"tick {tick.tick} before its reset"
-                    )
-                if tick.tick > 0:
-                    right, left = commands.command(tick.tick)
-                    pose = integrate(pose, right, left, half_wheelbase, period)
-                ports.send_pose(episode, tick.tick, pose)
-            else:
-                raise DriverError(f"it2track/tick: unknown kind {tick.kind}")
+            if out is not None:
+                ports.send_pose(*out)
 
 
 def main():

@@ -7,7 +7,7 @@ use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the interface in `docs/interfaces.md`.
-pub const INTERFACE_VERSION: u32 = 4;
+pub const INTERFACE_VERSION: u32 = 5;
 
 /// What a tick asks of the services (`Tick::kind`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,6 +61,9 @@ pub struct EpisodeReset {
     pub parameter_count: u32,
     /// The controller's gains in gain-file order (Table II for the IT2 PID).
     pub parameters: [f64; MAX_PARAMETERS],
+    /// The run's id, random for each run: a service that outlives a run tells the next
+    /// one from its own past by it.
+    pub run: u64,
 }
 
 impl EpisodeReset {
@@ -259,7 +262,7 @@ pub const HEARTBEAT_INTERVAL_MS: u64 = 100;
 const _: () = {
     use std::mem::size_of;
     assert!(size_of::<Tick>() == 24);
-    assert!(size_of::<EpisodeReset>() == 208);
+    assert!(size_of::<EpisodeReset>() == 216);
     assert!(size_of::<ReferenceMsg>() == 56);
     assert!(size_of::<PoseMsg>() == 40);
     assert!(size_of::<ControlMsg>() == 80);

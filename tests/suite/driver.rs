@@ -51,7 +51,7 @@ fn assert_same_mse(run: &Value, sim: &Value) {
 }
 
 /// Wheel commands the plant must refuse or miss: NaN, repeated, and skipped.
-const WHEEL_FAULTS: &str = r#"
+pub const WHEEL_FAULTS: &str = r#"
 [[disturbance.data_faults]]
 signal = "wheels"
 kind = "nan"
@@ -72,7 +72,7 @@ ticks = 3
 "#;
 
 /// A service's (refused, missing) counts in a run's or sim's JSON.
-fn counts(json: &Value, service: &str) -> (u64, u64) {
+pub fn counts(json: &Value, service: &str) -> (u64, u64) {
     let services = json
         .get("supervision")
         .map_or(&json["services"], |s| &s["services"]);

@@ -18,6 +18,8 @@ mod pipeline;
 mod plots;
 mod properties;
 mod pyit2fls;
+#[cfg(feature = "zenoh")]
+mod remote;
 mod replay;
 mod report;
 mod security;

@@ -14,9 +14,9 @@ use std::path::Path;
 use std::process::{Child, ChildStderr, Command, Stdio};
 
 /// The first port a test's hosts listen on, in its own namespace.
-const PORT: u16 = 7447;
+pub const PORT: u16 = 7447;
 
-fn endpoint(port: u16) -> String {
+pub fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
 
@@ -363,7 +363,7 @@ fn bad_zenoh_settings_name_their_key() {
 }
 
 /// The paper's robust star with its plant on "another host", reached through Zenoh.
-fn remote_plant_scenario(dir: &Path, namespace: &str, port: u16, plant: &str) -> String {
+pub fn remote_plant_scenario(dir: &Path, namespace: &str, port: u16, plant: &str) -> String {
     let path = dir.join("star-robust-remote.toml");
     let base = include_str!("../../configs/paper/star-robust.toml");
     std::fs::write(
@@ -379,7 +379,7 @@ fn remote_plant_scenario(dir: &Path, namespace: &str, port: u16, plant: &str) ->
 }
 
 /// `it2track service plant` on the remote host, reaching the run's bridge at `port`.
-fn remote_plant(netns: &Netns, config: &str, port: u16) -> Child {
+pub fn remote_plant(netns: &Netns, config: &str, port: u16) -> Child {
     netns
         .it2track()
         .args([
@@ -396,7 +396,7 @@ fn remote_plant(netns: &Netns, config: &str, port: u16) -> Child {
         .expect("the remote plant starts")
 }
 
-fn paced_run(netns: &Netns, config: &str, out: &Path) -> Command {
+pub fn paced_run(netns: &Netns, config: &str, out: &Path) -> Command {
     let mut command = netns.it2track();
     command
         .args([
@@ -465,14 +465,21 @@ fn a_killed_remote_plant_is_reported_and_ends_the_episode_as_configured() {
     plant.wait().unwrap();
     let output = run.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(stderr.contains("the remote plant left"), "{stderr}");
+    assert!(
+        stderr.contains("bridge plant: the remote plant ")
+            && stderr.contains(" left: its liveliness token"),
+        "{stderr}"
+    );
     let report: Value =
         serde_json::from_slice(&output.stdout).unwrap_or_else(|e| panic!("{e}: {stderr}"));
     let faults = report["supervision"]["faults"].as_array().unwrap();
     assert_eq!(faults.len(), 1, "{report}");
     assert_eq!(faults[0]["service"], "plant", "{report}");
-    assert_eq!(
-        faults[0]["cause"], "(remote) left: its liveliness token it2track/service/plant is gone",
+    assert!(
+        faults[0]["cause"]
+            .as_str()
+            .unwrap()
+            .starts_with("(remote) left: its liveliness token is gone"),
         "{report}"
     );
     // 50 lines of ticks.csv: its header and 49 ticks.

@@ -77,17 +77,20 @@ pub fn run(json_output: bool) -> Result<()> {
                 process_state(s.pid)
             };
             let node = nodes.get(&s.name).copied().unwrap_or("missing");
-            // A process the kernel stopped, or whose node iceoryx2 sees dead, is not serving.
+            // A process the kernel stopped, or whose node iceoryx2 sees dead, is not serving;
+            // a remote service's bridge opens its node once its remote has joined.
             let state = match (process, node) {
                 ("unknown", "missing") => "waiting",
                 ("gone", _) | (_, "dead") => "dead",
                 ("stopped", _) => "stopped",
                 ("zombie", _) => "exited",
                 (_, "alive") => "running",
+                (_, "missing") if s.remote => "waiting",
                 _ => "starting",
             };
             rows.push(json!({
                 "run": run.orchestrator_pid,
+                "run_id": run.run_id,
                 "run_dir": run.run_dir.display().to_string(),
                 "name": s.name,
                 "external": s.external,

@@ -4,7 +4,7 @@ use crate::supervisor::faults::FaultRecord;
 use crate::supervisor::services::Launch;
 use crate::supervisor::Pipeline;
 use anyhow::Result;
-use it2track_services::config::scenario::Scenario;
+use it2track_services::config::resolved::resolved_json;
 use it2track_types::messages::EpisodeReset;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -28,27 +28,11 @@ pub fn absolute_arg(path_or_name: &str) -> String {
     }
 }
 
-/// What a driver in another language needs of the scenario, resolved (every default applied):
-/// `IT2TRACK_SCENARIO_JSON` (docs/interfaces.md).
-pub fn driver_json(scenario: &Scenario) -> serde_json::Value {
-    let p = scenario.initial_pose;
-    json!({
-        "name": scenario.name,
-        "period": scenario.period,
-        "steps": scenario.steps,
-        "initial_pose": [p.x, p.y, p.theta],
-        "plant": scenario.plant,
-        "limits": scenario.limits,
-    })
-}
-
 pub fn run(options: RunOptions) -> Result<()> {
     let scenario = super::load_scenario(&options.config, options.gains.as_ref())?;
-    let run_id = format!("{}-{}", scenario.name, std::process::id());
-    let run_dir = options
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("runs").join(&run_id));
+    let run_dir = options.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-{}", scenario.name, std::process::id()))
+    });
     let config = absolute_arg(&options.config);
     let mut plan_args = vec!["--config".to_string(), config.clone()];
     if let Some(g) = &options.gains {
@@ -60,15 +44,29 @@ pub fn run(options: RunOptions) -> Result<()> {
     let launch = Launch {
         plan_args,
         config: Some(config),
-        scenario_json: Some(driver_json(&scenario).to_string()),
+        scenario_json: Some(resolved_json(&scenario).to_string()),
         services: scenario.services.clone(),
         source: scenario.source.clone(),
+    };
+    let failed = |error: anyhow::Error, run_dir: &Path, supervision: serde_json::Value| {
+        // The run's JSON on every exit, a failed run's too.
+        if options.json {
+            println!(
+                "{}",
+                json!({"scenario": scenario.name, "completed": false,
+                       "error": format!("{error:#}"),
+                       "run_dir": run_dir.display().to_string(),
+                       "supervision": supervision})
+            );
+        }
+        error
     };
     let mut pipeline = Pipeline::start(
         &launch,
         &run_dir,
         Duration::from_secs(scenario.start_timeout_s),
-    )?;
+    )
+    .map_err(|e| failed(e, &run_dir, json!({"services": [], "faults": []})))?;
     pipeline.tick_deadline = Duration::from_millis(scenario.tick_deadline_ms);
     let period = options
         .tick_ms
@@ -77,16 +75,24 @@ pub fn run(options: RunOptions) -> Result<()> {
     // Hardware keeps its own time: with an external or remote service the clock is always paced.
     let paced = options.realtime || options.tick_ms.is_some() || !launch.awaited().is_empty();
     let pacing = paced.then_some(period);
-    let outcome = pipeline.episode(
+    let outcome = match pipeline.episode(
         EpisodeReset::default(),
         scenario.steps,
         pacing,
         &scenario.faults,
-    )?;
+    ) {
+        Ok(outcome) => outcome,
+        Err(e) => {
+            let supervision = json!({"services": pipeline.services(), "faults": pipeline.faults,
+                                     "run_id": pipeline.run_id()});
+            return Err(failed(e, &pipeline.run_dir, supervision));
+        }
+    };
     let run_dir = pipeline.run_dir.clone();
     let faults = pipeline.faults.clone();
+    let run_id = pipeline.run_id();
     let services = pipeline.finish()?;
-    let supervision = json!({"services": services, "faults": faults});
+    let supervision = json!({"services": services, "faults": faults, "run_id": run_id});
     let Some((result, timing)) = outcome else {
         let failed = faults.last().map_or("a service", |f| f.service.as_str());
         if options.json {

@@ -19,8 +19,9 @@ use std::sync::Arc;
 #[derive(clap::Args)]
 pub struct ServiceArgs {
     pub name: String,
-    /// The scenario of a single run.
-    #[arg(long, required_unless_present = "tuning", conflicts_with = "tuning")]
+    /// The scenario of a single run. On another host (`--zenoh`), the run refuses this
+    /// process unless its resolved scenario is the run's; without it, the run's is taken.
+    #[arg(long, required_unless_present_any = ["tuning", "zenoh", "zenoh_listen"], conflicts_with = "tuning")]
     pub config: Option<String>,
     #[arg(long)]
     pub gains: Option<PathBuf>,
@@ -45,11 +46,11 @@ pub struct ServiceArgs {
     pub namespace: Option<String>,
 }
 
-/// The scenario's `[zenoh]` section, with the endpoints and namespace given on the command line.
-pub fn zenoh_section(plan: &Plan, args: &ServiceArgs) -> Result<ZenohSection> {
+/// The scenario's `[zenoh]` section (the defaults without a scenario), with the endpoints and
+/// namespace given on the command line.
+pub fn zenoh_section(plan: Option<&Plan>, args: &ServiceArgs) -> Result<ZenohSection> {
     let mut section = plan
-        .scenarios
-        .first()
+        .and_then(|p| p.scenarios.first())
         .map(|s| s.zenoh.clone())
         .unwrap_or_default();
     if !args.zenoh.is_empty() || !args.zenoh_listen.is_empty() {
@@ -88,16 +89,20 @@ pub fn resolve(args: &ServiceArgs) -> Result<(Service, EpisodeSource)> {
 
 pub fn run(args: ServiceArgs) -> Result<()> {
     let (service, source) = resolve(&args)?;
-    let plan = Arc::new(super::plan_of(&source)?);
     let remote = !args.zenoh.is_empty() || !args.zenoh_listen.is_empty();
     let run_dir = args
         .run_dir
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs/remote"));
     if remote {
-        let section = zenoh_section(&plan, &args)?;
+        let plan = match (&source.config, &source.tuning) {
+            (None, None) => None,
+            _ => Some(Arc::new(super::plan_of(&source)?)),
+        };
+        let section = zenoh_section(plan.as_deref(), &args)?;
         return crate::remote::serve_service(service, plan, source, &run_dir, &section);
     }
+    let plan = Arc::new(super::plan_of(&source)?);
     let iox_config = args.iox_config.clone().expect("required without --zenoh");
     let rt = Runtime::start(&iox_config, service.name())?;
     match service {

@@ -26,7 +26,7 @@ pub fn require(what: &str) -> Result<()> {
 
 pub fn serve_service(
     _service: Service,
-    _plan: Arc<Plan>,
+    _plan: Option<Arc<Plan>>,
     _source: EpisodeSource,
     _run_dir: &Path,
     _section: &ZenohSection,

@@ -20,7 +20,8 @@ pub struct FaultRecord {
     pub injected_by: Option<&'static str>,
     /// The tick in flight when the failure was found.
     pub tick: u64,
-    /// Seconds from the injection to the detection (where the injection's time is known).
+    /// Seconds from the injection to the detection (where the injection's time is known);
+    /// for a remote service, from its last heartbeat (the latest the fault began).
     pub detect_s: Option<f64>,
     /// Seconds from the detection until the replacement was connected (or an external
     /// service was back).
@@ -44,13 +45,15 @@ pub struct Injection {
 
 impl FaultRecord {
     /// The record of `cause` in `service`, found at `detected_s` (epoch seconds) while `tick`
-    /// was in flight; the outcome fields are filled in as the supervisor acts.
+    /// was in flight; `since_s`, when the fault began at the latest, where no injection
+    /// says when; the outcome fields are filled in as the supervisor acts.
     pub fn new(
         service: &str,
         cause: &str,
         tick: u64,
         injection: Option<Injection>,
         detected_s: f64,
+        since_s: Option<f64>,
     ) -> Self {
         FaultRecord {
             service: service.to_string(),
@@ -60,6 +63,7 @@ impl FaultRecord {
             tick,
             detect_s: injection
                 .and_then(|i| i.at_s)
+                .or(since_s)
                 .map(|at| (detected_s - at).max(0.0)),
             recover_s: None,
             ticks_lost: 0,

@@ -3,8 +3,8 @@
 
 use super::faults::{seen_signal, take_note, take_scheduled, Injection, Scheduled};
 use super::services::{Failure, Services};
-use super::status::RunStatus;
-use anyhow::{anyhow, bail, Result};
+use super::status::{RunStatus, STATUS_INTERVAL};
+use anyhow::{anyhow, Result};
 use it2track_iceoryx2::{missing_subscribers, Ports};
 use it2track_services::config::supervision::{FaultAction, ProcessFault};
 use it2track_types::graph::{participants, Sample, Topic};
@@ -56,8 +56,25 @@ pub struct Supervisor {
 
 impl Supervisor {
     /// Waits until every topic has all its subscribers; `external` names the services
-    /// someone else starts, for the messages.
+    /// someone else starts, for the messages. A service that fails meanwhile is an error
+    /// naming it.
     pub fn wait_for_subscribers(&mut self, timeout: Duration, external: &[&str]) -> Result<()> {
+        self.await_subscribers(timeout, external)
+            .map_err(|i| match i {
+                Interruption::Failure(f, _) => {
+                    anyhow!("service {} {}", self.services.slots[f.slot].name, f.cause)
+                }
+                Interruption::Error(e) => e,
+            })
+    }
+
+    /// [`Supervisor::wait_for_subscribers`], handing a service's failure back; the status is
+    /// kept current meanwhile.
+    pub fn await_subscribers(
+        &mut self,
+        timeout: Duration,
+        external: &[&str],
+    ) -> Result<(), Interruption> {
         let deadline = Instant::now() + timeout;
         let waiting = if external.is_empty() {
             String::new()
@@ -68,26 +85,26 @@ impl Supervisor {
             )
         };
         while let Some((topic, have, need)) = missing_subscribers(self.ports.runtime())? {
-            let rt = self.ports.runtime();
-            if rt.should_stop() {
-                bail!("interrupted during start-up{waiting}");
+            if self.ports.runtime().should_stop() {
+                return Err(anyhow!("interrupted during start-up{waiting}").into());
             }
             // Heartbeats of the services already up keep them from looking hung meanwhile;
             // acknowledgements of an interrupted episode are stale.
-            match self.receive() {
-                Ok(_) => {}
-                Err(Interruption::Error(e)) => return Err(e),
-                Err(Interruption::Failure(f, _)) => bail!("{}", f.cause),
+            self.receive()?;
+            let config = self.ports.runtime().config.clone();
+            if let Some(f) = self.services.failure(&config, None)? {
+                return Err(Interruption::Failure(f, 0));
             }
-            let rt = self.ports.runtime();
-            self.services.check_alive(&rt.config)?;
+            if self.status_written.elapsed() >= STATUS_INTERVAL {
+                self.write_status()?;
+            }
             if Instant::now() > deadline {
                 let absent: Vec<&str> = participants()
                     .filter(|w| w.input(topic).is_some())
                     .map(|w| w.name)
                     .filter(|n| external.contains(n))
                     .collect();
-                bail!(
+                return Err(anyhow!(
                     "{}: only {have} of {need} subscribers connected within {:.0} s{}",
                     topic.name(),
                     timeout.as_secs_f64(),
@@ -96,7 +113,8 @@ impl Supervisor {
                     } else {
                         format!(" (not connected: {})", absent.join(", "))
                     }
-                );
+                )
+                .into());
             }
             std::thread::sleep(Duration::from_millis(2));
         }

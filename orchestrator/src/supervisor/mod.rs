@@ -48,6 +48,11 @@ pub struct Pipeline {
     pub faults: Vec<FaultRecord>,
     /// How long a tick may take before it is lost.
     pub tick_deadline: Duration,
+    /// The run's id, random: every episode reset carries it, and so do the keys of its remote
+    /// services.
+    run_id: u64,
+    /// How long an external or remote service may take to appear.
+    awaited_timeout: Duration,
 }
 
 impl Pipeline {
@@ -71,6 +76,7 @@ impl Pipeline {
                 .with_context(|| format!("cannot write {}", path.display()))?;
         }
         let isolation = Isolation::create(&run_dir)?;
+        let run_id = rand::random::<u64>();
         let mut pipeline = Pipeline {
             supervisor: None,
             isolation,
@@ -78,12 +84,14 @@ impl Pipeline {
             next_episode: 0,
             faults: Vec::new(),
             tick_deadline: TICK_DEADLINE,
+            run_id,
+            awaited_timeout: external_timeout,
         };
         let iox = pipeline.isolation.config_file.clone();
         let rt = Runtime::start(&iox, ORCHESTRATOR.name)?;
         pipeline.isolation.restrict()?;
         let ports = Ports::open(rt, &ORCHESTRATOR)?;
-        let services = Services::spawn(launch, &pipeline.run_dir, &iox)?;
+        let services = Services::spawn(launch, &pipeline.run_dir, &iox, run_id)?;
         let external = launch.external();
         if !external.is_empty() {
             eprintln!(
@@ -95,6 +103,7 @@ impl Pipeline {
         let awaited = launch.awaited();
         let status = RunStatus {
             orchestrator_pid: std::process::id(),
+            run_id: pipeline.run_id(),
             run_dir: pipeline.run_dir.clone(),
             iox_config: iox,
             episode: 0,
@@ -129,6 +138,11 @@ impl Pipeline {
         &self.isolation.config_file
     }
 
+    /// The run's id as its keys and its status show it: 16 hex digits.
+    pub fn run_id(&self) -> String {
+        format!("{:016x}", self.run_id)
+    }
+
     /// Every service's pid, restarts and counts.
     pub fn services(&self) -> Vec<ServiceStatus> {
         self.supervisor
@@ -152,7 +166,11 @@ impl Pipeline {
         loop {
             let episode = self.next_episode;
             self.next_episode += 1;
-            let attempt = EpisodeReset { episode, ..reset };
+            let attempt = EpisodeReset {
+                episode,
+                run: self.run_id,
+                ..reset
+            };
             let tick_deadline = self.tick_deadline;
             let supervisor = self.supervisor.as_mut().expect("a started pipeline");
             match supervisor.attempt(
@@ -192,59 +210,102 @@ impl Pipeline {
     }
 
     /// Handles `failure` found at `tick` of episode attempt `episode`: keeps the attempt's
-    /// log, restarts the service after its delay, or gives up. False when a service that is
-    /// not required failed for good.
+    /// log, restarts the service after its delay, or gives up. A restarted service that fails
+    /// again before it is back (a remote one that does not join in time) is handled so in
+    /// turn, against the same restart budget. False when a service that is not required
+    /// failed for good.
     fn recover(
         &mut self,
-        failure: Failure,
+        mut failure: Failure,
         tick: u64,
         episode: u64,
         injection: Option<faults::Injection>,
     ) -> Result<bool> {
-        let detected = Instant::now();
         let attempt_log = self.keep_attempt_log(episode)?;
         let s = self.supervisor.as_mut().expect("a started pipeline");
         let i = failure.slot;
         let name = s.services.slots[i].name;
-        s.services.slots[i].fault = Some(failure.cause.clone());
-        s.write_status()?;
-        // A hung process is killed; an exited one is reaped.
-        s.services.stop_for_good(i);
+        let since = |f: &Failure| f.remote_since_s;
         let mut record = FaultRecord {
             ticks_lost: tick,
             attempt_log,
-            ..FaultRecord::new(name, &failure.cause, tick, injection, status::epoch_s())
+            ..FaultRecord::new(
+                name,
+                &failure.cause,
+                tick,
+                injection,
+                status::epoch_s(),
+                since(&failure),
+            )
         };
-        if let Err(reason) = s.services.may_restart(&failure) {
-            record.action = format!("failed for good: {reason}");
-            let required = s.services.slots[i].spec.required;
-            self.faults.push(record);
-            if required {
-                bail!(
-                    "service {name} {} at tick {tick}, and {reason}",
-                    failure.cause
-                );
+        // A remote or external service may take as long to be back as it took to appear.
+        let timeout = match s.services.slots[i].spec.remote {
+            true => self.awaited_timeout.max(START_TIMEOUT),
+            false => START_TIMEOUT,
+        };
+        loop {
+            let detected = Instant::now();
+            s.services.slots[i].fault = Some(failure.cause.clone());
+            s.write_status()?;
+            // A hung process is killed; an exited one is reaped.
+            s.services.stop_for_good(i);
+            if let Err(reason) = s.services.may_restart(&failure) {
+                record.action = format!("failed for good: {reason}");
+                let required = s.services.slots[i].spec.required;
+                self.faults.push(record);
+                if required {
+                    bail!(
+                        "service {name} {} at tick {tick}, and {reason}",
+                        failure.cause
+                    );
+                }
+                return Ok(false);
             }
-            return Ok(false);
+            let delay = s.services.restart_delay(i);
+            s.ports
+                .runtime()
+                .node
+                .blocking_cleanup_dead_nodes(Duration::from_millis(100));
+            std::thread::sleep(delay);
+            s.services.start(i)?;
+            s.services.count_restart(i);
+            s.write_status()?;
+            match s.await_subscribers(timeout, &[]) {
+                Ok(()) => {
+                    record.recover_s = Some(detected.elapsed().as_secs_f64());
+                    record.action = format!(
+                        "restarted after {} ms; the episode runs again from tick 0",
+                        delay.as_millis()
+                    );
+                    self.faults.push(record);
+                    s.services.slots[i].fault = None;
+                    s.write_status()?;
+                    return Ok(true);
+                }
+                Err(Interruption::Failure(again, _)) if again.slot == i => {
+                    record.action = format!(
+                        "restarted after {} ms; it failed again before it was back",
+                        delay.as_millis()
+                    );
+                    self.faults.push(record);
+                    record = FaultRecord::new(
+                        name,
+                        &again.cause,
+                        tick,
+                        None,
+                        status::epoch_s(),
+                        since(&again),
+                    );
+                    failure = again;
+                }
+                Err(Interruption::Failure(other, _)) => bail!(
+                    "service {} {}",
+                    s.services.slots[other.slot].name,
+                    other.cause
+                ),
+                Err(Interruption::Error(e)) => return Err(e),
+            }
         }
-        let delay = s.services.restart_delay(i);
-        s.ports
-            .runtime()
-            .node
-            .blocking_cleanup_dead_nodes(Duration::from_millis(100));
-        std::thread::sleep(delay);
-        s.services.start(i)?;
-        s.services.count_restart(i);
-        s.wait_for_subscribers(START_TIMEOUT, &[])?;
-        record.recover_s = Some(detected.elapsed().as_secs_f64());
-        record.action = format!(
-            "restarted after {} ms; the episode runs again from tick 0",
-            delay.as_millis()
-        );
-        self.faults.push(record);
-        s.services.slots[i].fault = None;
-        s.write_status()?;
-        Ok(true)
     }
 
     /// Renames the interrupted attempt's tick logs to `ticks.attempt-<episode>.*`; returns

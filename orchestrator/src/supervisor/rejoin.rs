@@ -50,6 +50,7 @@ impl Rejoin {
             status: None,
             pid: None,
             external_hang: false,
+            remote_since_s: None,
         }
     }
 }
@@ -78,6 +79,7 @@ impl Supervisor {
             tick,
             injection,
             epoch_s(),
+            failure.remote_since_s,
         );
         let way = if failure.external_hang {
             let window = Duration::from_secs_f64(self.services.slots[i].spec.restart_window_s);
@@ -156,6 +158,7 @@ impl Supervisor {
                         status: None,
                         pid: None,
                         external_hang: false,
+                        remote_since_s: None,
                     };
                     return Err(Interruption::Failure(failure, k));
                 }

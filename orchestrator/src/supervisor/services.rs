@@ -4,7 +4,7 @@
 use super::status::{epoch_s, ServiceStatus};
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::Config;
-use it2track_iceoryx2::{node_states, ORCHESTRATOR_PID_VAR};
+use it2track_iceoryx2::{node_states, ORCHESTRATOR_PID_VAR, RUN_ID_VAR};
 use it2track_services::config::supervision::{RestartPolicy, ServiceSpec};
 use it2track_types::graph::Service;
 use it2track_types::messages::Heartbeat;
@@ -111,6 +111,9 @@ pub struct Failure {
     pub pid: Option<u32>,
     /// An external service that stopped sending heartbeats: it may come back.
     pub external_hang: bool,
+    /// For a remote service, whose faults the orchestrator cannot time: when its last
+    /// heartbeat came (epoch seconds), the latest the fault can have begun.
+    pub remote_since_s: Option<f64>,
 }
 
 /// What every spawn of a service needs.
@@ -121,6 +124,7 @@ struct LaunchArgs {
     scenario_json: Option<String>,
     run_dir: PathBuf,
     iox: PathBuf,
+    run_id: u64,
 }
 
 /// The service processes of a run, and how to start each again.
@@ -146,7 +150,7 @@ fn find_program(program: &str) -> Option<PathBuf> {
 impl Services {
     /// Starts every service that is not external; checks every program first, so that a
     /// missing one fails before anything starts.
-    pub fn spawn(launch: &Launch, run_dir: &Path, iox: &Path) -> Result<Services> {
+    pub fn spawn(launch: &Launch, run_dir: &Path, iox: &Path, run_id: u64) -> Result<Services> {
         let exe = std::env::current_exe().context("cannot find the it2track executable")?;
         for (name, spec) in &launch.services {
             if let Some(program) = spec.command.as_ref().map(|c| &c[0]) {
@@ -183,6 +187,7 @@ impl Services {
                 scenario_json: launch.scenario_json.clone(),
                 run_dir: run_dir.to_path_buf(),
                 iox: iox.to_path_buf(),
+                run_id,
             },
         };
         for i in 0..services.slots.len() {
@@ -226,6 +231,7 @@ impl Services {
             .env(ORCHESTRATOR_PID_VAR, std::process::id().to_string())
             .env("IT2TRACK_IOX_CONFIG", &a.iox)
             .env("IT2TRACK_RUN_DIR", &a.run_dir)
+            .env(RUN_ID_VAR, format!("{:016x}", a.run_id))
             .env("IT2TRACK_CONFIG", a.config.clone().unwrap_or_default())
             .env(
                 "IT2TRACK_SCENARIO_JSON",
@@ -306,6 +312,7 @@ impl Services {
                         status: None,
                         pid: slot.external_pid,
                         external_hang: false,
+                        remote_since_s: None,
                     })
                 }
                 _ => {}
@@ -325,6 +332,7 @@ impl Services {
                 continue;
             }
             let pid = slot.child.as_ref().map(Child::id).or(slot.external_pid);
+            let remote_since_s = slot.heartbeat.filter(|_| slot.spec.remote).map(|h| h.1);
             if let Some(child) = slot.child.as_mut() {
                 if let Some(status) = child.try_wait()? {
                     let left = Service::from_name(slot.name)
@@ -338,6 +346,7 @@ impl Services {
                         status: Some(status),
                         pid,
                         external_hang: false,
+                        remote_since_s,
                     }));
                 }
             }
@@ -356,19 +365,12 @@ impl Services {
                         status: None,
                         pid,
                         external_hang: external,
+                        remote_since_s,
                     }));
                 }
             }
         }
         Ok(None)
-    }
-
-    /// An error naming the first service that has exited or hung (during start-up).
-    pub fn check_alive(&mut self, config: &Config) -> Result<()> {
-        match self.failure(config, None)? {
-            Some(f) => bail!("service {} {}", self.slots[f.slot].name, f.cause),
-            None => Ok(()),
-        }
     }
 
     /// Sends `signal` to slot `i`'s process.

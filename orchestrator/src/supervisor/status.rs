@@ -12,6 +12,9 @@ pub const STATUS_INTERVAL: Duration = Duration::from_millis(200);
 #[derive(serde::Serialize, serde::Deserialize)]
 pub struct RunStatus {
     pub orchestrator_pid: u32,
+    /// The run's id (16 hex digits), which its episode resets and remote keys carry.
+    #[serde(default)]
+    pub run_id: String,
     pub run_dir: PathBuf,
     pub iox_config: PathBuf,
     pub episode: u64,

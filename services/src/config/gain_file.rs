@@ -1,7 +1,7 @@
 //! Gain-set files: the gains by name, and a free-form record of where they came from.
 
 use super::error::{parse, ConfigError, KeyProblem};
-use super::source::{Located, GAINS};
+use super::source::{Located, Origin, GAINS};
 use crate::model::gains::{Gains, KanayamaGains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -98,6 +98,15 @@ impl GainFile {
     /// A gain set named on the command line (`--gains`).
     pub fn locate_arg(name: &str) -> Result<(GainFile, String), ConfigError> {
         Self::from_located(GAINS.locate_arg(name, "--gains")?)
+    }
+
+    /// A gain set's TOML text, as another host read it; `label` names it in errors.
+    pub fn from_toml(text: &str, label: &str) -> Result<GainFile, ConfigError> {
+        Ok(Self::from_located(Located {
+            text: text.to_string(),
+            origin: Origin::Embedded(label.to_string()),
+        })?
+        .0)
     }
 
     fn from_located(located: Located) -> Result<(GainFile, String), ConfigError> {

@@ -4,6 +4,7 @@
 pub mod arrays;
 pub mod error;
 pub mod gain_file;
+pub mod resolved;
 pub mod scenario;
 pub mod source;
 pub mod supervision;

@@ -89,6 +89,14 @@ pub fn is_tcp_endpoint(endpoint: &str) -> bool {
         .is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok())
 }
 
+/// Whether `id` can be one chunk of a key: 1 to 64 letters, digits, `-` and `_`.
+pub fn is_key_chunk(id: &str) -> bool {
+    (1..=64).contains(&id.len())
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -117,5 +125,13 @@ mod tests {
             ..ZenohSection::default()
         };
         assert_eq!(section.validate().unwrap_err().0, "lease_ms");
+    }
+
+    #[test]
+    fn key_chunks_are_plain() {
+        assert!(is_key_chunk("a1b2-c_3"));
+        for bad in ["", "a/b", "a*", "x".repeat(65).as_str()] {
+            assert!(!is_key_chunk(bad), "{bad}");
+        }
     }
 }

@@ -11,7 +11,9 @@ mod wait;
 
 pub use port::{open_topic, Input, Output, Payload, TopicService, SUBSCRIBER_BUFFER};
 pub use ports::{attach, host, missing_subscribers, node_states, Ports};
-pub use runtime::{load_run_config, stop_flag, Runtime, ORCHESTRATOR_PID_VAR};
+pub use runtime::{
+    load_run_config, orchestrator_gone, stop_flag, Runtime, ORCHESTRATOR_PID_VAR, RUN_ID_VAR,
+};
 pub use wait::wait_loop;
 
 /// A failure of iceoryx2 or of the run's config.

@@ -36,6 +36,14 @@ pub fn load_run_config(path: &Path) -> Result<Config, TransportError> {
 /// Environment variable with the pid of the orchestrator that started this process.
 pub const ORCHESTRATOR_PID_VAR: &str = "IT2TRACK_ORCHESTRATOR_PID";
 
+/// Environment variable with the id of the run that started this process (16 hex digits).
+pub const RUN_ID_VAR: &str = "IT2TRACK_RUN_ID";
+
+/// Whether the orchestrator that started this process is gone (it is no longer the parent).
+pub fn orchestrator_gone() -> bool {
+    std::os::unix::process::parent_id() != orchestrator_pid()
+}
+
 /// The process whose exit ends this one: the orchestrator named in the environment (so a
 /// child that starts after its orchestrator died notices), else the parent at start.
 fn orchestrator_pid() -> u32 {

@@ -1,41 +1,98 @@
 //! A service on another host: its node's ports on Zenoh keys, and the bridge on the run's
 //! host that carries the same samples between those keys and the run's iceoryx2 topics.
 //!
-//! Keys, under the session's namespace: a service publishes each output under its topic's
-//! name (`it2track/plant/pose`, `it2track/heartbeat`); it reads each input from
-//! `it2track/for/<service>/<topic name without it2track/>` (`it2track/for/plant/tick`),
-//! which only its bridge writes; it holds the liveliness token `it2track/service/<service>`
-//! while it runs. A payload is the topic's bytes, exactly as on iceoryx2.
+//! Every key of a run lies under `it2track/run/<run>/<service>/` (and the session's
+//! namespace), `<run>` the run's id in 16 hex digits:
+//! - `bridge`: the bridge's liveliness token, held while the run's side waits or carries;
+//! - `scenario`: the bridge's queryable, answering with the run's [`Offer`];
+//! - `join`: the bridge's queryable, answering a [`JoinRequest`] with a [`JoinReply`]: it
+//!   admits one remote, whose resolved scenario is the run's;
+//! - `in/<topic without it2track/>` (`in/tick`): each input, written by the bridge alone;
+//! - `out/<remote>/<topic without it2track/>` (`out/<remote>/plant/pose`): each output of
+//!   the admitted remote, the only one the bridge reads;
+//! - `remote/<remote>`: the admitted remote's liveliness token.
+//!
+//! A payload is the topic's bytes, exactly as on iceoryx2.
 
+use crate::handshake::{JoinReply, JoinRequest, Offer};
 use crate::session::ZenohError;
+use it2track_services::config::resolved::differences;
+use it2track_services::config::zenoh::is_key_chunk;
 use it2track_services::node::host::Transport;
 use it2track_services::node::{NodeError, Outbox};
 use it2track_types::graph::{Sample, Service, Topic, Wakes, Wiring};
 use it2track_types::messages::TickKind;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{mpsc, Arc};
+use serde_json::Value;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::query::Queryable;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
-/// Where `service` reads `topic`.
-pub fn input_key(service: Service, topic: Topic) -> String {
+/// How a bridge exits when its remote service left, so the orchestrator can say so.
+pub const LEFT_EXIT_CODE: i32 = 3;
+/// How a bridge exits when no remote service joined within `zenoh.wait_s`.
+pub const ABSENT_EXIT_CODE: i32 = 4;
+
+/// A run's id as its keys carry it.
+pub fn run_chunk(run: u64) -> String {
+    format!("{run:016x}")
+}
+
+/// The run's id in `chunk`.
+pub fn parse_run(chunk: &str) -> Option<u64> {
+    (chunk.len() == 16)
+        .then(|| u64::from_str_radix(chunk, 16).ok())
+        .flatten()
+}
+
+fn prefix(run: u64, service: Service) -> String {
+    format!("it2track/run/{}/{}", run_chunk(run), service.name())
+}
+
+fn topic_chunk(topic: Topic) -> &'static str {
     let name = topic.name();
+    name.strip_prefix("it2track/").unwrap_or(name)
+}
+
+/// The bridge's token: the run's side of `service`, alive.
+pub fn bridge_key(run: u64, service: Service) -> String {
+    format!("{}/bridge", prefix(run, service))
+}
+
+/// Every run's bridge token for `service`: how a remote finds the runs that wait for it.
+pub fn runs_key(service: Service) -> String {
+    format!("it2track/run/*/{}/bridge", service.name())
+}
+
+pub fn scenario_key(run: u64, service: Service) -> String {
+    format!("{}/scenario", prefix(run, service))
+}
+
+pub fn join_key(run: u64, service: Service) -> String {
+    format!("{}/join", prefix(run, service))
+}
+
+/// Where `service` reads `topic` in `run`.
+pub fn input_key(run: u64, service: Service, topic: Topic) -> String {
+    format!("{}/in/{}", prefix(run, service), topic_chunk(topic))
+}
+
+/// Where the admitted `remote` writes `topic`.
+pub fn output_key(run: u64, service: Service, remote: &str, topic: Topic) -> String {
     format!(
-        "it2track/for/{}/{}",
-        service.name(),
-        name.strip_prefix("it2track/").unwrap_or(name)
+        "{}/out/{remote}/{}",
+        prefix(run, service),
+        topic_chunk(topic)
     )
 }
 
-/// How a bridge exits when its remote service left, so the orchestrator can say so.
-pub const LEFT_EXIT_CODE: i32 = 3;
-
-/// The liveliness token `service` holds while it runs.
-pub fn token_key(service: Service) -> String {
-    format!("it2track/service/{}", service.name())
+/// The liveliness token of the admitted `remote`.
+pub fn remote_key(run: u64, service: Service, remote: &str) -> String {
+    format!("{}/remote/{remote}", prefix(run, service))
 }
 
 fn declare(what: String) -> impl FnOnce(zenoh::Error) -> ZenohError {
@@ -47,12 +104,17 @@ fn declare(what: String) -> impl FnOnce(zenoh::Error) -> ZenohError {
 
 type Arrival = Result<Sample, String>;
 
-/// How often a bridge looks for samples from the remote side while the run's side is quiet.
+/// How often a bridge looks for samples from the remote side while the run's side is quiet,
+/// and how often a waiting side looks again.
 const POLL: Duration = Duration::from_millis(1);
+const WAIT_POLL: Duration = Duration::from_millis(5);
 
 /// How long a bridge waits for the answer to a sample that wakes the remote service, before
 /// it looks at the run's side again.
 const REPLY_WAIT: Duration = Duration::from_millis(5);
+
+/// How long a query of the handshake may take.
+const QUERY_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Subscribes to `key`; every sample goes to `arrivals` as a sample of `topic`.
 fn subscribe(
@@ -93,7 +155,157 @@ fn put(publisher: &Publisher<'_>, sample: &Sample) -> Result<(), NodeError> {
     })
 }
 
-/// A node's ports on Zenoh: the service's side on the remote host.
+fn token(session: &Session, key: String) -> Result<LivelinessToken, ZenohError> {
+    let what = format!("the liveliness token {key}");
+    session
+        .liveliness()
+        .declare_token(key)
+        .wait()
+        .map_err(declare(what))
+}
+
+/// A liveliness token watched from the other side: not yet seen, alive, or gone. Gone is
+/// for good: a token declared again under the same key is another process's, to be met anew.
+struct Presence {
+    state: Arc<AtomicU8>,
+    key: String,
+    _subscriber: Subscriber<()>,
+}
+
+const UNSEEN: u8 = 0;
+const ALIVE: u8 = 1;
+const GONE: u8 = 2;
+
+impl Presence {
+    fn watch(session: &Session, key: String) -> Result<Presence, ZenohError> {
+        let state = Arc::new(AtomicU8::new(UNSEEN));
+        let seen = state.clone();
+        let subscriber = session
+            .liveliness()
+            .declare_subscriber(key.clone())
+            .history(true)
+            .callback(move |s| {
+                let next = match s.kind() {
+                    SampleKind::Put => ALIVE,
+                    SampleKind::Delete => GONE,
+                };
+                let _ = seen.fetch_update(Ordering::SeqCst, Ordering::SeqCst, |now| {
+                    (now != GONE).then_some(next)
+                });
+            })
+            .wait()
+            .map_err(declare(format!("a liveliness subscriber on {key}")))?;
+        Ok(Presence {
+            state,
+            key,
+            _subscriber: subscriber,
+        })
+    }
+
+    fn alive(&self) -> bool {
+        self.state.load(Ordering::SeqCst) == ALIVE
+    }
+
+    fn gone(&self) -> bool {
+        self.state.load(Ordering::SeqCst) == GONE
+    }
+}
+
+/// How a remote's time in a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// The run's shutdown tick came: the run is over.
+    Finished,
+    /// The run's side went away without a shutdown tick (the run was killed, its bridge
+    /// restarted, or the network lost): another run, or this one again, may come.
+    RunGone,
+    /// SIGINT or SIGTERM.
+    Stopped,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum JoinError {
+    #[error(transparent)]
+    Zenoh(#[from] ZenohError),
+    /// The run refused this remote: another serves it, or its scenario is not the run's.
+    #[error("{0}")]
+    Refused(String),
+    /// The run's side did not answer (it went away meanwhile).
+    #[error("run {0} did not answer its join request")]
+    NoAnswer(String),
+}
+
+/// The first reply to a query of `key` with `payload`, as JSON; `None` without one.
+fn ask<T: serde::de::DeserializeOwned>(
+    session: &Session,
+    key: &str,
+    payload: Option<Vec<u8>>,
+) -> Result<Option<T>, ZenohError> {
+    let query = session.get(key).timeout(QUERY_TIMEOUT);
+    let replies = match payload {
+        Some(p) => query.payload(p).wait(),
+        None => query.wait(),
+    }
+    .map_err(declare(format!("a query of {key}")))?;
+    while let Ok(reply) = replies.recv() {
+        if let Ok(sample) = reply.result() {
+            let answer = serde_json::from_slice(&sample.payload().to_bytes()).map_err(|e| {
+                ZenohError::Declare {
+                    what: format!("the answer to {key}"),
+                    problem: format!("not the JSON it2track answers with: {e}"),
+                }
+            })?;
+            return Ok(Some(answer));
+        }
+    }
+    Ok(None)
+}
+
+/// Waits until a run waits for `service`, and returns its offer; `None` once `stop` is set.
+pub fn await_run(
+    session: &Session,
+    service: Service,
+    stop: &AtomicBool,
+) -> Result<Option<Offer>, ZenohError> {
+    let key = runs_key(service);
+    let (sender, changes) = mpsc::channel();
+    let _subscriber = session
+        .liveliness()
+        .declare_subscriber(key.clone())
+        .history(true)
+        .callback(move |s| {
+            let run = s.key_expr().as_str().split('/').nth(2).and_then(parse_run);
+            if let Some(run) = run {
+                let _ = sender.send((run, s.kind() == SampleKind::Put));
+            }
+        })
+        .wait()
+        .map_err(declare(format!("a liveliness subscriber on {key}")))?;
+    let mut waiting: Vec<u64> = Vec::new();
+    while !stop.load(Ordering::SeqCst) {
+        match changes.recv_timeout(WAIT_POLL * 20) {
+            Ok((run, true)) => waiting.push(run),
+            Ok((run, false)) => waiting.retain(|r| *r != run),
+            Err(_) => {}
+        }
+        while let Ok((run, alive)) = changes.try_recv() {
+            waiting.retain(|r| *r != run);
+            if alive {
+                waiting.push(run);
+            }
+        }
+        if let Some(&run) = waiting.first() {
+            match ask::<Offer>(session, &scenario_key(run, service), None)? {
+                Some(offer) => return Ok(Some(offer)),
+                // Gone meanwhile.
+                None => waiting.retain(|r| *r != run),
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// A node's ports on Zenoh: the service's side on the remote host, in one run.
 pub struct RemotePorts {
     wiring: &'static Wiring,
     publishers: Vec<(Topic, Publisher<'static>)>,
@@ -101,44 +313,78 @@ pub struct RemotePorts {
     /// Received, not yet handed to the node.
     held: Vec<Sample>,
     stop: Arc<AtomicBool>,
+    run: u64,
+    bridge: Presence,
+    finished: bool,
     _subscribers: Vec<Subscriber<()>>,
     _token: LivelinessToken,
 }
 
 impl RemotePorts {
-    /// Subscribes to the service's inputs, declares its outputs, then its token: once the
-    /// bridge sees the token, nothing it sends is lost.
-    pub fn open(
+    /// Asks the run of `offer` to admit this process as its `service`, running `scenario`
+    /// (resolved); once admitted, subscribes to the service's inputs, declares its outputs,
+    /// then its token: once the bridge sees the token, nothing it sends is lost.
+    pub fn join(
         session: &Session,
         service: Service,
+        offer: &Offer,
+        scenario: Value,
         stop: Arc<AtomicBool>,
-    ) -> Result<RemotePorts, ZenohError> {
+    ) -> Result<RemotePorts, JoinError> {
+        let run = parse_run(&offer.run).ok_or_else(|| {
+            JoinError::Refused(format!("the offer names no run id: {:?}", offer.run))
+        })?;
+        let remote = session.zid().to_string();
+        let bridge = Presence::watch(session, bridge_key(run, service))?;
+        let request = JoinRequest {
+            remote: remote.clone(),
+            pid: std::process::id(),
+            scenario,
+        };
+        let payload = serde_json::to_vec(&request).expect("a request serializes");
+        let reply: JoinReply = ask(session, &join_key(run, service), Some(payload))?
+            .ok_or_else(|| JoinError::NoAnswer(offer.run.clone()))?;
+        if !reply.admitted {
+            return Err(JoinError::Refused(
+                reply.reason.unwrap_or_else(|| "no reason given".into()),
+            ));
+        }
         let wiring = service.wiring();
         let (sender, arrivals) = mpsc::channel();
         let subscribers = wiring
             .subscribes
             .iter()
-            .map(|i| subscribe(session, input_key(service, i.topic), i.topic, &sender))
+            .map(|i| subscribe(session, input_key(run, service, i.topic), i.topic, &sender))
             .collect::<Result<Vec<_>, _>>()?;
         let publishers = wiring
             .publishes
             .iter()
-            .map(|&t| Ok((t, publisher(session, t.name().to_string())?)))
+            .map(|&t| Ok((t, publisher(session, output_key(run, service, &remote, t))?)))
             .collect::<Result<Vec<_>, ZenohError>>()?;
-        let token = session
-            .liveliness()
-            .declare_token(token_key(service))
-            .wait()
-            .map_err(declare(format!("the token {}", token_key(service))))?;
+        let token = token(session, remote_key(run, service, &remote))?;
         Ok(RemotePorts {
             wiring,
             publishers,
             arrivals,
             held: Vec::new(),
             stop,
+            run,
+            bridge,
+            finished: false,
             _subscribers: subscribers,
             _token: token,
         })
+    }
+
+    /// How the run ended for this remote, once [`Transport::should_stop`] said so.
+    pub fn outcome(&self) -> Outcome {
+        if self.finished {
+            Outcome::Finished
+        } else if self.stop.load(Ordering::SeqCst) {
+            Outcome::Stopped
+        } else {
+            Outcome::RunGone
+        }
     }
 
     fn subscription(&self, topic: Topic) -> Option<usize> {
@@ -146,7 +392,20 @@ impl RemotePorts {
     }
 
     fn take(&mut self, arrival: Arrival) -> Result<(), NodeError> {
-        self.held.push(arrival.map_err(NodeError::Transport)?);
+        let sample = arrival.map_err(NodeError::Transport)?;
+        match &sample {
+            Sample::Episode(reset) if reset.run != self.run => {
+                return Err(NodeError::Protocol(format!(
+                    "{}: an episode reset of run {} on the keys of run {}",
+                    self.wiring.name,
+                    run_chunk(reset.run),
+                    run_chunk(self.run)
+                )))
+            }
+            Sample::Tick(t) if t.kind == TickKind::Shutdown as u32 => self.finished = true,
+            _ => {}
+        }
+        self.held.push(sample);
         Ok(())
     }
 
@@ -190,16 +449,19 @@ impl Transport for RemotePorts {
         let until = Instant::now() + timeout;
         while !self.ready(awaited) && !self.should_stop() {
             let left = until.saturating_duration_since(Instant::now());
-            match self.arrivals.recv_timeout(left) {
+            match self.arrivals.recv_timeout(left.min(WAIT_POLL * 10)) {
                 Ok(arrival) => self.take(arrival)?,
-                Err(_) => break,
+                Err(_) if left.is_zero() => break,
+                Err(_) => {}
             }
         }
         Ok(())
     }
 
+    /// Also once the run's side is gone (unless its shutdown tick came first: then the
+    /// node leaves as usual).
     fn should_stop(&self) -> bool {
-        self.stop.load(Ordering::SeqCst)
+        self.stop.load(Ordering::SeqCst) || (self.bridge.gone() && !self.finished)
     }
 }
 
@@ -207,18 +469,25 @@ impl Transport for RemotePorts {
 pub enum BridgeError {
     #[error(transparent)]
     Zenoh(#[from] ZenohError),
-    #[error("no remote {service} appeared within {waited_s:.1} s (no liveliness token {token} in namespace {namespace})")]
+    #[error("no remote {service} joined within {waited_s:.1} s (run {run} waits on {key} in namespace {namespace}){refused}")]
     NeverCame {
         service: &'static str,
-        token: String,
+        run: String,
+        key: String,
         namespace: String,
         waited_s: f64,
+        /// The remotes refused meanwhile, and why.
+        refused: String,
     },
-    #[error("the remote {service} left: its liveliness token {token} is gone")]
+    #[error("the remote {service} {remote} left: its liveliness token {token} is gone")]
     Left {
         service: &'static str,
+        remote: String,
         token: String,
     },
+    /// The run's side stopped (a signal, or the orchestrator is gone) while it waited.
+    #[error("stopped while waiting for the remote {0}")]
+    Stopped(&'static str),
     #[error(transparent)]
     Node(#[from] NodeError),
     /// The run's side failed.
@@ -229,87 +498,170 @@ pub enum BridgeError {
 /// What a bridge does on the run's transport.
 pub type Carry<'a> = dyn FnMut(&mut dyn Transport) -> Result<(), BridgeError> + 'a;
 
-/// Watches `service`'s token: true while it is held.
-struct Presence {
-    changes: mpsc::Receiver<bool>,
-    alive: bool,
-    _subscriber: zenoh::pubsub::Subscriber<()>,
+/// The run a bridge stands in for.
+pub struct BridgeRun<'a> {
+    pub run: u64,
+    pub service: Service,
+    pub offer: &'a Offer,
+    pub namespace: &'a str,
+    /// How long to wait for a remote to join.
+    pub wait: Duration,
+    /// True while the run's side goes on (no signal came, its orchestrator lives).
+    pub going: &'a dyn Fn() -> bool,
+    /// Says what the bridge refused or noticed (the run's log).
+    pub report: &'a dyn Fn(&str),
 }
 
-impl Presence {
-    fn watch(session: &Session, service: Service) -> Result<Presence, ZenohError> {
-        let (sender, changes) = mpsc::channel();
-        let subscriber = session
-            .liveliness()
-            .declare_subscriber(token_key(service))
-            .history(true)
-            .callback(move |s| {
-                let _ = sender.send(s.kind() == SampleKind::Put);
-            })
-            .wait()
-            .map_err(declare(format!(
-                "a liveliness subscriber on {}",
-                token_key(service)
-            )))?;
-        Ok(Presence {
-            changes,
-            alive: false,
-            _subscriber: subscriber,
+/// The run's join queryable: admits the first remote whose scenario is the run's, and
+/// refuses every other, reporting each refusal on `refusals`.
+fn admission(
+    session: &Session,
+    r: &BridgeRun<'_>,
+    admitted: Arc<Mutex<Option<String>>>,
+    refusals: mpsc::Sender<String>,
+) -> Result<Queryable<()>, ZenohError> {
+    let key = join_key(r.run, r.service);
+    let ours = r.offer.scenario.clone();
+    let service = r.service.name();
+    session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let request = query.payload().map(|p| p.to_bytes());
+            let decision = match request
+                .as_deref()
+                .map(serde_json::from_slice::<JoinRequest>)
+            {
+                None => Err((
+                    "(unknown)".to_string(),
+                    "the request has no payload".to_string(),
+                )),
+                Some(Err(e)) => Err(("(unknown)".into(), format!("not a join request: {e}"))),
+                Some(Ok(request)) => decide(&request, &ours, service, &admitted)
+                    .map_err(|why| (format!("{} (pid {})", request.remote, request.pid), why)),
+            };
+            let reply = match decision {
+                Ok(()) => JoinReply {
+                    admitted: true,
+                    reason: None,
+                },
+                Err((who, why)) => {
+                    let _ = refusals.send(format!("refused remote {service} {who}: {why}"));
+                    JoinReply {
+                        admitted: false,
+                        reason: Some(why),
+                    }
+                }
+            };
+            let payload = serde_json::to_vec(&reply).expect("a reply serializes");
+            let _ = query.reply(query.key_expr().clone(), payload).wait();
         })
-    }
+        .wait()
+        .map_err(declare(format!("a queryable on {key}")))
+}
 
-    fn update(&mut self) {
-        while let Ok(alive) = self.changes.try_recv() {
-            self.alive = alive;
-        }
+fn decide(
+    request: &JoinRequest,
+    ours: &Value,
+    service: &str,
+    admitted: &Mutex<Option<String>>,
+) -> Result<(), String> {
+    if !is_key_chunk(&request.remote) {
+        return Err(format!(
+            "its id {:?} is not a key chunk (1 to 64 letters, digits, - and _)",
+            request.remote
+        ));
     }
-
-    fn wait_for(&mut self, timeout: Duration) -> bool {
-        let until = Instant::now() + timeout;
-        while !self.alive {
-            let left = until.saturating_duration_since(Instant::now());
-            match self.changes.recv_timeout(left) {
-                Ok(alive) => self.alive = alive,
-                Err(_) => return false,
-            }
+    let differ = differences(ours, &request.scenario);
+    if !differ.is_empty() {
+        return Err(format!(
+            "its resolved scenario is not the run's: {}",
+            differ.join("; ")
+        ));
+    }
+    let mut admitted = admitted.lock().expect("not poisoned");
+    match admitted.as_deref() {
+        Some(other) if other != request.remote => Err(format!(
+            "the run's {service} is already served by remote {other}"
+        )),
+        _ => {
+            *admitted = Some(request.remote.clone());
+            Ok(())
         }
-        true
     }
 }
 
-/// The run's side of a remote service: waits up to `wait` for its token, then calls
+/// The run's side of a remote service: declares the run's token and serves its offer and its
+/// admission; waits up to `wait` for a remote to join and hold its token, then calls
 /// `attach` for the service's ports on the run's transport and carries samples both ways
-/// until `stop`, or until the token goes. Heartbeats are passed on with this process's
-/// pid, the process the orchestrator supervises.
+/// until the run's side stops, or until the remote's token goes. Heartbeats are passed on
+/// with this process's pid, the process the orchestrator supervises.
 pub fn bridge(
     session: &Session,
-    namespace: &str,
-    service: Service,
-    wait: Duration,
-    stop: &AtomicBool,
+    r: &BridgeRun<'_>,
     attach: impl FnOnce(&mut Carry<'_>) -> Result<(), BridgeError>,
 ) -> Result<(), BridgeError> {
+    let (run, service) = (r.run, r.service);
     let wiring = service.wiring();
-    let mut presence = Presence::watch(session, service)?;
+    let offer = serde_json::to_vec(r.offer).expect("an offer serializes");
+    let key = scenario_key(run, service);
+    let _scenario = session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let _ = query.reply(query.key_expr().clone(), offer.clone()).wait();
+        })
+        .wait()
+        .map_err(declare(format!("a queryable on {key}")))?;
+    let admitted = Arc::new(Mutex::new(None));
+    let (refusals, refused) = mpsc::channel();
+    let _admission = admission(session, r, admitted.clone(), refusals)?;
+    let publishers = wiring
+        .subscribes
+        .iter()
+        .map(|i| {
+            let key = input_key(run, service, i.topic);
+            Ok((i.topic, publisher(session, key)?))
+        })
+        .collect::<Result<Vec<_>, ZenohError>>()?;
+    let _token = token(session, bridge_key(run, service))?;
+    let started = Instant::now();
+    let mut refused_meanwhile = Vec::new();
+    let remote = loop {
+        pass_refusals(&refused, r.report, &mut refused_meanwhile);
+        if !(r.going)() {
+            return Err(BridgeError::Stopped(service.name()));
+        }
+        if let Some(id) = admitted.lock().expect("not poisoned").clone() {
+            break id;
+        }
+        if started.elapsed() >= r.wait {
+            return Err(never_came(r, started, &refused_meanwhile));
+        }
+        std::thread::sleep(WAIT_POLL);
+    };
     let (sender, arrivals) = mpsc::channel();
     let _subscribers = wiring
         .publishes
         .iter()
-        .map(|&t| subscribe(session, t.name().to_string(), t, &sender))
+        .map(|&t| subscribe(session, output_key(run, service, &remote, t), t, &sender))
         .collect::<Result<Vec<_>, _>>()?;
-    let publishers = wiring
-        .subscribes
-        .iter()
-        .map(|i| Ok((i.topic, publisher(session, input_key(service, i.topic))?)))
-        .collect::<Result<Vec<_>, ZenohError>>()?;
-    let started = Instant::now();
-    if !presence.wait_for(wait) {
-        return Err(BridgeError::NeverCame {
-            service: service.name(),
-            token: token_key(service),
-            namespace: namespace.to_string(),
-            waited_s: started.elapsed().as_secs_f64(),
-        });
+    let presence = Presence::watch(session, remote_key(run, service, &remote))?;
+    let left = || BridgeError::Left {
+        service: service.name(),
+        remote: remote.clone(),
+        token: presence.key.clone(),
+    };
+    while !presence.alive() {
+        pass_refusals(&refused, r.report, &mut refused_meanwhile);
+        if presence.gone() {
+            return Err(left());
+        }
+        if !(r.going)() {
+            return Err(BridgeError::Stopped(service.name()));
+        }
+        if started.elapsed() >= r.wait {
+            return Err(never_came(r, started, &refused_meanwhile));
+        }
+        std::thread::sleep(WAIT_POLL);
     }
     let pid = std::process::id();
     let wakes_it = |topic: Topic| {
@@ -335,18 +687,12 @@ pub fn bridge(
         let mut shut_down = false;
         loop {
             local.wait(None, POLL)?;
-            if stop.load(Ordering::SeqCst) || local.should_stop() {
+            if local.should_stop() {
                 return Ok(());
             }
-            presence.update();
-            if !presence.alive && shut_down {
-                return Ok(());
-            }
-            if !presence.alive {
-                return Err(BridgeError::Left {
-                    service: service.name(),
-                    token: token_key(service),
-                });
+            pass_refusals(&refused, r.report, &mut refused_meanwhile);
+            if !presence.alive() {
+                return if shut_down { Ok(()) } else { Err(left()) };
             }
             local.receive(&mut received)?;
             // The tick last: what it announces has arrived when it does.
@@ -372,4 +718,27 @@ pub fn bridge(
         }
     };
     attach(&mut carry)
+}
+
+/// Reports each refusal made since the last call, and keeps it.
+fn pass_refusals(refused: &mpsc::Receiver<String>, report: &dyn Fn(&str), kept: &mut Vec<String>) {
+    while let Ok(why) = refused.try_recv() {
+        report(&why);
+        kept.push(why);
+    }
+}
+
+fn never_came(r: &BridgeRun<'_>, started: Instant, refused: &[String]) -> BridgeError {
+    BridgeError::NeverCame {
+        service: r.service.name(),
+        run: run_chunk(r.run),
+        key: bridge_key(r.run, r.service),
+        namespace: r.namespace.to_string(),
+        waited_s: started.elapsed().as_secs_f64(),
+        refused: if refused.is_empty() {
+            String::new()
+        } else {
+            format!("; meanwhile {}", refused.join("; "))
+        },
+    }
 }
