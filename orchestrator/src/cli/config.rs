@@ -2,6 +2,7 @@
 //! language (or a person) can read the scenario an embedded name stands for.
 
 use anyhow::{bail, Result};
+use it2track_services::config::resolved::resolved_json;
 use it2track_services::config::source::{Catalogue, CAMPAIGNS, GAINS, SCENARIOS, TUNERS};
 
 #[derive(clap::Subcommand)]
@@ -42,7 +43,7 @@ pub fn run(command: &ConfigCommand) -> Result<()> {
         }
         ConfigCommand::Resolve { scenario, gains } => {
             let scenario = super::load_scenario(scenario, gains.as_ref())?;
-            println!("{}", super::run::driver_json(&scenario));
+            println!("{}", resolved_json(&scenario));
         }
         ConfigCommand::List => {
             for c in CATALOGUES {
