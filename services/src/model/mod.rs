@@ -7,6 +7,7 @@ pub mod fuzzy;
 pub mod gains;
 pub mod limits;
 pub mod metrics;
+pub mod odometry;
 pub mod plant;
 pub mod trajectory;
 

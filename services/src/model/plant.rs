@@ -174,12 +174,19 @@ impl PlantConfig {
         }
     }
 
-    /// Advances `pose` by one period `dt` under `command`. Note the paper's sign
-    /// convention: `omega = (v_L - v_R) / 2L`.
-    pub fn step(&self, pose: Pose, command: WheelCommand, dt: f64) -> Pose {
+    /// The body's velocities under `command`, as applied: `(v, omega)`, with `omega` the
+    /// heading's rate `dtheta/dt` (counter-clockwise positive, as REP 103's `angular.z`).
+    /// Note the paper's sign convention: `omega = (v_L - v_R) / 2L`.
+    pub fn velocities(&self, command: WheelCommand) -> (f64, f64) {
         let wheels = self.applied(command);
         let v = 0.5 * (wheels.left + wheels.right);
         let omega = (wheels.left - wheels.right) / (2.0 * self.half_wheelbase);
+        (v, omega)
+    }
+
+    /// Advances `pose` by one period `dt` under `command`.
+    pub fn step(&self, pose: Pose, command: WheelCommand, dt: f64) -> Pose {
+        let (v, omega) = self.velocities(command);
         let theta = pose.theta + omega * dt;
         match self.integration {
             Integration::EulerNewHeading => Pose {

@@ -1,6 +1,6 @@
-//! The simulated plant: it applies the command of tick k-1 when tick k comes (holding the last
-//! good one for `plant.watchdog_ticks` periods when none came, then stopping), and publishes its
-//! pose.
+//! The plant: it applies the command of tick k-1 when tick k comes (holding the last good one
+//! for `plant.watchdog_ticks` periods when none came, then stopping), and publishes its pose.
+//! What the command drives is its [`Body`]: the kinematic model, or a robot's driver.
 
 use super::inbox::Inbox;
 use super::plan::Plan;
@@ -8,27 +8,78 @@ use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::config::scenario::Scenario;
 use crate::model::plant::Watchdog;
 use it2track_types::graph::{Sample, Service, Topic};
-use it2track_types::messages::{EpisodeReset, PoseMsg, Tick, WheelMsg};
-use it2track_types::Pose;
+use it2track_types::messages::{EpisodeReset, PoseMsg, Tick, TickKind, WheelMsg};
+use it2track_types::{Pose, WheelCommand};
 use std::sync::Arc;
 
-pub struct PlantNode {
+/// What the plant's commands move, and where its pose comes from.
+pub trait Body {
+    /// Starts an episode of `scenario`.
+    fn reset(&mut self, scenario: &Scenario) -> Result<(), NodeError>;
+
+    /// The pose at this tick, once `command` (the watchdog's pick for the period that ends
+    /// now; none at tick 0) has been applied. `last` is the episode's final tick, after which
+    /// nothing commands the body.
+    fn advance(
+        &mut self,
+        scenario: &Scenario,
+        command: Option<WheelCommand>,
+        last: bool,
+    ) -> Result<Pose, NodeError>;
+}
+
+/// The scenario's kinematic model ([`crate::model::plant`]), from its initial pose.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Kinematic {
+    pose: Pose,
+}
+
+impl Body for Kinematic {
+    fn reset(&mut self, scenario: &Scenario) -> Result<(), NodeError> {
+        self.pose = scenario.initial_pose;
+        Ok(())
+    }
+
+    #[inline(always)]
+    fn advance(
+        &mut self,
+        scenario: &Scenario,
+        command: Option<WheelCommand>,
+        _last: bool,
+    ) -> Result<Pose, NodeError> {
+        if let Some(command) = command {
+            self.pose = scenario.plant.step(self.pose, command, scenario.period);
+        }
+        Ok(self.pose)
+    }
+}
+
+pub struct PlantNode<B: Body = Kinematic> {
     plan: Arc<Plan>,
-    state: Option<(Scenario, Pose, Watchdog)>,
+    state: Option<(Scenario, Watchdog)>,
     wheels: Inbox<WheelMsg>,
+    body: B,
 }
 
 impl PlantNode {
+    /// The simulated plant.
     pub fn new(plan: Arc<Plan>) -> Self {
+        PlantNode::with_body(plan, Kinematic::default())
+    }
+}
+
+impl<B: Body> PlantNode<B> {
+    pub fn with_body(plan: Arc<Plan>, body: B) -> Self {
         PlantNode {
             plan,
             state: None,
-            wheels: Inbox::new(Self::SERVICE, Topic::Wheels),
+            wheels: Inbox::new(Service::Plant, Topic::Wheels),
+            body,
         }
     }
 }
 
-impl Node for PlantNode {
+impl<B: Body> Node for PlantNode<B> {
     const SERVICE: Service = Service::Plant;
 
     fn reset(
@@ -38,18 +89,19 @@ impl Node for PlantNode {
         early: &mut Vec<Sample>,
     ) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
-        let pose = scenario.initial_pose;
-        self.state = Some((scenario, pose, Watchdog::default()));
+        self.body.reset(&scenario)?;
+        self.state = Some((scenario, Watchdog::default()));
         self.wheels
             .reset(reset.episode, from, Sample::Wheels, early)
     }
 
     fn tick<O: Outbox>(&mut self, tick: &Tick, io: &mut Io<O>) -> Result<(), NodeError> {
-        let (scenario, pose, watchdog) = self
+        let (scenario, watchdog) = self
             .state
             .as_mut()
             .ok_or_else(|| NodeError::Protocol("plant: tick before reset".into()))?;
-        // The command of tick k arrives before tick k+1: integrate it first.
+        // The command of tick k arrives before tick k+1: apply it first.
+        let mut command = None;
         if tick.tick > 0 {
             let mut fresh = None;
             for &w in self.wheels.take() {
@@ -59,13 +111,14 @@ impl Node for PlantNode {
                     io.counts.rejected += 1;
                 }
             }
-            let command = watchdog.command(fresh, scenario.plant.watchdog_ticks);
-            *pose = scenario.plant.step(*pose, command, scenario.period);
+            command = Some(watchdog.command(fresh, scenario.plant.watchdog_ticks));
         }
+        let last = tick.kind == TickKind::Final as u32;
+        let pose = self.body.advance(scenario, command, last)?;
         io.out.send(Sample::Pose(PoseMsg {
             episode: tick.episode,
             tick: tick.tick,
-            pose: *pose,
+            pose,
         }))
     }
 
