@@ -43,6 +43,10 @@ pub struct ServiceArgs {
     /// Zenoh namespace (default: the scenario's [zenoh] namespace).
     #[arg(long)]
     pub namespace: Option<String>,
+    /// The plant only: drive the ROS 2 robot of the scenario's `[services.plant] ros2`
+    /// through its Zenoh router, on the run's shared memory (the orchestrator starts this).
+    #[arg(long, conflicts_with_all = ["zenoh", "zenoh_listen"])]
+    pub ros2: bool,
 }
 
 /// The scenario's `[zenoh]` section, with the endpoints and namespace given on the command line.
@@ -99,6 +103,12 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         return crate::remote::serve_service(service, plan, source, &run_dir, &section);
     }
     let iox_config = args.iox_config.clone().expect("required without --zenoh");
+    if args.ros2 {
+        if service != Service::Plant {
+            bail!("--ros2: only the plant can be a ROS 2 robot");
+        }
+        return crate::remote::serve_ros2_plant(plan, &iox_config);
+    }
     let rt = Runtime::start(&iox_config, service.name())?;
     match service {
         Service::Reference => host(rt, ReferenceNode::new(plan)),

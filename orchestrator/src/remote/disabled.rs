@@ -34,6 +34,10 @@ pub fn serve_service(
     require("a service on another host (service --zenoh)")
 }
 
+pub fn serve_ros2_plant(_plan: Arc<Plan>, _iox_config: &Path) -> Result<()> {
+    require("a ROS 2 robot as the plant (services.plant.ros2)")
+}
+
 pub fn bridge(_args: ServiceArgs) -> Result<()> {
     require("a remote service's bridge")
 }

@@ -3,7 +3,7 @@
 use crate::cli::service::{zenoh_section, ServiceArgs};
 use crate::tune::evaluators::Evaluator;
 use anyhow::{anyhow, bail, Result};
-use it2track_iceoryx2::{attach, stop_flag, Runtime};
+use it2track_iceoryx2::{attach, host, stop_flag, Runtime};
 use it2track_services::config::zenoh::ZenohSection;
 use it2track_services::node::controller::ControllerNode;
 use it2track_services::node::disturbance::DisturbanceNode;
@@ -17,6 +17,7 @@ use it2track_services::tune::config::Tuning;
 use it2track_services::tune::objective::{Evaluation, Trial};
 use it2track_types::graph::Service;
 use it2track_zenoh::remote::{token_key, BridgeError, RemotePorts, LEFT_EXIT_CODE};
+use it2track_zenoh::ros2::robot::Robot;
 use it2track_zenoh::workers::{fingerprint, WorkerPool};
 use std::path::Path;
 use std::sync::Arc;
@@ -60,6 +61,23 @@ pub fn serve_service(
         ),
     }
     .map_err(|e| anyhow!("service {}: {e}", service.name()))
+}
+
+/// The plant of the scenario's ROS 2 robot (`[services.plant] ros2`), on the run's shared
+/// memory: the robot is found first, then the plant's ports are opened.
+pub fn serve_ros2_plant(plan: Arc<Plan>, iox_config: &Path) -> Result<()> {
+    let settings = plan
+        .scenarios
+        .first()
+        .and_then(|s| s.services.get(Service::Plant.name()))
+        .and_then(|s| s.ros2.clone())
+        .ok_or_else(|| {
+            anyhow!("service plant --ros2: the scenario has no [services.plant] ros2")
+        })?;
+    let robot = Robot::connect(&settings).map_err(|e| anyhow!("plant (ROS 2): {e}"))?;
+    eprintln!("plant driving {}", robot.describe());
+    let rt = Runtime::start(iox_config, Service::Plant.name())?;
+    host(rt, PlantNode::with_body(plan, robot)).map_err(|e| anyhow!("plant (ROS 2): {e}"))
 }
 
 /// `it2track bridge NAME`: the run's side of a remote service (the orchestrator starts it

@@ -54,11 +54,13 @@ impl Pipeline {
     /// Starts the services and waits until every topic has all its subscribers; external
     /// services are waited for up to `external_timeout`.
     pub fn start(launch: &Launch, run_dir: &Path, external_timeout: Duration) -> Result<Pipeline> {
-        for (name, _) in launch.services.iter().filter(|(_, s)| s.remote) {
-            crate::remote::require(&format!(
-                "{}: services.{name}.remote, a service on another host,",
-                launch.source
-            ))?;
+        for (name, spec) in &launch.services {
+            let what = match (spec.remote, spec.ros2.is_some()) {
+                (true, _) => "remote, a service on another host,",
+                (_, true) => "ros2, a ROS 2 robot as the plant,",
+                _ => continue,
+            };
+            crate::remote::require(&format!("{}: services.{name}.{what}", launch.source))?;
         }
         isolation::clean_dead_runs();
         std::fs::create_dir_all(run_dir)

@@ -52,14 +52,14 @@ impl Launch {
     }
 
     /// The services that keep their own time and may take long to appear: external and
-    /// remote ones.
+    /// remote ones, and a ROS 2 robot's plant.
     pub fn awaited(&self) -> Vec<&'static str> {
         Service::names()
             .into_iter()
             .filter(|n| {
                 self.services
                     .get(*n)
-                    .is_some_and(|s| s.external || s.remote)
+                    .is_some_and(|s| s.external || s.remote || s.ros2.is_some())
             })
             .collect()
     }
@@ -216,6 +216,9 @@ impl Services {
                     .arg(&a.run_dir)
                     .arg("--iox-config")
                     .arg(&a.iox);
+                if spec.ros2.is_some() {
+                    c.arg("--ros2");
+                }
                 c
             }
         };

@@ -4,6 +4,7 @@
 pub mod arrays;
 pub mod error;
 pub mod gain_file;
+pub mod ros2;
 pub mod scenario;
 pub mod source;
 pub mod supervision;

@@ -486,6 +486,12 @@ impl Scenario {
             }
             spec.validate()
                 .map_err(|(field, problem)| fail(&format!("{key}.{field}"), problem))?;
+            if spec.ros2.is_some() && name != Service::Plant.name() {
+                return Err(fail(
+                    &format!("{key}.ros2"),
+                    "only the plant can be a ROS 2 robot".into(),
+                ));
+            }
         }
         file.zenoh
             .validate()

@@ -1,6 +1,7 @@
 //! How the orchestrator provides and supervises each service, and the process faults it injects.
 
 use super::error::Whole;
+use super::ros2::Ros2Robot;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -32,6 +33,9 @@ pub struct ServiceSpec {
     /// Runs on another host and reaches the run through Zenoh: the orchestrator starts
     /// `it2track bridge NAME` in its place, waits for it and paces the clock.
     pub remote: bool,
+    /// The plant only: a ROS 2 robot on rmw_zenoh, driven through its Zenoh router by
+    /// `it2track service plant --ros2`, which the orchestrator starts; the clock is paced.
+    pub ros2: Option<Ros2Robot>,
     /// Default on-failure; an external service cannot be restarted.
     pub restart: Option<RestartPolicy>,
     /// Restarts allowed within `restart_window_s`; the next failure is for good.
@@ -61,6 +65,7 @@ impl Default for ServiceSpec {
             env: BTreeMap::new(),
             external: false,
             remote: false,
+            ros2: None,
             restart: None,
             max_restarts: 5,
             restart_window_s: 60.0,
@@ -108,6 +113,20 @@ impl ServiceSpec {
                 ))
             }
             _ => {}
+        }
+        if let Some(robot) = &self.ros2 {
+            let other = [
+                (self.command.is_some(), "command"),
+                (self.external, "external"),
+                (self.remote, "remote"),
+            ];
+            if let Some((_, key)) = other.iter().find(|(set, _)| *set) {
+                return Err((
+                    "ros2",
+                    format!("a ROS 2 robot's plant is it2track's own, so it takes no {key}"),
+                ));
+            }
+            robot.validate()?;
         }
         if self.external && self.remote {
             return Err((

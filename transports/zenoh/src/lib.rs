@@ -1,8 +1,9 @@
 //! it2track beyond one host, on Zenoh: sessions opened from a `[zenoh]` section, tuning
 //! workers and the pool that farms batches out to them, and the bridge that carries a run's
-//! topics to a service on another host.
+//! topics to a service on another host; and a ROS 2 robot on rmw_zenoh as the plant.
 
 pub mod remote;
+pub mod ros2;
 pub mod session;
 pub mod workers;
 
