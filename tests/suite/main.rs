@@ -20,6 +20,8 @@ mod properties;
 mod pyit2fls;
 mod replay;
 mod report;
+#[cfg(feature = "zenoh")]
+mod ros2;
 mod security;
 mod tuner;
 mod wait;
