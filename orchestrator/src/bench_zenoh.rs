@@ -1,6 +1,6 @@
 //! The bench beyond one host, on loopback Zenoh: evaluations per second on 1, 2 and 4 tuning
-//! workers beside the in-process simulator, and a tick through a remote plant beside a tick
-//! through the local one.
+//! workers beside the in-process simulator, and a tick through a remote plant, and through the
+//! plant of an emulated ROS 2 robot, beside a tick through the local one.
 
 use crate::supervisor::services::Launch;
 use crate::supervisor::{Pipeline, START_TIMEOUT};
@@ -200,11 +200,91 @@ fn remote_plant(repeats: usize) -> Result<Value> {
     }))
 }
 
-/// Both measurements; each reports its own failure instead of failing the bench.
+/// The emulated ROS 2 robot (also the test suite's), run by the project's Python.
+const ROBOT_SCRIPT: &str = include_str!("../assets/ros2_robot.py");
+
+/// Lockstep ticks of 1000-step infinity episodes through a pipeline whose plant drives an
+/// emulated ROS 2 robot on loopback (its router and node in one Python process on
+/// eclipse-zenoh), after as many through a pipeline whose plant is local.
+fn ros2_plant(repeats: usize) -> Result<Value> {
+    let base = std::env::temp_dir().join(format!("it2track-bench-ros2-{}", std::process::id()));
+    std::fs::create_dir_all(&base)?;
+    let router = format!("tcp/127.0.0.1:{}", free_port()?);
+    let python = crate::bench::python();
+    let mut robot = Command::new(&python)
+        .args(["-", "--router", &router])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot start {}", python.display()))?;
+    std::io::Write::write_all(
+        robot.stdin.as_mut().context("the robot's stdin")?,
+        ROBOT_SCRIPT.as_bytes(),
+    )?;
+    drop(robot.stdin.take());
+    let mut robot = Spawned(robot);
+    let mut ready = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(robot.0.stdout.take().context("the robot's stdout")?),
+        &mut ready,
+    )?;
+    if ready.trim() != "ready" {
+        let mut why = String::new();
+        if let Some(mut e) = robot.0.stderr.take() {
+            std::io::Read::read_to_string(&mut e, &mut why)?;
+        }
+        anyhow::bail!(
+            "the emulated robot did not start ({}; it needs eclipse-zenoh and rosbags): {}",
+            python.display(),
+            why.trim()
+        );
+    }
+    let (_, text) = it2track_services::config::source::SCENARIOS
+        .embedded(SCENARIO)
+        .context("the bench's scenario is embedded")?;
+    let config = base.join("infinity-ros2.toml");
+    let robot_table = format!("[services.plant]\nros2 = {{ router = \"{router}\" }}\n");
+    std::fs::write(&config, format!("{text}\n{robot_table}"))?;
+    let scenario = Scenario::load(&config.display().to_string())?;
+    let plan = |config: &str| vec!["--config".to_string(), config.to_string()];
+    let mut launch = Launch::plan(plan(&config.display().to_string()));
+    launch.services = scenario.services.clone();
+    let ticks = |launch: &Launch, dir: &str| -> Result<Vec<f64>> {
+        let mut pipeline = Pipeline::start(launch, &base.join(dir), START_TIMEOUT)?;
+        let mut times = Vec::new();
+        for episode in 0..repeats {
+            let reset = EpisodeReset {
+                episode: episode as u64,
+                ..EpisodeReset::default()
+            };
+            let start = Instant::now();
+            pipeline.complete_episode(reset, scenario.steps, None)?;
+            times.push(start.elapsed().as_secs_f64() / (scenario.steps + 1) as f64);
+        }
+        Ok(times)
+    };
+    let local_s = ticks(&Launch::plan(plan(SCENARIO)), "local");
+    let ros2_s = ticks(&launch, "ros2");
+    drop(robot);
+    let _ = std::fs::remove_dir_all(&base);
+    let (local_s, ros2_s) = (local_s?, ros2_s?);
+    let (ros2, local) = (median(ros2_s), median(local_s));
+    Ok(json!({
+        "scenario": SCENARIO,
+        "robot": "orchestrator/assets/ros2_robot.py on the project's Python (tests/requirements.txt: eclipse-zenoh 1.10.2)",
+        "local_plant_tick_median_s": local,
+        "ros2_plant_tick_median_s": ros2,
+        "ros2_vs_local": ros2 / local,
+    }))
+}
+
+/// The three measurements; each reports its own failure instead of failing the bench.
 pub fn measure(repeats: usize) -> Value {
     let report = |r: Result<Value>| r.unwrap_or_else(|e| json!({"unavailable": format!("{e:#}")}));
     json!({
         "tuning_workers": report(workers(repeats.min(7))),
         "remote_plant": report(remote_plant(repeats.min(11))),
+        "ros2_plant": report(ros2_plant(repeats.min(11))),
     })
 }
