@@ -89,6 +89,7 @@ class Robot:
         self.pose = [x, y, yaw]
         self.velocity = (0.0, 0.0)
         self.odom_sequence = 0
+        self.started = time.monotonic()
         self.gid = bytes(range(0x30, 0x40))
         ns = args.namespace.strip("/")
         self.prefix = f"/{ns}" if ns else ""
@@ -181,7 +182,8 @@ class Robot:
             self.publish_odom(session)
 
     def publish_odom(self, session):
-        if self.args.no_odom:
+        silent = self.args.odom_for is not None and time.monotonic() - self.started > self.args.odom_for
+        if self.args.no_odom or silent:
             return
         self.odom_sequence += 1
         with self.lock:
@@ -236,6 +238,7 @@ def main():
     p.add_argument("--odom-attachment", choices=["current", "older", "none"],
                    help="the form of its odom samples' attachments (default: --attachment)")
     p.add_argument("--no-odom", action="store_true")
+    p.add_argument("--odom-for", type=float, help="publish odom for this many seconds only")
     p.add_argument("--odom-rate", type=float, default=100.0)
     p.add_argument("--start", default="0,0,0", help="x,y,yaw in its odom frame")
     p.add_argument("--log")

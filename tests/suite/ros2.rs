@@ -881,3 +881,115 @@ fn a_robot_without_a_cmd_vel_subscription_or_attachments_is_refused() {
         "without an attachment of a known form (none)",
     );
 }
+
+/// What the emulated robot refuses, as rmw_zenoh does: without it, the runs above would not
+/// show that the plant's samples are well formed.
+#[test]
+fn the_emulated_robot_drops_what_rmw_zenoh_drops() {
+    let dir = scratch_dir("ros2-strict");
+    let netns = Netns::new("ros2-strict");
+    let robot = EmulatedRobot::start(&netns, ".venv-zenoh16", dir.join("robot.jsonl"), &[]);
+    let payload = fixtures()["twist_stamped"][1]["cdr"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let good = data_key(0, "/cmd_vel", MessageType::TwistStamped);
+    let other = data_key(0, "/cmd_vel", MessageType::Twist);
+    let attachment = hex(&Attachment {
+        sequence: 1,
+        timestamp_ns: 0,
+        gid: [7; 16],
+    }
+    .encode(AttachmentForm::Current));
+    let older = hex(&Attachment {
+        sequence: 1,
+        timestamp_ns: 0,
+        gid: [7; 16],
+    }
+    .encode(AttachmentForm::Older));
+    // Each put but the last is dropped, for the reason beside it.
+    let script = format!(
+        r#"
+import zenoh
+c = zenoh.Config()
+c.insert_json5("mode", '"client"')
+c.insert_json5("connect/endpoints", '["tcp/127.0.0.1:{PORT}"]')
+c.insert_json5("scouting/multicast/enabled", "false")
+s = zenoh.open(c)
+good, other = "{good}", "{other}"
+p, a = bytes.fromhex("{payload}"), bytes.fromhex("{attachment}")
+s.put(good, p)                                    # no attachment
+s.put(good, p, attachment=bytes.fromhex("{older}"))  # the other form
+s.put(good, bytes([1, 0, 0, 0]) + p[4:], attachment=a)  # not plain CDR
+s.put(other, p, attachment=a)                     # another type and hash
+s.put(good, p[:12], attachment=a)                 # truncated
+s.put(good, p, attachment=a)                      # taken
+s.close()
+"#
+    );
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv-zenoh16/bin/python3");
+    let out = netns
+        .command(python)
+        .args(["-c", &script])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    until_true("the robot logs six samples", || {
+        robot.events("dropped").len() + robot.events("cmd").len() >= 6
+    });
+    let reasons: Vec<String> = robot
+        .events("dropped")
+        .iter()
+        .map(|d| d["reason"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(reasons.len(), 5, "{reasons:?}");
+    for (reason, expected) in reasons.iter().zip([
+        "attachment",
+        "attachment",
+        "CDR header",
+        "key of another type or hash",
+        "CDR",
+    ]) {
+        assert!(reason.starts_with(expected), "{reasons:?}");
+    }
+    let taken = robot.events("cmd");
+    assert_eq!(taken.len(), 1, "{taken:?}");
+    assert_eq!(taken[0]["v"], -0.1);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_robot_whose_odometry_stops_is_stopped_and_the_run_ends() {
+    let dir = scratch_dir("ros2-lost");
+    let netns = Netns::new("ros2-lost");
+    let robot = EmulatedRobot::start(
+        &netns,
+        ".venv-zenoh16",
+        dir.join("robot.jsonl"),
+        &["--odom-for", "4"],
+    );
+    let config = scenario(&dir, "wait_s = 20.0, odom_timeout_ms = 300");
+    let text = std::fs::read_to_string(&config).unwrap() + "restart = \"never\"\n";
+    std::fs::write(&config, text).unwrap();
+    let out = run(&netns, &config, &dir.join("run"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(
+            "no finite odometry from the robot on /odom for more than 300 ms \
+             (ros2.odom_timeout_ms): the robot was told to stop"
+        ),
+        "{stderr}"
+    );
+    assert!(stderr.contains("its restart policy is never"), "{stderr}");
+    let commands = robot.events("cmd");
+    let moving = commands.iter().filter(|c| c["v"] != 0.0).count();
+    assert!(moving > 10, "it drove before the loss: {commands:?}");
+    let last = commands.last().unwrap();
+    assert_eq!((&last["v"], &last["omega"]), (&0.0.into(), &0.0.into()));
+    std::fs::remove_dir_all(dir).unwrap();
+}
