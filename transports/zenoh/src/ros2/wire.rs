@@ -64,10 +64,6 @@ impl MessageType {
             }
         }
     }
-
-    pub fn from_dds_name(name: &str) -> Option<MessageType> {
-        MessageType::ALL.into_iter().find(|t| t.dds_name() == name)
-    }
 }
 
 /// The key a topic's samples are put on: `<domain>/<topic>/<type>/<hash>`, the topic without
@@ -407,10 +403,9 @@ fn named<T: zenoh_ext::Deserialize>(d: &mut ZDeserializer<'_>, name: &str) -> Op
     d.deserialize().ok()
 }
 
-/// The 4-byte encapsulation header of a little-endian plain CDR payload.
+/// The 4-byte encapsulation header of a little-endian plain CDR payload (`00 00 ..` is the
+/// big-endian one).
 pub const CDR_LITTLE_ENDIAN: [u8; 4] = [0, 1, 0, 0];
-/// ... and of a big-endian one.
-pub const CDR_BIG_ENDIAN: [u8; 4] = [0, 0, 0, 0];
 
 // The messages, field for field as in their .msg files.
 
