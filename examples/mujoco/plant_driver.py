@@ -26,7 +26,7 @@ and passes these environment variables:
 With `external = true` instead, start it by hand with IT2TRACK_IOX_CONFIG and IT2TRACK_RUN_DIR
 set: it then reads the resolved scenario from <run_dir>/scenario.json.
 
-The robot (`[plant.mujoco]`, services/src/model/plant.rs `MujocoRobot`) comes resolved in the
+The robot (`[plant.mujoco]`, services/src/model/robot.rs `MujocoRobot`) comes resolved in the
 scenario's "robot", its defaults applied:
 
     timestep = 0.002      physics step (s); each command is applied for period / timestep steps

@@ -354,6 +354,22 @@ fn bad_service_entries_are_rejected() {
         "[services.plant]\ncommand = [\"x\"]\nexternal = true",
     ));
     assert_error(&e, "services.plant.command", &["takes no command"]);
+    let e = error_of(appended(
+        "[plant]\nmodel = \"dynamic\"\n[services.plant]\nros2 = { router = \"tcp/h:7447\" }",
+    ));
+    assert_error(&e, "plant.model", &["ROS 2 robot", "no model"]);
+    let e = error_of(appended(
+        "[plant]\nmodel = \"dynamic\"\nintegration = \"exact-arc\"",
+    ));
+    assert_error(&e, "plant.integration", &["kinematic model only"]);
+    let e = error_of(appended(
+        "[plant]\nmodel = \"dynamic\"\n[plant.mujoco]\ntimestep = 0.003",
+    ));
+    assert_error(
+        &e,
+        "plant.mujoco.timestep",
+        &["whole number of physics steps", "0.003"],
+    );
 }
 
 #[test]

@@ -22,6 +22,8 @@ mod pyit2fls;
 mod remote;
 mod replay;
 mod report;
+#[cfg(feature = "zenoh")]
+mod ros2;
 mod security;
 mod tuner;
 mod wait;

@@ -3,7 +3,7 @@
 use crate::cli::service::{zenoh_section, ServiceArgs};
 use crate::tune::evaluators::Evaluator;
 use anyhow::{anyhow, bail, Context, Result};
-use it2track_iceoryx2::{attach, orchestrator_gone, stop_flag, Runtime, RUN_ID_VAR};
+use it2track_iceoryx2::{attach, host, orchestrator_gone, stop_flag, Runtime, RUN_ID_VAR};
 use it2track_services::config::gain_file::GainFile;
 use it2track_services::config::resolved::resolved_json;
 use it2track_services::config::scenario::Scenario;
@@ -25,6 +25,7 @@ use it2track_zenoh::remote::{
     await_run, bridge_key, parse_run, run_chunk, BridgeError, BridgeRun, JoinError, Outcome,
     RemotePorts, ABSENT_EXIT_CODE, LEFT_EXIT_CODE,
 };
+use it2track_zenoh::ros2::robot::Robot;
 use it2track_zenoh::workers::{fingerprint, WorkerPool};
 use std::path::Path;
 use std::sync::atomic::Ordering;
@@ -162,6 +163,23 @@ fn plan_of_offer(offer: &Offer) -> Result<Plan> {
             .map_err(|p| p.in_file(&gains.label))?;
     }
     Ok(Plan::single(scenario))
+}
+
+/// The plant of the scenario's ROS 2 robot (`[services.plant] ros2`), on the run's shared
+/// memory: the robot is found first, then the plant's ports are opened.
+pub fn serve_ros2_plant(plan: Arc<Plan>, iox_config: &Path) -> Result<()> {
+    let settings = plan
+        .scenarios
+        .first()
+        .and_then(|s| s.services.get(Service::Plant.name()))
+        .and_then(|s| s.ros2.clone())
+        .ok_or_else(|| {
+            anyhow!("service plant --ros2: the scenario has no [services.plant] ros2")
+        })?;
+    let robot = Robot::connect(&settings).map_err(|e| anyhow!("plant (ROS 2): {e}"))?;
+    eprintln!("plant driving {}", robot.describe());
+    let rt = Runtime::start(iox_config, Service::Plant.name())?;
+    host(rt, PlantNode::with_body(plan, robot)).map_err(|e| anyhow!("plant (ROS 2): {e}"))
 }
 
 /// `it2track bridge NAME`: the run's side of a remote service (the orchestrator starts it

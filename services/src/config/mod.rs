@@ -5,6 +5,7 @@ pub mod arrays;
 pub mod error;
 pub mod gain_file;
 pub mod resolved;
+pub mod ros2;
 pub mod scenario;
 pub mod source;
 pub mod supervision;

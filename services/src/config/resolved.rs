@@ -3,7 +3,7 @@
 //! differ, key by key: a remote service whose scenario is not the run's is refused by it.
 
 use super::scenario::Scenario;
-use crate::model::plant::RobotShape;
+use crate::model::robot::RobotShape;
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 

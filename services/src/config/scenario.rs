@@ -12,7 +12,7 @@ use crate::model::gains::{Gains, KanayamaGains, GAIN_NAMES, KANAYAMA_GAIN_NAMES}
 use crate::model::limits::Limits;
 use crate::model::metrics::MetricWindow;
 use crate::model::metrics::Mse;
-use crate::model::plant::PlantConfig;
+use crate::model::plant::{PlantConfig, PlantModel};
 use crate::model::trajectory::{Infinity, Reference, Star, Trajectory};
 use crate::model::Invalid;
 use it2track_types::graph::Service;
@@ -489,6 +489,18 @@ impl Scenario {
             }
             spec.validate()
                 .map_err(|(field, problem)| fail(&format!("{key}.{field}"), problem))?;
+            if spec.ros2.is_some() && name != Service::Plant.name() {
+                return Err(fail(
+                    &format!("{key}.ros2"),
+                    "only the plant can be a ROS 2 robot".into(),
+                ));
+            }
+            if spec.ros2.is_some() && file.plant.model != PlantModel::Kinematic {
+                return Err(fail(
+                    "plant.model",
+                    "a ROS 2 robot is its own plant: no model to simulate".into(),
+                ));
+            }
         }
         file.zenoh
             .validate()

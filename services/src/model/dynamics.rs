@@ -10,7 +10,7 @@
 //! loads follow the pitch and roll balance of the previous step's forces: accelerating, the
 //! motors' reaction lifts the wheels towards the caster and their grip falls.
 
-use super::plant::{MujocoRobot, RobotShape};
+use super::robot::{MujocoRobot, RobotShape};
 use it2track_types::{Pose, WheelCommand};
 use nalgebra::{Matrix6, Vector6};
 

@@ -8,7 +8,9 @@ pub mod fuzzy;
 pub mod gains;
 pub mod limits;
 pub mod metrics;
+pub mod odometry;
 pub mod plant;
+pub mod robot;
 pub mod trajectory;
 
 /// A value out of its domain; the message names it.
