@@ -1,5 +1,5 @@
 #!/bin/sh
-# Regenerates the README's figures from the embedded configs and the committed gain sets:
+# Regenerates the figures of README.md and docs/ from the embedded configs and the committed gain sets:
 #   cargo build --release && sh docs/figures/regenerate.sh
 set -eu
 bin=${IT2TRACK:-target/release/it2track}

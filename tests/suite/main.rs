@@ -5,6 +5,7 @@ mod campaign;
 mod cli;
 mod config_errors;
 mod data_faults;
+mod docs;
 mod driver;
 mod faults;
 mod fixtures;

@@ -75,9 +75,9 @@ fn minimise(algorithm: Algorithm, f: TestFunction, r: f64, seed: u64) -> f64 {
 
 #[test]
 fn firefly_finds_the_optimum_of_standard_test_functions() {
-    // Documented tolerances (README, tuner section): the worst of three seeds, 5-D,
-    // 20 x 300 evaluations. Rastrigin's tolerance admits a few unit local minima; random
-    // search with the same budget must do clearly worse on each function.
+    // Documented tolerances (docs/tuning.md, "Is the firefly worth it?"): the worst of three
+    // seeds, 5-D, 20 x 300 evaluations. Rastrigin's tolerance admits a few unit local minima;
+    // random search with the same budget must do clearly worse on each function.
     let cases: [(&str, TestFunction, f64, f64); 3] = [
         ("sphere", sphere, 5.12, 1e-5),
         ("rastrigin", rastrigin, 5.12, 6.0),
