@@ -105,9 +105,16 @@ mod tests {
         let mut other = star.clone();
         other.plant.half_wheelbase = 0.12;
         assert_ne!(fingerprint(&resolved), fingerprint(&resolved_json(&other)));
+        let found = differences(&resolved, &resolved_json(&other));
         assert_eq!(
-            differences(&resolved, &resolved_json(&other)),
-            ["plant.half_wheelbase (the run: 0.1, the remote: 0.12)"]
+            found[0],
+            "plant.half_wheelbase (the run: 0.1, the remote: 0.12)"
         );
+        // The robot's shape follows from the wheelbase: its lengths differ too.
+        assert!(
+            found[1..].iter().all(|d| d.starts_with("robot_shape.")),
+            "{found:?}"
+        );
+        assert_eq!(found.len(), 7, "{found:?}");
     }
 }
