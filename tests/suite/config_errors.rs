@@ -178,7 +178,19 @@ fn the_controller_defaults_to_the_papers_it2_pid_with_table_ii() {
 
 #[test]
 fn out_of_range_values_are_rejected() {
-    let cases: [(&str, &str, &str, &str); 9] = [
+    let cases: [(&str, &str, &str, &str); 11] = [
+        (
+            "gains = \"table2\"",
+            "gains = \"table2\"\nactuator = { max_wheel_acceleration = -2.0 }",
+            "controller.actuator.max_wheel_acceleration",
+            "must be positive and finite (got -2)",
+        ),
+        (
+            "gains = \"table2\"",
+            "gains = \"table2\"\nactuator = { anti_windup = \"conditional\" }",
+            "controller.actuator.anti_windup",
+            "needs a limit to act on",
+        ),
         (
             "steps = 600",
             "steps = 0",
@@ -279,7 +291,7 @@ fn bad_fuzzy_options_are_rejected() {
     assert_error(
         &kanayama,
         "controller.fis",
-        &["not a key of the kanayama controller (its keys: gains)"],
+        &["not a key of the kanayama controller (its keys: gains, actuator)"],
     );
 }
 

@@ -297,3 +297,30 @@ fn the_dynamic_default_robot_cannot_follow_the_papers_star_start_either() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Table II's wheel commands limited to 5 m/s^2, half what friction 1 gives.
+const ACTUATOR_AWARE: &str = "gains = \"table2\"\nactuator = { max_wheel_acceleration = 5.0, anti_windup = \"conditional\" }";
+
+#[test]
+fn an_actuator_aware_controller_holds_the_star_on_the_default_robot() {
+    // The same controller without the limits is lost within seconds (the test above).
+    let dir = scratch_dir("physics-actuator");
+    let base = include_str!("../../configs/physics/star-mujoco.toml");
+    assert!(base.contains("gains = \"table2\""));
+    let aware = base.replace("gains = \"table2\"", ACTUATOR_AWARE);
+    for engine in [Engine::Mujoco, Engine::Dynamic] {
+        let config = physics_scenario(&aware, engine, &dir, "aware", &[], "");
+        let run = run_json(&config, &dir.join("aware"), &[]);
+        assert_eq!(run["diverged"], false, "{run}");
+        assert!(
+            run["mse"]["path"].as_f64().unwrap() < STAR_MSE_PATH_BOUND,
+            "{run}"
+        );
+    }
+    // Limited without anti-windup, the integrators wind up and the robot is lost.
+    let windup = aware.replace(", anti_windup = \"conditional\"", "");
+    let config = physics_scenario(&windup, Engine::Dynamic, &dir, "windup", &[], "");
+    let run = run_json(&config, &dir.join("windup"), &[]);
+    assert_eq!(run["diverged"], true, "{run}");
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -415,7 +415,7 @@ fn the_pipeline_backend_equals_the_in_process_one() {
 fn bad_tuner_configs_are_rejected_clearly() {
     let dir = scratch_dir("tune-bad");
     let base = read(small_config(&dir, "base", YANG, 2));
-    let cases: [(&str, &str, &str); 12] = [
+    let cases: [(&str, &str, &str); 13] = [
         (
             "population = 6",
             "population = 2",
@@ -475,6 +475,15 @@ fn bad_tuner_configs_are_rejected_clearly() {
             "[[objective.scenario]]",
             "[algorithm.extra]\n[[objective.scenario]]",
             "algorithm.extra: unknown key",
+        ),
+        (
+            "config = \"short-star.toml\"",
+            concat!(
+                "config = \"",
+                env!("CARGO_MANIFEST_DIR"),
+                "/../configs/physics/star-mujoco.toml\""
+            ),
+            "star-mujoco.toml sets [services.plant], which the tuner does not run",
         ),
     ];
     for (from, to, expected) in cases {

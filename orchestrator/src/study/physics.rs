@@ -1,7 +1,8 @@
 //! `it2track study physics`: the controllers on the MuJoCo plant (examples/mujoco) instead of
-//! the kinematic model they were designed and tuned on: nominal and robust star, a robot that
-//! grips, the default robot, lower friction and a heavier payload. Each run is a real
-//! lockstep `it2track run` with the physics-engine driver as its plant.
+//! the kinematic model they were designed and tuned on: nominal and robust star and infinity,
+//! a robot that grips, the default robot, lower friction and a heavier payload. Each run is a
+//! real lockstep `it2track run` with the physics-engine driver as its plant, beside the same
+//! run on the Rust dynamic plant (`[plant] model = "dynamic"`), its prediction.
 
 use super::StudyOutput;
 use crate::output::plot::{self, Panel, PALETTE};
@@ -26,35 +27,62 @@ pub struct PhysicsArgs {
     pub output: StudyOutput,
 }
 
-/// A controller: a gain set, type-1 when its footprint is zero.
+/// A controller: a gain set, type-1 when its footprint is zero, with or without
+/// [`ACTUATOR_AWARE`] limits.
 struct Contender {
     label: &'static str,
     gains: &'static str,
     type1: bool,
+    actuator_aware: bool,
 }
 
-const CONTENDERS: [Contender; 4] = [
+/// `[controller] actuator` of the actuator-aware contenders: wheel commands ramped at 5 m/s^2,
+/// about half what friction 1 gives, with conditional integration.
+const ACTUATOR_AWARE: (f64, &str) = (5.0, "conditional");
+
+const CONTENDERS: [Contender; 5] = [
     Contender {
         label: "IT2, Table II",
         gains: "table2",
         type1: false,
+        actuator_aware: false,
+    },
+    Contender {
+        label: "IT2, Table II, actuator-aware",
+        gains: "table2",
+        type1: false,
+        actuator_aware: true,
     },
     Contender {
         label: "IT2, tuned-star-robust",
         gains: "tuned-star-robust",
         type1: false,
+        actuator_aware: false,
     },
     Contender {
         label: "type-1, type1-star-robust",
         gains: "type1-star-robust",
         type1: true,
+        actuator_aware: false,
     },
     Contender {
         label: "Kanayama, kanayama-star",
         gains: "kanayama-star",
         type1: false,
+        actuator_aware: false,
     },
 ];
+
+/// Where a run's robot is simulated.
+#[derive(Clone, Copy, PartialEq)]
+enum Engine {
+    Mujoco,
+    /// The Rust dynamic plant, with the same robot.
+    Dynamic,
+}
+
+/// The dynamic plant's MSE_path within this fraction of MuJoCo's counts as agreeing.
+const AGREEMENT: f64 = 0.25;
 
 /// A robot: the `[plant.mujoco]` keys it changes.
 struct Robot {
@@ -87,11 +115,31 @@ const ROBOTS: [Robot; 4] = [
     },
 ];
 
-const SCENARIOS: [&str; 2] = ["star-mujoco", "star-robust-mujoco"];
+const SCENARIOS: [&str; 4] = [
+    "star-mujoco",
+    "star-robust-mujoco",
+    "infinity-mujoco",
+    "infinity-robust-mujoco",
+];
 
-/// The scenario text with the robot's keys and, for type-1, a zero footprint.
-fn variant(text: &str, robot: &Robot, type1: bool) -> Result<String> {
+/// Each scenario's figure of paths.
+const FIGURES: [&str; 4] = [
+    "physics-star",
+    "physics-star-robust",
+    "physics-infinity",
+    "physics-infinity-robust",
+];
+
+/// The scenario text on `engine` with the robot's keys and, for type-1, a zero footprint.
+fn variant(text: &str, robot: &Robot, contender: &Contender, engine: Engine) -> Result<String> {
     let mut table: toml::Table = toml::from_str(text)?;
+    if engine == Engine::Dynamic {
+        table
+            .get_mut("services")
+            .and_then(|s| s.as_table_mut())
+            .and_then(|s| s.remove("plant"))
+            .context("the scenario has no [services.plant] table")?;
+    }
     let plant = table
         .get_mut("plant")
         .and_then(|p| p.get_mut("mujoco"))
@@ -100,11 +148,23 @@ fn variant(text: &str, robot: &Robot, type1: bool) -> Result<String> {
     for (key, value) in robot.keys {
         plant.insert(key.to_string(), (*value).into());
     }
-    if type1 {
-        let controller = table
-            .get_mut("controller")
-            .and_then(|c| c.as_table_mut())
-            .context("the scenario has no [controller] table")?;
+    if engine == Engine::Dynamic {
+        if let Some(plant) = table.get_mut("plant").and_then(|p| p.as_table_mut()) {
+            plant.insert("model".into(), "dynamic".into());
+        }
+    }
+    let controller = table
+        .get_mut("controller")
+        .and_then(|c| c.as_table_mut())
+        .context("the scenario has no [controller] table")?;
+    if contender.actuator_aware {
+        let (acceleration, anti_windup) = ACTUATOR_AWARE;
+        let mut actuator = toml::Table::new();
+        actuator.insert("max_wheel_acceleration".into(), acceleration.into());
+        actuator.insert("anti_windup".into(), anti_windup.into());
+        controller.insert("actuator".into(), actuator.into());
+    }
+    if contender.type1 {
         let fis = controller
             .entry("fis")
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
@@ -156,19 +216,31 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
             .with_context(|| format!("cannot read {}", path.display()))?;
         for (r, robot) in ROBOTS.iter().enumerate() {
             for (c, contender) in CONTENDERS.iter().enumerate() {
-                runs.push((scenario, r, c, variant(&text, robot, contender.type1)?));
+                let texts = [Engine::Mujoco, Engine::Dynamic]
+                    .map(|engine| variant(&text, robot, contender, engine));
+                let [mujoco, dynamic] = texts;
+                runs.push((scenario, r, c, [mujoco?, dynamic?]));
             }
         }
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.jobs as usize)
         .build()?;
-    let outcomes: Vec<Result<Outcome>> = pool.install(|| {
+    let outcomes: Vec<Result<[Outcome; 2]>> = pool.install(|| {
         runs.par_iter()
-            .map(|(scenario, r, c, text)| {
-                let case = dir.join(format!("{scenario}-robot{r}-{}", CONTENDERS[*c].gains));
+            .map(|(scenario, r, c, [mujoco, dynamic])| {
+                let case = format!("{scenario}-robot{r}-{c}-{}", CONTENDERS[*c].gains);
                 let options = ["--gains".to_string(), CONTENDERS[*c].gains.to_string()];
-                run_scenario(text, &case, &options, Duration::from_secs(600))
+                let limit = Duration::from_secs(600);
+                Ok([
+                    run_scenario(mujoco, &dir.join(&case), &options, limit)?,
+                    run_scenario(
+                        dynamic,
+                        &dir.join(format!("{case}-dynamic")),
+                        &options,
+                        limit,
+                    )?,
+                ])
             })
             .collect()
     });
@@ -180,25 +252,44 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
         "peak command (m/s)",
         "saturated ticks",
         "diverged",
+        "dynamic plant: MSE_path",
+        "agrees",
     ]);
     let mut rows = Vec::new();
     let mut figures = Vec::new();
     let mut curves: Vec<Vec<plot::Series>> = SCENARIOS.iter().map(|_| Vec::new()).collect();
     for ((scenario, r, c, _), outcome) in runs.iter().zip(outcomes) {
-        let outcome = outcome?;
-        let Some(result) = &outcome.json else {
-            bail!(
+        let [outcome, dynamic] = outcome?;
+        let result = |outcome: &Outcome| match &outcome.json {
+            Some(result) => Ok((
+                result["mse"]["path"].as_f64(),
+                result["diverged"].as_bool().unwrap_or(true),
+            )),
+            None => bail!(
                 "{scenario} with {} failed: {}",
                 CONTENDERS[*c].gains,
                 outcome.error.as_deref().unwrap_or("no result")
-            );
+            ),
         };
+        let (mse, diverged) = result(&outcome)?;
+        let (dynamic_mse, dynamic_diverged) = result(&dynamic)?;
+        let agrees = diverged == dynamic_diverged
+            && (diverged
+                || matches!((mse, dynamic_mse),
+                            (Some(m), Some(d)) if (d - m).abs() <= AGREEMENT * m));
         let stats = actuators(&outcome.run_dir).unwrap_or_default();
-        let mse = result["mse"]["path"].as_f64();
-        let diverged = result["diverged"].as_bool().unwrap_or(true);
         let peak = stats["peak_command_wheel_speed"].as_f64();
         let saturated = stats["saturated_ticks"].as_u64();
         let show = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("-".into(), f);
+        let yes_no = |b: bool| if b { "yes" } else { "no" }.to_string();
+        let mse_text = |mse: Option<f64>, diverged: bool| {
+            let text = show(mse, &|v| format!("{v:.3e}"));
+            if diverged {
+                format!("{text} (diverged)")
+            } else {
+                text
+            }
+        };
         table.rows.push(vec![
             scenario.to_string(),
             ROBOTS[*r].label.to_string(),
@@ -206,11 +297,17 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
             show(mse, &|v| format!("{v:.3e}")),
             show(peak, &|v| format!("{v:.2}")),
             saturated.map_or("-".into(), |s| s.to_string()),
-            if diverged { "yes" } else { "no" }.into(),
+            yes_no(diverged),
+            mse_text(dynamic_mse, dynamic_diverged),
+            yes_no(agrees),
         ]);
         rows.push(json!({"scenario": scenario, "robot": ROBOTS[*r].label,
                          "controller": CONTENDERS[*c].label, "gains": CONTENDERS[*c].gains,
+                         "actuator_aware": CONTENDERS[*c].actuator_aware,
                          "mse_path": mse, "diverged": diverged, "actuators": stats,
+                         "dynamic": {"mse_path": dynamic_mse, "diverged": dynamic_diverged,
+                                     "agrees": agrees,
+                                     "run_dir": dynamic.run_dir.display().to_string()},
                          "run_dir": outcome.run_dir.display().to_string()}));
         if *r == 0 {
             if let Some((reference, path)) = paths(&outcome.run_dir) {
@@ -224,11 +321,7 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
     }
     for (scenario, series) in SCENARIOS.iter().zip(curves) {
         let figure = plot::Figure {
-            name: if *scenario == "star-mujoco" {
-                "physics-star"
-            } else {
-                "physics-star-robust"
-            },
+            name: FIGURES[SCENARIOS.iter().position(|n| n == scenario).unwrap_or(0)],
             title: format!("{scenario}: paths on the MuJoCo robot that grips"),
             panels: vec![Panel {
                 ..plot::panel("x (m)", "y (m)", series)
@@ -241,7 +334,9 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
         title: "Physics-engine plant".into(),
         setup: "Lockstep runs with the MuJoCo plant driver (examples/mujoco) in place of the \
                 kinematic plant: 50 physics steps per 0.1 s tick; each controller on four \
-                robots; peak command and torque-saturated ticks from the driver's mujoco.json."
+                robots; peak command and torque-saturated ticks from the driver's mujoco.json; \
+                beside each, the same run on the Rust dynamic plant, which agrees when both \
+                diverge or both track within 25%."
             .into(),
         table,
         json: json!({"study": "physics", "runs": rows, "out": dir.display().to_string()}),

@@ -5,7 +5,10 @@ use super::gain_file::GainFile;
 use super::source::{Located, Origin, SCENARIOS};
 use super::supervision::{ProcessFault, ServiceSpec, MAX_RESTARTS, RESTART_DELAY_MS};
 use super::zenoh::ZenohSection;
-use crate::model::controller::{tracking_error, Controller, DerivativeStart, HeadingError, It2Pid};
+use crate::model::actuator::ActuatorConfig;
+use crate::model::controller::{
+    tracking_error, Controller, DerivativeStart, HeadingError, It2Pid, Law,
+};
 use crate::model::disturbance::{DisturbanceConfig, DATA_FAULT_TICKS, DELAY_TICKS};
 use crate::model::fuzzy::{FisConfig, GRID_POINTS};
 use crate::model::gains::{Gains, KanayamaGains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
@@ -236,6 +239,8 @@ struct ControllerSection {
     derivative_start: Option<DerivativeStart>,
     /// Add the reference's own wheel speeds to the command (not in the paper).
     feed_forward: Option<bool>,
+    /// The actuators' limits the controller respects (not in the paper).
+    actuator: Option<ActuatorConfig>,
 }
 
 /// The gain set a `[controller]` without `gains` uses.
@@ -304,6 +309,8 @@ pub struct Scenario {
     pub trajectory: Trajectory,
     pub plant: PlantConfig,
     pub controller: ControllerSpec,
+    /// What the controller knows of the actuators (`[controller] actuator`).
+    pub actuator: ActuatorConfig,
     pub disturbance: DisturbanceConfig,
     pub limits: Limits,
     pub paper: Option<PaperValues>,
@@ -372,8 +379,13 @@ impl ControllerSection {
                 ))
             }
             ControllerKind::Kanayama => {
-                only_keys(&self, "controller", "kanayama controller", &["gains"])
-                    .map_err(|p| p.in_file(&label))?;
+                only_keys(
+                    &self,
+                    "controller",
+                    "kanayama controller",
+                    &["gains", "actuator"],
+                )
+                .map_err(|p| p.in_file(&label))?;
                 let base = KanayamaGains {
                     half_wheelbase: plant.half_wheelbase,
                     ..KanayamaGains::default()
@@ -477,6 +489,10 @@ impl Scenario {
         file.limits
             .validate()
             .map_err(|(k, p)| fail(&format!("limits.{k}"), p))?;
+        let actuator = file.controller.actuator.unwrap_or_default();
+        actuator
+            .validate()
+            .map_err(|(k, p)| fail(&format!("controller.actuator.{k}"), p))?;
         let (controller, gains_reducer) = file.controller.build(&origin, &file.plant)?;
         let services = Service::names().join(", ");
         for (name, spec) in &file.services {
@@ -546,6 +562,7 @@ impl Scenario {
             trajectory,
             plant: file.plant,
             controller,
+            actuator,
             disturbance: file.disturbance,
             limits: file.limits,
             paper: file.paper,
@@ -671,13 +688,13 @@ impl Scenario {
     }
 
     pub fn controller(&self) -> Result<Controller, Invalid> {
-        Ok(match &self.controller {
+        let law = match &self.controller {
             ControllerSpec::It2Pid {
                 gains,
                 fis,
                 derivative_start,
                 feed_forward,
-            } => Controller::It2Pid(Box::new(It2Pid::new(
+            } => Law::It2Pid(Box::new(It2Pid::new(
                 *gains,
                 fis,
                 self.period,
@@ -685,8 +702,9 @@ impl Scenario {
                 self.heading_error,
                 feed_forward.then_some(self.plant.half_wheelbase),
             )?)),
-            ControllerSpec::Kanayama(g) => Controller::Kanayama(*g, self.heading_error),
-        })
+            ControllerSpec::Kanayama(g) => Law::Kanayama(*g, self.heading_error),
+        };
+        Ok(Controller::new(law, self.actuator, self.period))
     }
 
     /// Beyond the position limit, spinning beyond the heading limit, or not finite.

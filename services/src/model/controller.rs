@@ -1,5 +1,6 @@
 //! Tracking controllers: the paper's IT2 fuzzy "like PID" and Kanayama's (1990) baseline.
 
+use crate::model::actuator::{Actuator, ActuatorConfig};
 use crate::model::fuzzy::{FisConfig, It2Fis, WarmStart};
 use crate::model::gains::{Gains, KanayamaGains};
 use crate::model::Invalid;
@@ -60,25 +61,45 @@ pub struct ControllerOutput {
     pub signals: [f64; 3],
 }
 
-/// A controller ready to step.
+/// A control law.
 #[derive(Debug, Clone)]
-pub enum Controller {
+pub enum Law {
     It2Pid(Box<It2Pid>),
     Kanayama(KanayamaGains, HeadingError),
 }
 
+/// A controller ready to step: its law, and what it knows of the actuators.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    law: Law,
+    actuator: Actuator,
+    period: f64,
+}
+
 impl Controller {
-    pub fn step(&mut self, reference: &ReferenceSample, measured: &Pose) -> ControllerOutput {
-        match self {
-            Controller::It2Pid(c) => c.step(reference, measured),
-            Controller::Kanayama(g, heading) => kanayama(g, *heading, reference, measured),
+    pub fn new(law: Law, actuator: ActuatorConfig, period: f64) -> Self {
+        Controller {
+            law,
+            actuator: Actuator::new(actuator),
+            period,
         }
     }
 
+    pub fn step(&mut self, reference: &ReferenceSample, measured: &Pose) -> ControllerOutput {
+        let integrate = self.actuator.integrate();
+        let mut out = match &mut self.law {
+            Law::It2Pid(c) => c.step(reference, measured, integrate),
+            Law::Kanayama(g, heading) => kanayama(g, *heading, reference, measured),
+        };
+        out.command = self.actuator.limit(out.command, self.period);
+        out
+    }
+
     pub fn reset(&mut self) {
-        if let Controller::It2Pid(c) = self {
+        if let Law::It2Pid(c) = &mut self.law {
             c.reset();
         }
+        self.actuator.reset();
     }
 }
 
@@ -131,7 +152,13 @@ impl It2Pid {
         self.fis.forget_switches();
     }
 
-    pub fn step(&mut self, reference: &ReferenceSample, measured: &Pose) -> ControllerOutput {
+    /// One tick; the PI blocks' integrators hold unless `integrate`.
+    pub fn step(
+        &mut self,
+        reference: &ReferenceSample,
+        measured: &Pose,
+        integrate: bool,
+    ) -> ControllerOutput {
         let error = tracking_error(&reference.pose, measured, self.heading);
         let e = error.as_array();
         let de = match (self.previous_error, self.derivative_start) {
@@ -149,7 +176,9 @@ impl It2Pid {
                 saturate(g.pi_derivative * de[axis]),
                 pi_switch,
             );
-            self.integrators[axis] += g.integral * self.period * pi.crisp;
+            if integrate {
+                self.integrators[axis] += g.integral * self.period * pi.crisp;
+            }
             let pd = self.fis.evaluate_from(
                 saturate(g.pd_error * e[axis]),
                 saturate(g.pd_derivative * de[axis]),
@@ -248,7 +277,7 @@ mod tests {
                 None,
             )
             .unwrap();
-            let out = c.step(&reference, &measured);
+            let out = c.step(&reference, &measured, true);
             out.command.left - out.command.right
         };
         assert!(turn(HeadingError::Wrapped) > 0.0);
@@ -289,7 +318,7 @@ mod tests {
         .unwrap();
         let reference = ReferenceSample::default();
         for _ in 0..3 {
-            let out = c.step(&reference, &reference.pose);
+            let out = c.step(&reference, &reference.pose, true);
             assert!(
                 out.signals.iter().all(|u| u.abs() < 1e-12),
                 "{:?}",

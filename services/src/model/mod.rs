@@ -1,6 +1,7 @@
 //! The maths, pure: fuzzy systems, controllers and their gains, the plant, reference
 //! trajectories, disturbances, receivers' limits and metrics. No transport, no files.
 
+pub mod actuator;
 pub mod controller;
 pub mod disturbance;
 pub mod dynamics;

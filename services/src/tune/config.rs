@@ -411,6 +411,16 @@ impl Tuning {
         // A scenario as the objective scores it: its fuzzy options and controller replaced.
         let prepare = |name: &str, key: &str| -> Result<Scenario, ConfigError> {
             let mut scenario = Scenario::locate(name, origin.dir(), &label, key)?;
+            if let Some(service) = scenario.services.keys().next() {
+                return Err(fail(
+                    key,
+                    format!(
+                        "{name} sets [services.{service}], which the tuner does not run: every \
+                         backend evaluates the built-in services; drop the table, or tune on a \
+                         robot with dynamics with [plant] model = \"dynamic\""
+                    ),
+                ));
+            }
             if let (Some(options), ControllerSpec::It2Pid { fis, .. }) =
                 (o.fis, &mut scenario.controller)
             {
