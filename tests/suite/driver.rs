@@ -229,8 +229,8 @@ pub fn wait_for_ticks(out: &Path, ticks: usize) {
 #[test]
 fn a_stopped_external_plant_is_found_by_its_heartbeats_and_comes_back() {
     let dir = scratch_dir("driver-external-stopped");
-    // 10 ms ticks: after the plant is found hung, the rest of the episode takes some 5 s, in
-    // which it is resumed.
+    // 10 ms ticks, paced. Resumed, the plant's data can end the episode within milliseconds,
+    // before its next heartbeat: the orchestrator waits for that up to its deadline.
     let (orchestrator, mut plant, out) = start_external(&dir, "10");
     wait_for_ticks(&out, 50);
     let pid = orchestrator.id().to_string();

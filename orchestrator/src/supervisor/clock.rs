@@ -139,9 +139,10 @@ impl Supervisor {
         // A service that is not back by the end: the episode runs again. An external one may
         // have come back in the last ticks (its data ended the episode early).
         if let Some(r) = rejoin {
-            let r = match r.awaits_external() {
-                true => self.advance_rejoin(r, reset, last_sent, faults)?,
-                false => Some(r),
+            let r = match (r.awaits_external(), over) {
+                (true, true) => self.await_external(r, reset, last_sent, faults)?,
+                (true, false) => self.advance_rejoin(r, reset, last_sent, faults)?,
+                (false, _) => Some(r),
             };
             if let Some(r) = r {
                 return Err(Interruption::Failure(r.unfinished(), steps));
@@ -174,6 +175,33 @@ impl Supervisor {
             }),
         };
         Ok((EpisodeResult::from(&result), timing))
+    }
+
+    /// An external service whose data ended the episode while it was away: back once its
+    /// heartbeat is, which may take up to its heartbeat deadline; `Some` if it is not. The
+    /// episode is over: the acknowledgements read meanwhile are not needed.
+    fn await_external(
+        &mut self,
+        mut r: Rejoin,
+        reset: EpisodeReset,
+        k: u64,
+        faults: &mut Vec<FaultRecord>,
+    ) -> Result<Option<Rejoin>, Interruption> {
+        let patience = Duration::from_millis(self.services.slots[r.slot].spec.deadline_ms);
+        let until = Instant::now() + patience;
+        loop {
+            self.receive()?;
+            r = match self.advance_rejoin(r, reset, k, faults)? {
+                None => return Ok(None),
+                Some(r) if Instant::now() >= until => return Ok(Some(r)),
+                Some(r) => r,
+            };
+            let waited = self.ports.wait_for(Topic::TickDone, SUPERVISION_SLICE);
+            if self.ports.runtime().should_stop() {
+                return Err(anyhow!("interrupted at tick {k}").into());
+            }
+            waited?;
+        }
     }
 
     /// Waits until the logger completes `tick` (or ends the episode), watching the services
