@@ -285,6 +285,51 @@ mod tests {
     }
 
     #[test]
+    fn a_saturated_command_holds_the_integrators_only_with_anti_windup() {
+        use crate::model::actuator::AntiWindup;
+        // 0.5 m behind the reference, commands clipped at 0.05 m/s: saturated at once.
+        let reference = ReferenceSample {
+            pose: Pose {
+                x: 0.5,
+                ..Pose::default()
+            },
+            ..ReferenceSample::default()
+        };
+        let u_x_after = |anti_windup| {
+            let law = Law::It2Pid(Box::new(
+                It2Pid::new(
+                    Gains::TABLE_II,
+                    &FisConfig::default(),
+                    0.1,
+                    DerivativeStart::FirstDeZero,
+                    HeadingError::Wrapped,
+                    None,
+                )
+                .unwrap(),
+            ));
+            let actuator = ActuatorConfig {
+                max_wheel_speed: Some(0.05),
+                anti_windup,
+                ..ActuatorConfig::default()
+            };
+            let mut c = Controller::new(law, actuator, 0.1);
+            let u: Vec<f64> = (0..10)
+                .map(|_| {
+                    let out = c.step(&reference, &Pose::default());
+                    let w = out.command;
+                    assert_eq!(w.right.abs().max(w.left.abs()), 0.05, "saturated");
+                    out.signals[0]
+                })
+                .collect();
+            (u[1], u[9])
+        };
+        let (early, late) = u_x_after(AntiWindup::None);
+        assert!(late > early + 1e-3, "winds up: {early} -> {late}");
+        let (early, late) = u_x_after(AntiWindup::Conditional);
+        assert_eq!(early, late, "held from the first limited command");
+    }
+
+    #[test]
     fn kanayama_on_track_is_pure_feed_forward() {
         let reference = ReferenceSample {
             pose: Pose {
