@@ -10,8 +10,8 @@ pub const PATIENCE: Duration = Duration::from_secs(120);
 
 /// What a loaded 2-core machine (both cores busy with other work) may add to a deadline the
 /// orchestrator keeps: its own 5 ms supervision slice, and the time the kernel takes to run it
-/// and the process it watches. Seen under `tests/under-load`: at most 0.16 s; the margin is
-/// ten times that and more.
+/// and the process it watches. With it, `tests/under-load` passed five runs in a row
+/// (docs/fresh-machine.md).
 pub const LOADED_MARGIN: Duration = Duration::from_secs(2);
 
 /// How often a condition is checked.
