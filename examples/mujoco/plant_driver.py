@@ -125,6 +125,7 @@ from it2track_plant import (
     WheelMsg,
     receive_all,
     resolved_scenario,
+    take_reset,
 )
 import numpy as np
 
@@ -535,14 +536,7 @@ def run():
             if tick.kind in (TICK_RESET, TICK_JOIN):
                 for msg in receive_all(ports.episodes, EpisodeReset):
                     resets[msg.episode] = msg
-                reset = resets.pop(tick.episode, None)
-                if reset is None:
-                    raise DriverError(f"it2track/episode: no EpisodeReset for episode {tick.episode}")
-                if reset.scenario != 0:
-                    raise DriverError(
-                        f"it2track/episode: episode {tick.episode} selects scenario "
-                        f"{reset.scenario}; this driver only knows the run's scenario (0)"
-                    )
+                take_reset(resets, tick.episode)
                 resets = {e: r for e, r in resets.items() if e > tick.episode}
                 # A join (never sent to a plant: a failed plant's episode runs again from tick
                 # 0) enters at its tick from the initial pose, as the Rust plant node would.

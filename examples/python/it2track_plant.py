@@ -148,6 +148,19 @@ class Commands:
         return self.last if self.missed <= self.watchdog_ticks else (0.0, 0.0)
 
 
+def take_reset(resets, episode):
+    """Takes the EpisodeReset of `episode` from `resets` (episode -> reset); refuses a missing
+    one and one that selects another scenario than the run's."""
+    reset = resets.pop(episode, None)
+    if reset is None:
+        raise DriverError(f"it2track/episode: no EpisodeReset for episode {episode}")
+    if reset.scenario != 0:
+        raise DriverError(
+            f"it2track/episode: episode {episode} selects scenario "
+            f"{reset.scenario}; this driver only knows the run's scenario (0)"
+        )
+
+
 def resolved_scenario():
     """The resolved scenario (IT2TRACK_SCENARIO_JSON, or <IT2TRACK_RUN_DIR>/scenario.json) as a
     dict, and where it came from."""
@@ -233,14 +246,7 @@ class Plant:
         if tick.kind == TICK_SHUTDOWN:
             return TICK_SHUTDOWN
         if tick.kind == TICK_RESET:
-            reset = self.resets.pop(tick.episode, None)
-            if reset is None:
-                raise DriverError(f"it2track/episode: no EpisodeReset for episode {tick.episode}")
-            if reset.scenario != 0:
-                raise DriverError(
-                    f"it2track/episode: episode {tick.episode} selects scenario "
-                    f"{reset.scenario}; this driver only knows the run's scenario (0)"
-                )
+            take_reset(self.resets, tick.episode)
             self.episode, self.pose = tick.episode, self.initial_pose
             self.commands.start(self.episode, 0)
             return None

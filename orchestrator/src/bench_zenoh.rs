@@ -13,6 +13,7 @@ use it2track_services::tune::objective::Trial;
 use it2track_types::messages::EpisodeReset;
 use it2track_zenoh::workers::{fingerprint, WorkerPool};
 use serde_json::{json, Value};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -50,6 +51,23 @@ fn it2track(args: &[&str]) -> Result<Spawned> {
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
+}
+
+/// Each tick's time in `repeats` lockstep episodes of `steps` steps through a pipeline of
+/// `launch` in `dir`. One pipeline at a time: a process holds one run's iceoryx2 config.
+fn tick_times(launch: &Launch, dir: &Path, steps: u64, repeats: usize) -> Result<Vec<f64>> {
+    let mut pipeline = Pipeline::start(launch, dir, START_TIMEOUT)?;
+    let mut times = Vec::new();
+    for episode in 0..repeats {
+        let reset = EpisodeReset {
+            episode: episode as u64,
+            ..EpisodeReset::default()
+        };
+        let start = Instant::now();
+        pipeline.complete_episode(reset, steps, None)?;
+        times.push(start.elapsed().as_secs_f64() / (steps + 1) as f64);
+    }
+    Ok(times)
 }
 
 fn section(namespace: &str, connect: Vec<String>) -> ZenohSection {
@@ -172,21 +190,8 @@ fn remote_plant(repeats: usize) -> Result<Value> {
         },
     );
     let base = std::env::temp_dir().join(format!("it2track-bench-zenoh-{}", std::process::id()));
-    // One pipeline at a time: a process holds one run's iceoryx2 config.
-    let ticks = |launch: &Launch, dir: &str| -> Result<Vec<f64>> {
-        let mut pipeline = Pipeline::start(launch, &base.join(dir), START_TIMEOUT)?;
-        let mut times = Vec::new();
-        for episode in 0..repeats {
-            let reset = EpisodeReset {
-                episode: episode as u64,
-                ..EpisodeReset::default()
-            };
-            let start = Instant::now();
-            pipeline.complete_episode(reset, scenario.steps, None)?;
-            times.push(start.elapsed().as_secs_f64() / (scenario.steps + 1) as f64);
-        }
-        Ok(times)
-    };
+    let ticks =
+        |launch: &Launch, dir: &str| tick_times(launch, &base.join(dir), scenario.steps, repeats);
     let local_s = ticks(&Launch::plan(plan), "local");
     let remote_s = ticks(&launch, "remote");
     let _ = std::fs::remove_dir_all(&base);
@@ -250,20 +255,8 @@ fn ros2_plant(repeats: usize) -> Result<Value> {
     let plan = |config: &str| vec!["--config".to_string(), config.to_string()];
     let mut launch = Launch::plan(plan(&config.display().to_string()));
     launch.services = scenario.services.clone();
-    let ticks = |launch: &Launch, dir: &str| -> Result<Vec<f64>> {
-        let mut pipeline = Pipeline::start(launch, &base.join(dir), START_TIMEOUT)?;
-        let mut times = Vec::new();
-        for episode in 0..repeats {
-            let reset = EpisodeReset {
-                episode: episode as u64,
-                ..EpisodeReset::default()
-            };
-            let start = Instant::now();
-            pipeline.complete_episode(reset, scenario.steps, None)?;
-            times.push(start.elapsed().as_secs_f64() / (scenario.steps + 1) as f64);
-        }
-        Ok(times)
-    };
+    let ticks =
+        |launch: &Launch, dir: &str| tick_times(launch, &base.join(dir), scenario.steps, repeats);
     let local_s = ticks(&Launch::plan(plan(SCENARIO)), "local");
     let ros2_s = ticks(&launch, "ros2");
     drop(robot);

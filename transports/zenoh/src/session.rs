@@ -2,7 +2,7 @@
 //! endpoints, namespace and lease, nothing left to the library's network defaults.
 
 use it2track_services::config::zenoh::ZenohSection;
-use serde_json::json;
+use serde_json::{json, Value};
 use zenoh::{Session, Wait};
 
 #[derive(Debug, thiserror::Error)]
@@ -23,17 +23,11 @@ pub enum ZenohError {
     Declare { what: String, problem: String },
 }
 
-/// Opens a session as `section` says.
-pub fn open(section: &ZenohSection) -> Result<Session, ZenohError> {
+/// A configuration of the library's defaults with `settings` (key, JSON value) set.
+pub(crate) fn configured<const N: usize>(
+    settings: [(&'static str, Value); N],
+) -> Result<zenoh::Config, ZenohError> {
     let mut config = zenoh::Config::default();
-    let settings = [
-        ("mode", json!("peer")),
-        ("scouting/multicast/enabled", json!(false)),
-        ("listen/endpoints", json!(section.listen)),
-        ("connect/endpoints", json!(section.connect)),
-        ("namespace", json!(section.namespace)),
-        ("transport/link/tx/lease", json!(section.lease_ms)),
-    ];
     for (key, value) in settings {
         config
             .insert_json5(key, &value.to_string())
@@ -43,6 +37,19 @@ pub fn open(section: &ZenohSection) -> Result<Session, ZenohError> {
                 problem: e.to_string(),
             })?;
     }
+    Ok(config)
+}
+
+/// Opens a session as `section` says.
+pub fn open(section: &ZenohSection) -> Result<Session, ZenohError> {
+    let config = configured([
+        ("mode", json!("peer")),
+        ("scouting/multicast/enabled", json!(false)),
+        ("listen/endpoints", json!(section.listen)),
+        ("connect/endpoints", json!(section.connect)),
+        ("namespace", json!(section.namespace)),
+        ("transport/link/tx/lease", json!(section.lease_ms)),
+    ])?;
     zenoh::open(config).wait().map_err(|e| ZenohError::Open {
         listen: section.listen.clone(),
         connect: section.connect.clone(),

@@ -6,7 +6,7 @@ use super::wire::{
     any_type_key, data_key, decode, encode, tokens_of, Attachment, AttachmentForm, EntityKind,
     Header, MessageType, Odometry, Qos, Time, Token, TokenTopic, Twist, TwistStamped, Vector3,
 };
-use crate::session::ZenohError;
+use crate::session::{configured, ZenohError};
 use it2track_services::config::ros2::Ros2Robot;
 use it2track_services::config::scenario::Scenario;
 use it2track_services::model::odometry::{yaw, Placement, Unwrap};
@@ -77,23 +77,13 @@ fn declare(what: String) -> impl FnOnce(zenoh::Error) -> ZenohError {
 /// A session in client mode to `router`, waiting up to `wait` for it: nothing else is
 /// reached, and nothing is scouted.
 fn open_client(router: &str, wait: Duration) -> Result<Session, ZenohError> {
-    let mut config = zenoh::Config::default();
-    let settings = [
+    let config = configured([
         ("mode", json!("client")),
         ("scouting/multicast/enabled", json!(false)),
         ("connect/endpoints", json!([router])),
         ("connect/timeout_ms", json!(wait.as_millis() as u64)),
         ("connect/exit_on_failure", json!(true)),
-    ];
-    for (key, value) in settings {
-        config
-            .insert_json5(key, &value.to_string())
-            .map_err(|e| ZenohError::Config {
-                key,
-                value: value.to_string(),
-                problem: e.to_string(),
-            })?;
-    }
+    ])?;
     zenoh::open(config).wait().map_err(|e| ZenohError::Open {
         listen: Vec::new(),
         connect: vec![router.to_string()],
