@@ -691,6 +691,16 @@ fn a_bad_monte_carlo_term_names_its_key() {
             "wheel_scale_spread = 2.0",
             "objective.monte_carlo.wheel_scale_spread",
         ),
+        (
+            "wheel_scale_spread = 0.02",
+            "physics = { friction = [2.0, 0.8] }",
+            "objective.monte_carlo.physics.friction: must be [low, high]",
+        ),
+        (
+            "wheel_scale_spread = 0.02",
+            "physics = { payload_mass = [0.0, 1.0] }",
+            "objective.monte_carlo.physics: ranges of the robot's physics need a dynamic plant",
+        ),
     ] {
         let config = monte_carlo_config(&dir, "bad", 1, 4);
         std::fs::write(&config, read(&config).replace(from, to)).unwrap();

@@ -7,7 +7,7 @@ use crate::output::report::{StudyOutcome, Table};
 use anyhow::{bail, Result};
 use it2track_services::config::scenario::Scenario;
 use it2track_services::sim::simulate;
-use it2track_services::tune::monte_carlo::{self, quantile, Spread};
+use it2track_services::tune::monte_carlo::{self, quantile, PhysicsSpread, Spread};
 use rayon::prelude::*;
 use serde_json::json;
 use std::fmt::Write as _;
@@ -43,6 +43,7 @@ fn draw(base: &Scenario, args: &MonteCarloArgs, i: u64) -> Scenario {
         wheel_scale: 0.0,
         wheelbase: 0.0,
         pose_noise_std: 0.0,
+        physics: PhysicsSpread::default(),
     };
     monte_carlo::draw(base, &spread, args.output.seed, i)
 }

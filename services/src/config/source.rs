@@ -56,14 +56,18 @@ pub struct Catalogue {
     pub entries: &'static [(&'static str, &'static str)],
 }
 
-const SCENARIO_ENTRIES: [(&str, &str); 17] = {
+const SCENARIO_ENTRIES: [(&str, &str); 21] = {
     let [a, b, c, d, e] = embed_configs!("paper": "star", "infinity", "infinity-aligned", "star-robust", "infinity-robust");
     let [f, g, h, i] =
         embed_configs!("feedforward": "star", "star-robust", "infinity-aligned", "infinity-robust");
     let [j, k, l, m] = embed_configs!("robust-starts": "star-a", "star-b", "star-c", "star-d");
     let [n, o, p, q] =
         embed_configs!("type1": "star", "star-robust", "infinity-aligned", "infinity-robust");
-    [a, b, c, d, e, f, g, h, i, j, k, l, m, n, o, p, q]
+    let [r, s, t, u] =
+        embed_configs!("dynamic": "star", "star-robust", "infinity", "infinity-robust");
+    [
+        a, b, c, d, e, f, g, h, i, j, k, l, m, n, o, p, q, r, s, t, u,
+    ]
 };
 
 const GAIN_ENTRIES: [(&str, &str); 15] = embed_configs!("gains":
@@ -73,9 +77,9 @@ const GAIN_ENTRIES: [(&str, &str); 15] = embed_configs!("gains":
     "kanayama-star", "kanayama-star-monte-carlo", "kanayama-infinity", "kanayama-infinity-monte-carlo",
 );
 
-const TUNER_ENTRIES: [(&str, &str); 20] = embed_configs!("tune":
-    "star", "star-de", "star-ff", "star-robust", "star-monte-carlo",
-    "infinity", "infinity-de", "infinity-ff", "infinity-monte-carlo",
+const TUNER_ENTRIES: [(&str, &str); 22] = embed_configs!("tune":
+    "star", "star-de", "star-ff", "star-robust", "star-monte-carlo", "star-physics",
+    "infinity", "infinity-de", "infinity-ff", "infinity-monte-carlo", "infinity-physics",
     "kanayama-star", "kanayama-star-monte-carlo", "kanayama-infinity", "kanayama-infinity-monte-carlo",
     "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
     "type1-star-robust", "type1-star-monte-carlo", "type1-infinity-monte-carlo",

@@ -1,6 +1,6 @@
 //! Tuner configs (TOML): the search, the algorithm and the objective's scenarios.
 
-use super::monte_carlo::{draw, Aggregate, Spread};
+use super::monte_carlo::{draw, Aggregate, PhysicsSpread, Spread};
 use super::objective::{MonteCarloTerm, Objective, TunedController, WheelLimit};
 use super::optimize::{Algorithm, Boundary, Optimizer, Schedule, SearchBox, Settings};
 use crate::config::error::{only_keys, parse, ConfigError, RangeTable, Whole};
@@ -9,6 +9,7 @@ use crate::config::scenario::{ControllerSpec, Scenario};
 use crate::config::source::{Origin, TUNERS};
 use crate::config::zenoh::ZenohSection;
 use crate::model::fuzzy::FisConfig;
+use crate::model::plant::PlantModel;
 use crate::model::Invalid;
 use crate::sim::simulate;
 use serde::{Deserialize, Serialize};
@@ -148,6 +149,9 @@ pub struct MonteCarloSection {
     pub wheelbase_spread: f64,
     #[serde(default)]
     pub pose_noise_std: f64,
+    /// Ranges of the robot's physics, for a scenario on the dynamic plant.
+    #[serde(default)]
+    pub physics: PhysicsSpread,
     #[serde(default)]
     pub aggregate: Aggregate,
     /// The quantile, or where CVaR's tail starts.
@@ -212,6 +216,18 @@ fn monte_carlo_term(
             format!("must be positive and finite (got {})", m.weight),
         );
     }
+    m.physics
+        .validate()
+        .map_err(|(k, p)| (format!("physics.{k}"), p))?;
+    if !m.physics.is_empty() && base.plant.model != PlantModel::Dynamic {
+        return fail(
+            "physics",
+            format!(
+                "ranges of the robot's physics need a dynamic plant, and {} has [plant] model = \"kinematic\"",
+                m.config
+            ),
+        );
+    }
     let spread = Spread {
         position: m.position_spread,
         heading: m.heading_spread,
@@ -219,6 +235,7 @@ fn monte_carlo_term(
         wheel_scale: m.wheel_scale_spread,
         wheelbase: m.wheelbase_spread,
         pose_noise_std: m.pose_noise_std,
+        physics: m.physics,
     };
     let draws = |seed: u64| {
         (0..m.draws)
@@ -519,5 +536,47 @@ impl Tuning {
             seed,
         };
         Optimizer::new(settings, self.start.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::source::SCENARIOS;
+
+    #[test]
+    fn every_embedded_scenario_loads() {
+        for name in SCENARIOS.names() {
+            if let Err(e) = Scenario::load(name) {
+                panic!("{name}: {e}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_physics_tuners_draw_robots_in_their_ranges_on_the_dynamic_plant() {
+        for name in ["tune/star-physics", "tune/infinity-physics"] {
+            let tuning = Tuning::load(name).unwrap();
+            let m = tuning.objective.monte_carlo.as_ref().unwrap();
+            let ranges = tuning.file.objective.monte_carlo.as_ref().unwrap().physics;
+            let frictions: Vec<f64> = m.draws.iter().map(|s| s.plant.robot().friction).collect();
+            for s in m.draws.iter().chain(&m.validation) {
+                assert_eq!(s.plant.model, PlantModel::Dynamic, "{name}");
+                let robot = s.plant.robot();
+                for (value, (key, range)) in [
+                    robot.friction,
+                    robot.force_limit,
+                    robot.payload_mass,
+                    robot.actuator_gain,
+                ]
+                .into_iter()
+                .zip(ranges.ranges())
+                {
+                    let [low, high] = range.unwrap();
+                    assert!((low..=high).contains(&value), "{name}: {key} {value}");
+                }
+            }
+            assert!(frictions.iter().any(|f| *f != frictions[0]), "{name}");
+        }
     }
 }

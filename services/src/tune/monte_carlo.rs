@@ -3,6 +3,7 @@
 //! function of the seed and its index alone, so every candidate sees the same draws.
 
 use crate::config::scenario::Scenario;
+use crate::model::robot::MujocoRobot;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -23,6 +24,72 @@ pub struct Spread {
     pub wheelbase: f64,
     /// Added to the measured pose's noise standard deviation on every axis (m, m, rad).
     pub pose_noise_std: f64,
+    /// The robot's physics, for a dynamic plant.
+    pub physics: PhysicsSpread,
+}
+
+/// Ranges `[low, high]` the robot's `[plant.mujoco]` values are drawn from, uniformly; a
+/// missing range keeps the scenario's value.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsSpread {
+    pub friction: Option<[f64; 2]>,
+    pub force_limit: Option<[f64; 2]>,
+    pub payload_mass: Option<[f64; 2]>,
+    pub actuator_gain: Option<[f64; 2]>,
+}
+
+impl PhysicsSpread {
+    pub fn is_empty(&self) -> bool {
+        self.ranges().iter().all(|(_, range)| range.is_none())
+    }
+
+    /// Each range by its key.
+    pub fn ranges(&self) -> [(&'static str, Option<[f64; 2]>); 4] {
+        [
+            ("friction", self.friction),
+            ("force_limit", self.force_limit),
+            ("payload_mass", self.payload_mass),
+            ("actuator_gain", self.actuator_gain),
+        ]
+    }
+
+    /// Checks each range: finite, ordered, and inside what a robot may have.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        for (key, range) in self.ranges() {
+            let Some([low, high]) = range else { continue };
+            let least_ok = if key == "payload_mass" {
+                low >= 0.0
+            } else {
+                low > 0.0
+            };
+            if !(least_ok && low <= high && high.is_finite()) {
+                return Err((
+                    key,
+                    format!(
+                        "must be [low, high] with 0 {} low <= high, finite (got [{low}, {high}])",
+                        if key == "payload_mass" { "<=" } else { "<" }
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// `robot` with each ranged value at its fraction `u` (in [0, 1)) of the range.
+    fn apply(&self, robot: &mut MujocoRobot, u: [f64; 4]) {
+        let values = [
+            &mut robot.friction,
+            &mut robot.force_limit,
+            &mut robot.payload_mass,
+            &mut robot.actuator_gain,
+        ];
+        for ((value, (_, range)), u) in values.into_iter().zip(self.ranges()).zip(u) {
+            if let Some([low, high]) = range {
+                *value = low + u * (high - low);
+            }
+        }
+    }
 }
 
 /// Draw `i` of `seed` around `base`.
@@ -64,6 +131,12 @@ pub fn draw(base: &Scenario, spread: &Spread, seed: u64, i: u64) -> Scenario {
             *std += spread.pose_noise_std;
         }
         s.disturbance.seed = noise_seed;
+    }
+    let physics: [f64; 4] = rng.random();
+    if !spread.physics.is_empty() {
+        let mut robot = s.plant.robot();
+        spread.physics.apply(&mut robot, physics);
+        s.plant.mujoco = Some(robot);
     }
     s
 }
@@ -131,6 +204,7 @@ mod tests {
             wheel_scale: 0.05,
             wheelbase: 0.1,
             pose_noise_std: 0.001,
+            physics: PhysicsSpread::default(),
         };
         let a = draw(&base, &spread, 7, 3);
         assert_eq!(a, draw(&base, &spread, 7, 3));
@@ -147,5 +221,46 @@ mod tests {
             .all(|s| (0.95..=1.05).contains(s)));
         assert!((a.plant.half_wheelbase / base.plant.half_wheelbase - 1.0).abs() <= 0.1);
         assert!(a.disturbance.pose_noise_std.iter().all(|s| *s >= 0.001));
+    }
+
+    #[test]
+    fn physics_draws_lie_in_their_ranges_and_change_nothing_else() {
+        let base = Scenario::load("paper/star-robust").unwrap();
+        let plain = Spread {
+            position: 0.2,
+            heading: 0.3,
+            random_phase: true,
+            wheel_scale: 0.0,
+            wheelbase: 0.0,
+            pose_noise_std: 0.0,
+            physics: PhysicsSpread::default(),
+        };
+        let ranged = Spread {
+            physics: PhysicsSpread {
+                friction: Some([0.8, 2.0]),
+                payload_mass: Some([0.0, 1.5]),
+                ..PhysicsSpread::default()
+            },
+            ..plain
+        };
+        let mut frictions = Vec::new();
+        for i in 0..20 {
+            let (a, mut b) = (draw(&base, &plain, 5, i), draw(&base, &ranged, 5, i));
+            assert_eq!(a.plant.mujoco, None);
+            let robot = b.plant.robot();
+            assert!((0.8..=2.0).contains(&robot.friction));
+            assert!((0.0..=1.5).contains(&robot.payload_mass));
+            let nominal = MujocoRobot::default();
+            assert_eq!(robot.force_limit, nominal.force_limit);
+            assert_eq!(robot.actuator_gain, nominal.actuator_gain);
+            frictions.push(robot.friction);
+            b.plant.mujoco = None;
+            assert_eq!(a, b, "draw {i}: only the robot differs");
+        }
+        frictions.sort_by(f64::total_cmp);
+        assert!(
+            frictions[19] - frictions[0] > 0.6,
+            "spread over the range: {frictions:?}"
+        );
     }
 }
