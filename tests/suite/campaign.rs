@@ -222,28 +222,37 @@ fn a_bad_campaign_is_refused_before_anything_runs() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// Runs the example campaign `name` with `jobs` at once; panics with its output on failure.
+fn example_campaign_passes(name: &str, jobs: &str) {
+    let dir = scratch_dir(&format!("campaign-{}", name.replace('/', "-")));
+    let output = it2track(&[
+        "campaign",
+        name,
+        "--jobs",
+        jobs,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{name}:\n{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 #[test]
-fn the_example_campaigns_pass() {
-    for (name, jobs) in [
-        ("campaigns/star-lockstep", "2"),
-        ("campaigns/star-data-faults", "2"),
-        ("campaigns/star-paced", "1"),
-    ] {
-        let dir = scratch_dir(&format!("campaign-{}", name.replace('/', "-")));
-        let output = it2track(&[
-            "campaign",
-            name,
-            "--jobs",
-            jobs,
-            "--out",
-            dir.to_str().unwrap(),
-        ]);
-        assert!(
-            output.status.success(),
-            "{name}:\n{}\n{}",
-            String::from_utf8_lossy(&output.stdout),
-            String::from_utf8_lossy(&output.stderr)
-        );
-        std::fs::remove_dir_all(dir).unwrap();
-    }
+fn the_example_lockstep_campaign_passes() {
+    example_campaign_passes("campaigns/star-lockstep", "2");
+}
+
+#[test]
+fn the_example_data_fault_campaign_passes() {
+    example_campaign_passes("campaigns/star-data-faults", "2");
+}
+
+#[test]
+fn the_example_paced_campaign_passes() {
+    example_campaign_passes("campaigns/star-paced", "1");
 }
