@@ -193,6 +193,8 @@ fn small_config(dir: &Path, label: &str, algorithm: &str, generations: usize) ->
 const YANG: &str = "kind = \"firefly\"\nschedule = \"yang\"";
 const PAPER: &str = "kind = \"firefly\"\nschedule = \"paper\"";
 const DE: &str = "kind = \"differential-evolution\"";
+/// Four samples a generation: six generations in the budget of 6 x 4.
+const CMA_ES: &str = "kind = \"cma-es\"\npopulation = 4";
 
 fn tune(args: &[&str]) -> Value {
     let mut all = vec!["tune", "--json"];
@@ -235,43 +237,51 @@ fn history(dir: &Path) -> Vec<String> {
 #[test]
 fn results_do_not_depend_on_the_number_of_workers() {
     let dir = scratch_dir("tune-workers");
-    let config = small_config(&dir, "yang", YANG, 4);
-    let one = dir.join("one");
-    let two = dir.join("two");
-    let a = tune(&[
-        "--config",
-        &config,
-        "--workers",
-        "1",
-        "--out",
-        one.to_str().unwrap(),
-    ]);
-    let b = tune(&[
-        "--config",
-        &config,
-        "--workers",
-        "3",
-        "--out",
-        two.to_str().unwrap(),
-    ]);
-    assert_eq!(a["evaluations"], 24);
-    assert_eq!(a["gains"], b["gains"]);
-    assert_eq!(a["best_cost"], b["best_cost"]);
-    assert_eq!(read(one.join("gains.toml")), read(two.join("gains.toml")));
-    assert_eq!(history(&one), history(&two));
+    for (label, algorithm) in [("yang", YANG), ("cma-es", CMA_ES)] {
+        let config = small_config(&dir, label, algorithm, 4);
+        let one = dir.join(format!("one-{label}"));
+        let two = dir.join(format!("two-{label}"));
+        let a = tune(&[
+            "--config",
+            &config,
+            "--workers",
+            "1",
+            "--out",
+            one.to_str().unwrap(),
+        ]);
+        let b = tune(&[
+            "--config",
+            &config,
+            "--workers",
+            "3",
+            "--out",
+            two.to_str().unwrap(),
+        ]);
+        assert_eq!(a["evaluations"], 24, "{label}");
+        assert_eq!(a["gains"], b["gains"], "{label}");
+        assert_eq!(a["best_cost"], b["best_cost"], "{label}");
+        assert_eq!(read(one.join("gains.toml")), read(two.join("gains.toml")));
+        assert_eq!(history(&one), history(&two), "{label}");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]
 fn a_resumed_run_equals_an_uninterrupted_one() {
     let dir = scratch_dir("tune-resume");
-    for (label, algorithm) in [("yang", YANG), ("paper", PAPER), ("de", DE)] {
+    for (label, algorithm, generations) in [
+        ("yang", YANG, 4),
+        ("paper", PAPER, 4),
+        ("de", DE, 4),
+        ("cma-es", CMA_ES, 6),
+    ] {
         let config = small_config(&dir, label, algorithm, 4);
         let whole = dir.join(format!("whole-{label}"));
         let split = dir.join(format!("split-{label}"));
         let full = tune(&["--config", &config, "--out", whole.to_str().unwrap()]);
         let resumed = stopped_and_resumed(&config, &split, 2);
-        assert_eq!(resumed["generations"], 4);
+        assert_eq!(resumed["generations"], generations, "{algorithm}");
+        assert_eq!(resumed["complete"], true, "{algorithm}");
         assert_eq!(full["gains"], resumed["gains"], "{algorithm}");
         assert_eq!(full["evaluations"], resumed["evaluations"], "{algorithm}");
         assert_eq!(history(&whole), history(&split), "{algorithm}");
@@ -391,23 +401,25 @@ fn ctrl_c_stops_the_tuner_with_the_best_so_far_saved() {
 #[test]
 fn the_pipeline_backend_equals_the_in_process_one() {
     let dir = scratch_dir("tune-pipeline");
-    let config = small_config(&dir, "yang", YANG, 2);
-    let inproc_dir = dir.join("inproc");
-    let pipeline_dir = dir.join("pipeline");
-    let inproc = tune(&["--config", &config, "--out", inproc_dir.to_str().unwrap()]);
-    let pipeline = tune(&[
-        "--config",
-        &config,
-        "--backend",
-        "pipeline",
-        "--out",
-        pipeline_dir.to_str().unwrap(),
-    ]);
-    assert_eq!(pipeline["backend"], "pipeline");
-    assert_eq!(inproc["gains"], pipeline["gains"]);
-    assert_eq!(inproc["best_cost"], pipeline["best_cost"]);
-    assert_eq!(inproc["scenarios"], pipeline["scenarios"]);
-    assert_eq!(history(&inproc_dir), history(&pipeline_dir));
+    for (label, algorithm) in [("yang", YANG), ("cma-es", CMA_ES)] {
+        let config = small_config(&dir, label, algorithm, 2);
+        let inproc_dir = dir.join(format!("inproc-{label}"));
+        let pipeline_dir = dir.join(format!("pipeline-{label}"));
+        let inproc = tune(&["--config", &config, "--out", inproc_dir.to_str().unwrap()]);
+        let pipeline = tune(&[
+            "--config",
+            &config,
+            "--backend",
+            "pipeline",
+            "--out",
+            pipeline_dir.to_str().unwrap(),
+        ]);
+        assert_eq!(pipeline["backend"], "pipeline");
+        assert_eq!(inproc["gains"], pipeline["gains"], "{label}");
+        assert_eq!(inproc["best_cost"], pipeline["best_cost"], "{label}");
+        assert_eq!(inproc["scenarios"], pipeline["scenarios"], "{label}");
+        assert_eq!(history(&inproc_dir), history(&pipeline_dir), "{label}");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -174,17 +174,31 @@ fn two_workers_give_the_in_process_run_bit_for_bit() {
         Worker::on(&netns, &config, ports[0], &namespace, "inproc"),
         Worker::on(&netns, &config, ports[1], &namespace, "pipeline"),
     ];
-    let local = dir.join("local");
-    let farmed = dir.join("farmed");
-    let a = stdout_json(&tune(&netns, &config, &local, &[]).output().unwrap());
+    // The workers serve the objective, whatever the algorithm: the firefly, then CMA-ES.
+    let cma_es = config.replace(".toml", "-cma-es.toml");
+    std::fs::write(
+        &cma_es,
+        read(&config).replacen(
+            "[search]",
+            "[algorithm]\nkind = \"cma-es\"\npopulation = 4\n[search]",
+            1,
+        ),
+    )
+    .unwrap();
     let at = format!("{},{}", endpoint(ports[0]), endpoint(ports[1]));
-    let b = stdout_json(
-        &tune(&netns, &config, &farmed, &["--workers-at", &at])
-            .output()
-            .unwrap(),
-    );
-    assert_eq!(b["backend"], "zenoh-workers", "{b}");
-    same_run(&a, &local, &b, &farmed);
+    for (label, config) in [("firefly-yang", &config), ("cma-es", &cma_es)] {
+        let local = dir.join(format!("local-{label}"));
+        let farmed = dir.join(format!("farmed-{label}"));
+        let a = stdout_json(&tune(&netns, config, &local, &[]).output().unwrap());
+        let b = stdout_json(
+            &tune(&netns, config, &farmed, &["--workers-at", &at])
+                .output()
+                .unwrap(),
+        );
+        assert_eq!(b["backend"], "zenoh-workers", "{b}");
+        assert_eq!(b["algorithm"], label, "{b}");
+        same_run(&a, &local, &b, &farmed);
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

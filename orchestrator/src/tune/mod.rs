@@ -163,15 +163,16 @@ fn start(args: &TuneArgs) -> Result<(Tuning, Checkpoint, PathBuf)> {
 }
 
 fn progress_bar(optimizer: &Optimizer) -> ProgressBar {
-    let bar = ProgressBar::new(optimizer.generations() as u64);
+    let (done, total, unit) = optimizer.progress();
+    let bar = ProgressBar::new(total);
     bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] gen {pos}/{len}  {msg}  eta {eta}",
-        )
+        ProgressStyle::with_template(&format!(
+            "{{elapsed_precise}} [{{bar:30}}] {unit} {{pos}}/{{len}}  {{msg}}  eta {{eta}}"
+        ))
         .expect("a valid template")
         .progress_chars("=> "),
     );
-    bar.set_position(optimizer.generation() as u64);
+    bar.set_position(done);
     bar
 }
 
@@ -283,7 +284,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
                 "best {:.4e}{held_out}  {rate:.0} eval/s{status}",
                 summary.best
             ));
-            bar.set_position(summary.generation as u64);
+            bar.set_position(state.optimizer.progress().0);
         }
     }
     bar.finish_and_clear();
@@ -488,12 +489,13 @@ impl Report<'_> {
     fn table(&self, dir: &Path) -> String {
         let o = &self.state.optimizer;
         let mut out = format!(
-            "{} on {} (seed {}): generation {}/{}, {} evaluations ({} episodes run, {} skipped past their bound), {:.1} s, {:.0} eval/s on {} worker(s){}\n",
+            "{} on {} (seed {}): {} {}/{}, {} evaluations ({} episodes run, {} skipped past their bound), {:.1} s, {:.0} eval/s on {} worker(s){}\n",
             o.algorithm().name(),
             self.state.config_source,
             self.state.seed,
-            o.generation(),
-            o.generations(),
+            o.progress().2,
+            o.progress().0,
+            o.progress().1,
             o.evaluations(),
             self.episodes_run,
             self.episodes_skipped(),

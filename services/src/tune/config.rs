@@ -19,6 +19,7 @@ pub const GENERATIONS: Whole = Whole::new(1, 1_000_000);
 const RANGES: RangeTable = &[
     ("tuner.population", POPULATION),
     ("tuner.generations", GENERATIONS),
+    ("algorithm.population", POPULATION),
     ("objective.monte_carlo.draws", DRAWS),
     ("objective.monte_carlo.seed", Whole::new(0, u64::MAX)),
     (
@@ -279,6 +280,8 @@ pub struct AlgorithmSection {
     pub alpha_decay: Option<bool>,
     pub weight: Option<f64>,
     pub crossover: Option<f64>,
+    pub sigma0: Option<f64>,
+    pub population: Option<usize>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -288,6 +291,7 @@ pub enum AlgorithmKind {
     Firefly,
     DifferentialEvolution,
     Random,
+    CmaEs,
 }
 
 impl AlgorithmSection {
@@ -308,6 +312,7 @@ impl AlgorithmSection {
                 ("differential-evolution", &["weight", "crossover"])
             }
             AlgorithmKind::Random => ("random", &[]),
+            AlgorithmKind::CmaEs => ("cma-es", &["sigma0", "population"]),
         };
         only_keys(self, "algorithm", &format!("{name} algorithm"), keys)
             .map_err(|p| (p.key, p.problem))?;
@@ -316,6 +321,9 @@ impl AlgorithmSection {
         };
         let Algorithm::DifferentialEvolution { weight, crossover } = Algorithm::DE_DEFAULT else {
             unreachable!("DE_DEFAULT is differential evolution")
+        };
+        let Algorithm::CmaEs { sigma0, .. } = Algorithm::CMA_ES_DEFAULT else {
+            unreachable!("CMA_ES_DEFAULT is CMA-ES")
         };
         let algorithm = match self.kind {
             AlgorithmKind::Firefly => Algorithm::Firefly {
@@ -331,6 +339,10 @@ impl AlgorithmSection {
                 crossover: self.crossover.unwrap_or(crossover),
             },
             AlgorithmKind::Random => Algorithm::Random,
+            AlgorithmKind::CmaEs => Algorithm::CmaEs {
+                sigma0: self.sigma0.unwrap_or(sigma0),
+                population: self.population,
+            },
         };
         algorithm
             .validate()
@@ -519,5 +531,60 @@ impl Tuning {
             seed,
         };
         Optimizer::new(settings, self.start.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tuner(algorithm: &str) -> String {
+        format!(
+            "[tuner]\nname = \"t\"\n[algorithm]\n{algorithm}\n\
+             [[objective.scenario]]\nconfig = \"paper/star\"\n"
+        )
+    }
+
+    #[test]
+    fn cma_es_takes_its_step_size_and_population() {
+        let t = Tuning::from_toml(&tuner("kind = \"cma-es\""), "t.toml").unwrap();
+        assert_eq!(t.algorithm, Algorithm::CMA_ES_DEFAULT);
+        let text = tuner("kind = \"cma-es\"\nsigma0 = 0.1\npopulation = 40");
+        let t = Tuning::from_toml(&text, "t.toml").unwrap();
+        assert_eq!(
+            t.algorithm,
+            Algorithm::CmaEs {
+                sigma0: 0.1,
+                population: Some(40)
+            }
+        );
+    }
+
+    #[test]
+    fn a_malformed_cma_es_section_names_its_key() {
+        for (algorithm, expected) in [
+            (
+                "weight = 0.5",
+                "algorithm.weight: not a key of the cma-es algorithm (its keys: sigma0, population)",
+            ),
+            ("sigma0 = 0.0", "algorithm.sigma0: out of range (got 0)"),
+            ("sigma0 = -0.2", "algorithm.sigma0: out of range (got -0.2)"),
+            ("sigma0 = nan", "algorithm.sigma0: out of range (got NaN)"),
+            ("sigma0 = inf", "algorithm.sigma0: out of range (got inf)"),
+            (
+                "population = 2",
+                "algorithm.population: must be a whole number from 4 to 10,000 (got 2)",
+            ),
+            (
+                "population = -3",
+                "algorithm.population: expected a whole number from 4 to 10,000, got -3",
+            ),
+            ("lambda = 10", "algorithm.lambda: unknown key"),
+        ] {
+            let text = tuner(&format!("kind = \"cma-es\"\n{algorithm}"));
+            let e = Tuning::from_toml(&text, "t.toml").unwrap_err().to_string();
+            assert!(e.contains(expected), "{algorithm}: {e}");
+            assert!(e.contains("t.toml"), "{e}");
+        }
     }
 }

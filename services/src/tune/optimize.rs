@@ -1,11 +1,12 @@
 //! Population-based minimisers in ask/tell form: the firefly algorithm (two schedules),
-//! differential evolution and random search.
+//! differential evolution, random search and CMA-ES with IPOP restarts.
 //!
 //! Each generation draws its random numbers from a stream keyed by (seed, generation,
 //! round), and every batch is evaluated as a whole, so the result does not depend on how
 //! many workers evaluate a batch. The whole state serialises, so a run checkpointed at a
 //! generation boundary resumes exactly.
 
+use super::cma_es::{self, Run, Samples};
 use crate::model::Invalid;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -141,6 +142,14 @@ pub enum Algorithm {
     },
     /// Uniform samples over the bounds.
     Random,
+    /// CMA-ES with IPOP restarts; the budget is population x generations evaluations.
+    CmaEs {
+        /// Initial step size, relative to the width of the init box.
+        #[serde(default = "default_sigma0")]
+        sigma0: f64,
+        /// Lambda of the first run (default 4 + floor(3 ln n)); doubles at every restart.
+        population: Option<usize>,
+    },
 }
 
 fn default_gamma() -> f64 {
@@ -155,6 +164,12 @@ fn default_de_weight() -> f64 {
 fn default_de_crossover() -> f64 {
     0.9
 }
+fn default_sigma0() -> f64 {
+    0.3
+}
+
+/// Restarts after which the CMA-ES population stops doubling (512 x its first lambda).
+const MAX_DOUBLINGS: usize = 9;
 
 impl Default for Algorithm {
     fn default() -> Self {
@@ -193,6 +208,12 @@ impl Algorithm {
         crossover: 0.9,
     };
 
+    /// CMA-ES with Hansen's defaults and a step of 0.3 x the init box's width.
+    pub const CMA_ES_DEFAULT: Algorithm = Algorithm::CmaEs {
+        sigma0: 0.3,
+        population: None,
+    };
+
     pub fn name(&self) -> String {
         match self {
             Algorithm::Firefly { schedule, .. } => match schedule {
@@ -201,6 +222,7 @@ impl Algorithm {
             },
             Algorithm::DifferentialEvolution { .. } => "differential-evolution".into(),
             Algorithm::Random => "random".into(),
+            Algorithm::CmaEs { .. } => "cma-es".into(),
         }
     }
 
@@ -235,6 +257,16 @@ impl Algorithm {
                 check("crossover", crossover, (0.0..=1.0).contains(&crossover))
             }
             Algorithm::Random => Ok(()),
+            Algorithm::CmaEs { sigma0, population } => {
+                check("sigma0", sigma0, sigma0 > 0.0)?;
+                match population {
+                    Some(p) if !(4..=10_000).contains(&p) => Err((
+                        "population",
+                        format!("must be a whole number from 4 to 10,000 (got {p})"),
+                    )),
+                    _ => Ok(()),
+                }
+            }
         }
     }
 
@@ -281,6 +313,29 @@ enum Pending {
         movers: Vec<usize>,
         positions: Vec<Vec<f64>>,
     },
+    /// CMA-ES: a generation's samples and the candidates they map to in the box.
+    Samples {
+        samples: Samples,
+        candidates: Vec<Vec<f64>>,
+    },
+}
+
+/// A CMA-ES run that met a termination criterion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FinishedRun {
+    pub population: usize,
+    /// The optimiser's generation at which it stopped.
+    pub generation: usize,
+    /// The criterion it met (Hansen's name: TolFun, TolX, Stagnation, ConditionCov, ...).
+    pub reason: String,
+}
+
+/// CMA-ES across restarts.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+struct Restarts {
+    /// The current run; none until the next generation starts one.
+    run: Option<Run>,
+    finished: Vec<FinishedRun>,
 }
 
 /// One finished generation, for the history.
@@ -319,6 +374,9 @@ pub struct Optimizer {
     /// Paper schedule, within a generation: positions and costs at its start, and who moved.
     snapshot: Vec<(Vec<f64>, f64)>,
     moved: Vec<bool>,
+    /// CMA-ES only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    restarts: Option<Restarts>,
 }
 
 /// Ranks `NaN` as worst.
@@ -374,6 +432,7 @@ impl Optimizer {
             pending: Pending::Nothing,
             snapshot: Vec::new(),
             moved: Vec::new(),
+            restarts: matches!(algorithm, Algorithm::CmaEs { .. }).then(Restarts::default),
         })
     }
 
@@ -390,10 +449,6 @@ impl Optimizer {
         self.generation
     }
 
-    pub fn generations(&self) -> usize {
-        self.settings.generations
-    }
-
     pub fn evaluations(&self) -> u64 {
         self.evaluations
     }
@@ -408,7 +463,42 @@ impl Optimizer {
     }
 
     pub fn is_done(&self) -> bool {
-        self.generation >= self.settings.generations
+        match self.restarts {
+            Some(_) => self.evaluations >= self.budget(),
+            None => self.generation >= self.settings.generations,
+        }
+    }
+
+    /// Population x generations: CMA-ES's budget, and the others' when every generation
+    /// evaluates the population once.
+    fn budget(&self) -> u64 {
+        self.settings.population_size as u64 * self.settings.generations as u64
+    }
+
+    /// How far the run is: done, total and the unit (generations; evaluations for CMA-ES,
+    /// whose generations grow with its restarts).
+    pub fn progress(&self) -> (u64, u64, &'static str) {
+        match self.restarts {
+            Some(_) => (self.evaluations, self.budget(), "evaluations"),
+            None => (
+                self.generation as u64,
+                self.settings.generations as u64,
+                "generation",
+            ),
+        }
+    }
+
+    /// CMA-ES: the runs that stopped, oldest first (empty for the other algorithms).
+    pub fn finished_runs(&self) -> &[FinishedRun] {
+        self.restarts.as_ref().map_or(&[], |r| &r.finished)
+    }
+
+    /// CMA-ES: the current run's population, if a run is under way.
+    pub fn cma_population(&self) -> Option<usize> {
+        self.restarts
+            .as_ref()
+            .and_then(|r| r.run.as_ref())
+            .map(Run::lambda)
     }
 
     /// True between generations: the state a checkpoint holds.
@@ -446,7 +536,9 @@ impl Optimizer {
             Pending::RandomMoves { movers, .. } => {
                 movers.iter().map(|&i| cost_key(self.cost[i])).collect()
             }
-            Pending::Population(p) => vec![f64::INFINITY; p.len()],
+            Pending::Population(p) | Pending::Samples { candidates: p, .. } => {
+                vec![f64::INFINITY; p.len()]
+            }
             Pending::Moves { positions, .. } => vec![f64::INFINITY; positions.len()],
             Pending::Nothing => Vec::new(),
         }
@@ -472,15 +564,15 @@ impl Optimizer {
             Pending::Moves { positions, .. } | Pending::RandomMoves { positions, .. } => {
                 positions.clone()
             }
+            Pending::Samples { candidates, .. } => candidates.clone(),
             Pending::Nothing => unreachable!("a generation always asks for a batch"),
         })
     }
 
     fn begin_generation(&mut self) -> Pending {
-        if self.population.is_empty() {
-            return Pending::Population(self.initial_population());
-        }
         match self.settings.algorithm {
+            Algorithm::CmaEs { sigma0, population } => self.cma_generation(sigma0, population),
+            _ if self.population.is_empty() => Pending::Population(self.initial_population()),
             Algorithm::Random => {
                 let mut rng = self.rng(0);
                 Pending::Population(
@@ -514,6 +606,81 @@ impl Optimizer {
                     }
                 }
             }
+        }
+    }
+
+    /// The next CMA-ES generation's samples, starting a run first if none is under way: run k
+    /// is centred on the k-th start candidate, or else on a uniform point of the init box.
+    fn cma_generation(&mut self, sigma0: f64, population: Option<usize>) -> Pending {
+        let Settings {
+            space, dimension, ..
+        } = self.settings;
+        let restarts = self.restarts.as_ref().expect("CMA-ES keeps its restarts");
+        if restarts.run.is_none() {
+            let k = restarts.finished.len();
+            let mut mean = match self.start.get(k) {
+                Some(x) => x.clone(),
+                None => space.sample_init(&mut self.rng(1), dimension),
+            };
+            space.confine_all(&mut mean);
+            let lambda0 = population.unwrap_or_else(|| cma_es::default_population(dimension));
+            let run = Run::new(
+                mean,
+                sigma0 * self.step_scale(),
+                lambda0 << k.min(MAX_DOUBLINGS),
+            );
+            self.restarts
+                .as_mut()
+                .expect("CMA-ES keeps its restarts")
+                .run = Some(run);
+        }
+        let run = self
+            .restarts
+            .as_ref()
+            .and_then(|r| r.run.as_ref())
+            .expect("a run under way");
+        let left = self.budget().saturating_sub(self.evaluations);
+        let count = (run.lambda() as u64).min(left) as usize;
+        let samples = run.sample(&mut self.rng(0), count);
+        let candidates = samples
+            .points
+            .iter()
+            .map(|x| {
+                let mut x = x.clone();
+                space.confine_all(&mut x);
+                x
+            })
+            .collect();
+        Pending::Samples {
+            samples,
+            candidates,
+        }
+    }
+
+    /// CMA-ES: updates the run from a whole generation's costs (a generation cut short by the
+    /// budget ends the search), and ends the run if it meets a termination criterion.
+    fn cma_tell(&mut self, samples: &Samples, costs: &[f64]) {
+        let space = self.settings.space;
+        let generation = self.generation + 1;
+        let restarts = self.restarts.as_mut().expect("CMA-ES keeps its restarts");
+        let run = restarts.run.as_mut().expect("a run asked for this batch");
+        if costs.len() < run.lambda() {
+            return;
+        }
+        let stopped = run.update(samples, costs);
+        if space.boundary == Boundary::Reflect {
+            // Mirrored at both bounds, the objective repeats every two box widths.
+            let [lo, hi] = space.bounds;
+            let width = hi - lo;
+            run.wrap_mean(lo - width / 2.0, 2.0 * width);
+        }
+        if let Some(reason) = stopped {
+            restarts.finished.push(FinishedRun {
+                population: run.lambda(),
+                generation,
+                reason: reason.to_string(),
+            });
+            restarts.run = None;
         }
     }
 
@@ -632,6 +799,7 @@ impl Optimizer {
             Pending::Moves { positions, .. } | Pending::RandomMoves { positions, .. } => {
                 positions.len()
             }
+            Pending::Samples { candidates, .. } => candidates.len(),
             Pending::Nothing => 0,
         };
         if costs.len() != asked || asked == 0 {
@@ -685,6 +853,17 @@ impl Optimizer {
                         self.cost[i] = c;
                     }
                 }
+            }
+            Pending::Samples {
+                samples,
+                candidates,
+            } => {
+                for (x, &c) in candidates.iter().zip(costs) {
+                    self.note(x, c);
+                }
+                self.cma_tell(&samples, costs);
+                self.population = candidates;
+                self.cost = costs.to_vec();
             }
             Pending::Nothing => unreachable!("checked above"),
         }
@@ -745,5 +924,226 @@ impl Optimizer {
         }
         self.population = moved;
         self.cost = ranked_cost;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    type TestFunction = fn(&[f64]) -> f64;
+
+    fn rosenbrock(x: &[f64]) -> f64 {
+        x.windows(2)
+            .map(|w| 100.0 * (w[1] - w[0] * w[0]).powi(2) + (1.0 - w[0]).powi(2))
+            .sum()
+    }
+
+    fn rastrigin(x: &[f64]) -> f64 {
+        10.0 * x.len() as f64
+            + x.iter()
+                .map(|v| v * v - 10.0 * (2.0 * std::f64::consts::PI * v).cos())
+                .sum::<f64>()
+    }
+
+    /// The sphere around (10, ..., 10): outside the boxes below, its best point in them is
+    /// the corner (5, ..., 5), at cost 24 x 25.
+    fn far_sphere(x: &[f64]) -> f64 {
+        x.iter().map(|v| (v - 10.0).powi(2)).sum()
+    }
+
+    /// A 24-dimensional run in the box `[-r, r]` (both init and bounds), with
+    /// `population x generations` evaluations.
+    fn optimizer(
+        algorithm: Algorithm,
+        r: f64,
+        boundary: Boundary,
+        (population_size, generations): (usize, usize),
+        seed: u64,
+    ) -> Optimizer {
+        let settings = Settings {
+            algorithm,
+            space: SearchBox {
+                init: [-r, r],
+                bounds: [-r, r],
+                boundary,
+            },
+            dimension: 24,
+            population_size,
+            generations,
+            seed,
+        };
+        Optimizer::new(settings, Vec::new()).unwrap()
+    }
+
+    /// Runs `opt` to its end (or to generation `until`) on `f`; the batches it asked.
+    fn drive(opt: &mut Optimizer, f: TestFunction, until: usize) -> Vec<Vec<Vec<f64>>> {
+        let mut asked = Vec::new();
+        while opt.generation() < until {
+            let Some(batch) = opt.ask() else { break };
+            let costs: Vec<f64> = batch.iter().map(|x| f(x)).collect();
+            opt.tell(&costs).unwrap();
+            asked.push(batch);
+        }
+        asked
+    }
+
+    fn best_of(
+        algorithm: Algorithm,
+        f: TestFunction,
+        r: f64,
+        budget: (usize, usize),
+        seed: u64,
+    ) -> f64 {
+        let mut opt = optimizer(algorithm, r, Boundary::Reflect, budget, seed);
+        drive(&mut opt, f, usize::MAX);
+        assert_eq!(opt.evaluations(), (budget.0 * budget.1) as u64);
+        opt.best().unwrap().1
+    }
+
+    /// (worst, best) over seeds 1 to 3.
+    fn spread(algorithm: Algorithm, f: TestFunction, r: f64, budget: (usize, usize)) -> (f64, f64) {
+        (1..=3)
+            .map(|seed| best_of(algorithm, f, r, budget, seed))
+            .fold((f64::NEG_INFINITY, f64::INFINITY), |(w, b), c| {
+                (w.max(c), b.min(c))
+            })
+    }
+
+    #[test]
+    fn cma_es_solves_rosenbrock_in_24_dimensions_and_beats_de_on_the_same_budget() {
+        // 50,000 evaluations (20 x 2500); the first run meets TolFun after about 34,000
+        // (seeds 1-3), at 1e-15, without a restart. DE ends near 50.
+        let budget = (20, 2500);
+        let (cma_worst, _) = spread(Algorithm::CMA_ES_DEFAULT, rosenbrock, 5.0, budget);
+        let (_, de_best) = spread(Algorithm::DE_DEFAULT, rosenbrock, 5.0, budget);
+        println!("rosenbrock-24: cma-es worst {cma_worst:.3e}, de best {de_best:.3e}");
+        assert!(cma_worst < 1e-6, "{cma_worst}");
+        assert!(de_best > 1e3 * cma_worst, "{de_best}");
+    }
+
+    #[test]
+    fn cma_es_with_ipop_restarts_beats_de_on_rastrigin_in_24_dimensions() {
+        // 200,000 evaluations (20 x 10,000): five restarts, up to lambda = 416, end within a
+        // few unit local minima of the optimum (1-4 on seeds 1-3); DE ends at 12-40.
+        let budget = (20, 10_000);
+        let (cma_worst, _) = spread(Algorithm::CMA_ES_DEFAULT, rastrigin, 5.12, budget);
+        let (_, de_best) = spread(Algorithm::DE_DEFAULT, rastrigin, 5.12, budget);
+        println!("rastrigin-24: cma-es worst {cma_worst:.3e}, de best {de_best:.3e}");
+        assert!(cma_worst <= 5.0, "{cma_worst}");
+        assert!(cma_worst < de_best, "{cma_worst} vs {de_best}");
+    }
+
+    #[test]
+    fn a_stalled_run_restarts_with_twice_the_population() {
+        // On Rastrigin the first run settles in a local minimum and meets a termination
+        // criterion long before the budget ends.
+        let mut opt = optimizer(
+            Algorithm::CMA_ES_DEFAULT,
+            5.12,
+            Boundary::Reflect,
+            (20, 1000),
+            1,
+        );
+        let sizes: Vec<usize> = drive(&mut opt, rastrigin, usize::MAX)
+            .iter()
+            .map(Vec::len)
+            .collect();
+        let runs = opt.finished_runs();
+        assert!(!runs.is_empty(), "no restart");
+        assert_eq!(runs[0].population, 13);
+        let first = runs[0].generation;
+        assert!(sizes[..first].iter().all(|&n| n == 13), "{sizes:?}");
+        assert_eq!(sizes[first], 26);
+        for pair in runs.windows(2) {
+            assert_eq!(pair[1].population, 2 * pair[0].population);
+        }
+        assert_eq!(opt.cma_population(), Some(13 << runs.len()));
+        assert_eq!(sizes.iter().sum::<usize>(), 20_000);
+    }
+
+    #[test]
+    fn the_budget_ends_within_a_generation() {
+        let mut opt = optimizer(Algorithm::CMA_ES_DEFAULT, 1.0, Boundary::Clip, (20, 3), 1);
+        let sizes: Vec<usize> = drive(&mut opt, rosenbrock, usize::MAX)
+            .iter()
+            .map(Vec::len)
+            .collect();
+        assert_eq!(sizes, [13, 13, 13, 13, 8]);
+        assert!(opt.is_done());
+        assert_eq!(opt.ask(), None);
+    }
+
+    #[test]
+    fn the_same_seed_asks_the_same_candidates_bit_for_bit() {
+        let run = |seed| {
+            let mut opt = optimizer(
+                Algorithm::CMA_ES_DEFAULT,
+                5.12,
+                Boundary::Reflect,
+                (20, 1000),
+                seed,
+            );
+            let asked: Vec<Vec<u64>> = drive(&mut opt, rastrigin, usize::MAX)
+                .iter()
+                .flatten()
+                .map(|x| x.iter().map(|v| v.to_bits()).collect())
+                .collect();
+            (asked, opt.finished_runs().len())
+        };
+        let (a, restarts) = run(7);
+        assert!(restarts > 0, "the comparison spans a restart");
+        assert_eq!(a, run(7).0);
+        assert_ne!(a[0], run(8).0[0]);
+    }
+
+    #[test]
+    fn every_candidate_lies_in_the_box_with_the_optimum_outside_it() {
+        for boundary in [Boundary::Reflect, Boundary::Clip] {
+            let mut opt = optimizer(Algorithm::CMA_ES_DEFAULT, 5.0, boundary, (20, 300), 3);
+            let asked = drive(&mut opt, far_sphere, usize::MAX);
+            assert!(asked
+                .iter()
+                .flatten()
+                .flatten()
+                .all(|v| (-5.0..=5.0).contains(v)));
+            let (best, cost) = opt.best().unwrap();
+            println!("{boundary:?}: {cost} at {:?}", &best[..3]);
+            assert!(
+                best.iter().all(|&v| v > 5.0 - 1e-6),
+                "{boundary:?}: {best:?}"
+            );
+            assert!(cost - 600.0 < 1e-4, "{boundary:?}: {cost}");
+        }
+    }
+
+    #[test]
+    fn a_run_resumed_from_its_serialised_state_equals_the_uninterrupted_one() {
+        let settings = || {
+            optimizer(
+                Algorithm::CMA_ES_DEFAULT,
+                5.12,
+                Boundary::Reflect,
+                (20, 1000),
+                2,
+            )
+        };
+        let mut whole = settings();
+        drive(&mut whole, rastrigin, usize::MAX);
+        let first_restart = whole.finished_runs()[0].generation;
+        // Once within the first run, once right after the first restart.
+        for split in [first_restart / 2, first_restart + 1] {
+            let mut part = settings();
+            drive(&mut part, rastrigin, split);
+            assert!(part.at_generation_boundary());
+            let text = serde_json::to_string(&part).unwrap();
+            let mut resumed: Optimizer = serde_json::from_str(&text).unwrap();
+            drive(&mut resumed, rastrigin, usize::MAX);
+            assert_eq!(resumed, whole, "split at generation {split}");
+            assert_eq!(
+                resumed.best().unwrap().1.to_bits(),
+                whole.best().unwrap().1.to_bits()
+            );
+        }
     }
 }
