@@ -73,9 +73,9 @@ const GAIN_ENTRIES: [(&str, &str); 15] = embed_configs!("gains":
     "kanayama-star", "kanayama-star-monte-carlo", "kanayama-infinity", "kanayama-infinity-monte-carlo",
 );
 
-const TUNER_ENTRIES: [(&str, &str); 20] = embed_configs!("tune":
-    "star", "star-de", "star-ff", "star-robust", "star-monte-carlo",
-    "infinity", "infinity-de", "infinity-ff", "infinity-monte-carlo",
+const TUNER_ENTRIES: [(&str, &str); 22] = embed_configs!("tune":
+    "star", "star-de", "star-cma-es", "star-ff", "star-robust", "star-monte-carlo",
+    "infinity", "infinity-de", "infinity-cma-es", "infinity-ff", "infinity-monte-carlo",
     "kanayama-star", "kanayama-star-monte-carlo", "kanayama-infinity", "kanayama-infinity-monte-carlo",
     "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
     "type1-star-robust", "type1-star-monte-carlo", "type1-infinity-monte-carlo",

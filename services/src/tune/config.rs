@@ -561,6 +561,19 @@ mod tests {
     }
 
     #[test]
+    fn the_cma_es_examples_search_their_de_counterparts_objective_on_the_same_budget() {
+        for path in ["star", "infinity"] {
+            let cma = Tuning::load(&format!("tune/{path}-cma-es")).unwrap();
+            let de = Tuning::load(&format!("tune/{path}-de")).unwrap();
+            assert_eq!(cma.algorithm, Algorithm::CMA_ES_DEFAULT);
+            assert_eq!(cma.file.objective, de.file.objective);
+            assert_eq!(cma.start, de.start);
+            let budget = |t: &Tuning| t.file.tuner.population * t.file.tuner.generations;
+            assert_eq!(budget(&cma), budget(&de));
+        }
+    }
+
+    #[test]
     fn a_malformed_cma_es_section_names_its_key() {
         for (algorithm, expected) in [
             (
