@@ -138,6 +138,9 @@ enum StudyCommand {
     Reducers(study::reducers::ReducersArgs),
     /// The controllers on the MuJoCo physics-engine plant (examples/mujoco), on four robots.
     Physics(study::physics::PhysicsArgs),
+    /// The tuner's algorithms on one objective and evaluation budget, over several seeds:
+    /// best cost against evaluations.
+    Tuners(study::tuners::TunersArgs),
 }
 
 fn main() {
@@ -188,6 +191,9 @@ fn main() {
         }
         Command::Study(StudyCommand::Physics(args)) => {
             study::physics::run(&args).map(|o| o.print(args.output.json))
+        }
+        Command::Study(StudyCommand::Tuners(args)) => {
+            study::tuners::run(&args).map(|o| o.print(args.output.json))
         }
         Command::Report(args) => cli::report::run(&args),
         Command::Fault(args) => cli::fault::run(&args),

@@ -719,3 +719,86 @@ fn a_bad_monte_carlo_term_names_its_key() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn the_tuners_study_runs_every_algorithm_on_one_budget() {
+    let dir = scratch_dir("study-tuners");
+    let config = small_config(&dir, "de", DE, 4);
+    let study = |name: &str, workers: &str| {
+        let out = dir.join(name);
+        let json = stdout_json(&it2track(&[
+            "study",
+            "tuners",
+            "--config",
+            &config,
+            "--seeds",
+            "2",
+            "--workers",
+            workers,
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        (json, out)
+    };
+    let (one, one_dir) = study("one", "1");
+    // The config's population x generations.
+    assert_eq!(one["evaluations"], 24);
+    assert!(one_dir.join("plots/study-tuners.png").exists());
+    let algorithms = one["algorithms"].as_array().unwrap();
+    let names: Vec<&str> = algorithms
+        .iter()
+        .map(|a| a["algorithm"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "firefly-yang",
+            "firefly-paper",
+            "differential-evolution",
+            "random",
+            "cma-es"
+        ]
+    );
+    let number = |v: &Value| v.as_f64().unwrap();
+    for algorithm in algorithms {
+        let bests: Vec<f64> = algorithm["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| number(&r["best_cost"]))
+            .collect();
+        assert_eq!(bests.len(), 2);
+        let curve = algorithm["curve"].as_array().unwrap();
+        let end = curve.last().unwrap();
+        assert_eq!(end["evaluations"], 24);
+        assert_eq!(number(&end["min"]), bests[0].min(bests[1]), "{algorithm}");
+        assert_eq!(number(&end["max"]), bests[0].max(bests[1]), "{algorithm}");
+        assert_eq!(number(&end["median"]), (bests[0] + bests[1]) / 2.0);
+        let medians: Vec<f64> = curve.iter().filter_map(|p| p["median"].as_f64()).collect();
+        assert!(medians.windows(2).all(|w| w[1] <= w[0]), "{algorithm}");
+    }
+    // A DE run of the study is the tuner's run of that seed.
+    let tuned = tune(&[
+        "--config",
+        &config,
+        "--seed",
+        "1",
+        "--out",
+        dir.join("tune").to_str().unwrap(),
+    ]);
+    assert_eq!(algorithms[2]["runs"][0]["best_cost"], tuned["best_cost"]);
+    // The number of workers changes nothing but the times.
+    let (two, _) = study("two", "2");
+    let without_times = |v: &Value| {
+        let mut v = v["algorithms"].clone();
+        for a in v.as_array_mut().unwrap() {
+            for r in a["runs"].as_array_mut().unwrap() {
+                r.as_object_mut().unwrap().remove("wall_s");
+            }
+        }
+        v
+    };
+    assert_eq!(without_times(&one), without_times(&two));
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -48,6 +48,19 @@ pub fn line(label: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
     }
 }
 
+/// A shaded band between `lower` and `upper`, given at the same x values.
+pub fn band(
+    label: &str,
+    color: RGBColor,
+    lower: Vec<(f64, f64)>,
+    upper: Vec<(f64, f64)>,
+) -> Series {
+    Series {
+        upper: Some(upper),
+        ..line(label, color, lower)
+    }
+}
+
 fn dashed(label: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
     Series {
         dashed: true,
@@ -425,13 +438,12 @@ pub fn fis_figures(config: &FisConfig) -> Result<Vec<Figure>> {
         .zip(PALETTE)
         .map(|((set, name), color)| {
             let membership: Vec<_> = grid.iter().map(|&x| (x, set.membership(x))).collect();
-            Series {
-                label: name.to_string(),
+            band(
+                name,
                 color,
-                dashed: false,
-                points: membership.iter().map(|(x, m)| (*x, m.lower)).collect(),
-                upper: Some(membership.iter().map(|(x, m)| (*x, m.upper)).collect()),
-            }
+                membership.iter().map(|(x, m)| (*x, m.lower)).collect(),
+                membership.iter().map(|(x, m)| (*x, m.upper)).collect(),
+            )
         })
         .collect();
     let mut fis = config.build()?;

@@ -3,6 +3,7 @@
 pub mod monte_carlo;
 pub mod physics;
 pub mod reducers;
+pub mod tuners;
 pub mod type1;
 
 use anyhow::{Context, Result};
