@@ -2,7 +2,7 @@
 
 use super::monte_carlo::{draw, Aggregate, Spread};
 use super::objective::{MonteCarloTerm, Objective, TunedController, WheelLimit};
-use super::optimize::{Algorithm, Boundary, Optimizer, Schedule, SearchBox, Settings};
+use super::optimize::{Algorithm, Boundary, Optimizer, Schedule, SearchBox, Settings, POPULATION};
 use crate::config::error::{only_keys, parse, ConfigError, RangeTable, Whole};
 use crate::config::gain_file::GainFile;
 use crate::config::scenario::{ControllerSpec, Scenario};
@@ -13,7 +13,6 @@ use crate::model::Invalid;
 use crate::sim::simulate;
 use serde::{Deserialize, Serialize};
 
-pub const POPULATION: Whole = Whole::new(4, 10_000);
 pub const GENERATIONS: Whole = Whole::new(1, 1_000_000);
 
 const RANGES: RangeTable = &[

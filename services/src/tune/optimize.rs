@@ -7,6 +7,7 @@
 //! generation boundary resumes exactly.
 
 use super::cma_es::{self, Run, Samples};
+use crate::config::error::Whole;
 use crate::model::Invalid;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -168,6 +169,9 @@ fn default_sigma0() -> f64 {
     0.3
 }
 
+/// Candidates a generation may have (CMA-ES: its first run's).
+pub const POPULATION: Whole = Whole::new(4, 10_000);
+
 /// Restarts after which the CMA-ES population stops doubling (512 x its first lambda).
 const MAX_DOUBLINGS: usize = 9;
 
@@ -260,11 +264,11 @@ impl Algorithm {
             Algorithm::CmaEs { sigma0, population } => {
                 check("sigma0", sigma0, sigma0 > 0.0)?;
                 match population {
-                    Some(p) if !(4..=10_000).contains(&p) => Err((
-                        "population",
-                        format!("must be a whole number from 4 to 10,000 (got {p})"),
-                    )),
-                    _ => Ok(()),
+                    Some(p) => POPULATION
+                        .check(p as u64)
+                        .map(|_| ())
+                        .map_err(|problem| ("population", problem)),
+                    None => Ok(()),
                 }
             }
         }
