@@ -1016,8 +1016,8 @@ mod tests {
 
     #[test]
     fn cma_es_solves_rosenbrock_in_24_dimensions_and_beats_de_on_the_same_budget() {
-        // 50,000 evaluations (20 x 2500); the first run meets TolFun after about 34,000
-        // (seeds 1-3), at 1e-15, without a restart. DE ends near 50.
+        // 50,000 evaluations (20 x 2500); the first run meets TolFun after 32,000-35,000
+        // (seeds 1-3), at 1e-15, without a restart. DE ends at 47 at best.
         let budget = (20, 2500);
         let (cma_worst, _) = spread(Algorithm::CMA_ES_DEFAULT, rosenbrock, 5.0, budget);
         let (_, de_best) = spread(Algorithm::DE_DEFAULT, rosenbrock, 5.0, budget);
