@@ -193,6 +193,8 @@ fn small_config(dir: &Path, label: &str, algorithm: &str, generations: usize) ->
 const YANG: &str = "kind = \"firefly\"\nschedule = \"yang\"";
 const PAPER: &str = "kind = \"firefly\"\nschedule = \"paper\"";
 const DE: &str = "kind = \"differential-evolution\"";
+/// Four samples a generation: six generations in the budget of 6 x 4.
+const CMA_ES: &str = "kind = \"cma-es\"\npopulation = 4";
 
 fn tune(args: &[&str]) -> Value {
     let mut all = vec!["tune", "--json"];
@@ -235,43 +237,51 @@ fn history(dir: &Path) -> Vec<String> {
 #[test]
 fn results_do_not_depend_on_the_number_of_workers() {
     let dir = scratch_dir("tune-workers");
-    let config = small_config(&dir, "yang", YANG, 4);
-    let one = dir.join("one");
-    let two = dir.join("two");
-    let a = tune(&[
-        "--config",
-        &config,
-        "--workers",
-        "1",
-        "--out",
-        one.to_str().unwrap(),
-    ]);
-    let b = tune(&[
-        "--config",
-        &config,
-        "--workers",
-        "3",
-        "--out",
-        two.to_str().unwrap(),
-    ]);
-    assert_eq!(a["evaluations"], 24);
-    assert_eq!(a["gains"], b["gains"]);
-    assert_eq!(a["best_cost"], b["best_cost"]);
-    assert_eq!(read(one.join("gains.toml")), read(two.join("gains.toml")));
-    assert_eq!(history(&one), history(&two));
+    for (label, algorithm) in [("yang", YANG), ("cma-es", CMA_ES)] {
+        let config = small_config(&dir, label, algorithm, 4);
+        let one = dir.join(format!("one-{label}"));
+        let two = dir.join(format!("two-{label}"));
+        let a = tune(&[
+            "--config",
+            &config,
+            "--workers",
+            "1",
+            "--out",
+            one.to_str().unwrap(),
+        ]);
+        let b = tune(&[
+            "--config",
+            &config,
+            "--workers",
+            "3",
+            "--out",
+            two.to_str().unwrap(),
+        ]);
+        assert_eq!(a["evaluations"], 24, "{label}");
+        assert_eq!(a["gains"], b["gains"], "{label}");
+        assert_eq!(a["best_cost"], b["best_cost"], "{label}");
+        assert_eq!(read(one.join("gains.toml")), read(two.join("gains.toml")));
+        assert_eq!(history(&one), history(&two), "{label}");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]
 fn a_resumed_run_equals_an_uninterrupted_one() {
     let dir = scratch_dir("tune-resume");
-    for (label, algorithm) in [("yang", YANG), ("paper", PAPER), ("de", DE)] {
+    for (label, algorithm, generations) in [
+        ("yang", YANG, 4),
+        ("paper", PAPER, 4),
+        ("de", DE, 4),
+        ("cma-es", CMA_ES, 6),
+    ] {
         let config = small_config(&dir, label, algorithm, 4);
         let whole = dir.join(format!("whole-{label}"));
         let split = dir.join(format!("split-{label}"));
         let full = tune(&["--config", &config, "--out", whole.to_str().unwrap()]);
         let resumed = stopped_and_resumed(&config, &split, 2);
-        assert_eq!(resumed["generations"], 4);
+        assert_eq!(resumed["generations"], generations, "{algorithm}");
+        assert_eq!(resumed["complete"], true, "{algorithm}");
         assert_eq!(full["gains"], resumed["gains"], "{algorithm}");
         assert_eq!(full["evaluations"], resumed["evaluations"], "{algorithm}");
         assert_eq!(history(&whole), history(&split), "{algorithm}");
@@ -391,23 +401,25 @@ fn ctrl_c_stops_the_tuner_with_the_best_so_far_saved() {
 #[test]
 fn the_pipeline_backend_equals_the_in_process_one() {
     let dir = scratch_dir("tune-pipeline");
-    let config = small_config(&dir, "yang", YANG, 2);
-    let inproc_dir = dir.join("inproc");
-    let pipeline_dir = dir.join("pipeline");
-    let inproc = tune(&["--config", &config, "--out", inproc_dir.to_str().unwrap()]);
-    let pipeline = tune(&[
-        "--config",
-        &config,
-        "--backend",
-        "pipeline",
-        "--out",
-        pipeline_dir.to_str().unwrap(),
-    ]);
-    assert_eq!(pipeline["backend"], "pipeline");
-    assert_eq!(inproc["gains"], pipeline["gains"]);
-    assert_eq!(inproc["best_cost"], pipeline["best_cost"]);
-    assert_eq!(inproc["scenarios"], pipeline["scenarios"]);
-    assert_eq!(history(&inproc_dir), history(&pipeline_dir));
+    for (label, algorithm) in [("yang", YANG), ("cma-es", CMA_ES)] {
+        let config = small_config(&dir, label, algorithm, 2);
+        let inproc_dir = dir.join(format!("inproc-{label}"));
+        let pipeline_dir = dir.join(format!("pipeline-{label}"));
+        let inproc = tune(&["--config", &config, "--out", inproc_dir.to_str().unwrap()]);
+        let pipeline = tune(&[
+            "--config",
+            &config,
+            "--backend",
+            "pipeline",
+            "--out",
+            pipeline_dir.to_str().unwrap(),
+        ]);
+        assert_eq!(pipeline["backend"], "pipeline");
+        assert_eq!(inproc["gains"], pipeline["gains"], "{label}");
+        assert_eq!(inproc["best_cost"], pipeline["best_cost"], "{label}");
+        assert_eq!(inproc["scenarios"], pipeline["scenarios"], "{label}");
+        assert_eq!(history(&inproc_dir), history(&pipeline_dir), "{label}");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -715,5 +727,88 @@ fn a_bad_monte_carlo_term_names_its_key() {
         assert!(!output.status.success());
         assert!(stderr.contains(message), "{stderr}");
     }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_tuners_study_runs_every_algorithm_on_one_budget() {
+    let dir = scratch_dir("study-tuners");
+    let config = small_config(&dir, "de", DE, 4);
+    let study = |name: &str, workers: &str| {
+        let out = dir.join(name);
+        let json = stdout_json(&it2track(&[
+            "study",
+            "tuners",
+            "--config",
+            &config,
+            "--seeds",
+            "2",
+            "--workers",
+            workers,
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        (json, out)
+    };
+    let (one, one_dir) = study("one", "1");
+    // The config's population x generations.
+    assert_eq!(one["evaluations"], 24);
+    assert!(one_dir.join("plots/study-tuners.png").exists());
+    let algorithms = one["algorithms"].as_array().unwrap();
+    let names: Vec<&str> = algorithms
+        .iter()
+        .map(|a| a["algorithm"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "firefly-yang",
+            "firefly-paper",
+            "differential-evolution",
+            "random",
+            "cma-es"
+        ]
+    );
+    let number = |v: &Value| v.as_f64().unwrap();
+    for algorithm in algorithms {
+        let bests: Vec<f64> = algorithm["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| number(&r["best_cost"]))
+            .collect();
+        assert_eq!(bests.len(), 2);
+        let curve = algorithm["curve"].as_array().unwrap();
+        let end = curve.last().unwrap();
+        assert_eq!(end["evaluations"], 24);
+        assert_eq!(number(&end["min"]), bests[0].min(bests[1]), "{algorithm}");
+        assert_eq!(number(&end["max"]), bests[0].max(bests[1]), "{algorithm}");
+        assert_eq!(number(&end["median"]), (bests[0] + bests[1]) / 2.0);
+        let medians: Vec<f64> = curve.iter().filter_map(|p| p["median"].as_f64()).collect();
+        assert!(medians.windows(2).all(|w| w[1] <= w[0]), "{algorithm}");
+    }
+    // A DE run of the study is the tuner's run of that seed.
+    let tuned = tune(&[
+        "--config",
+        &config,
+        "--seed",
+        "1",
+        "--out",
+        dir.join("tune").to_str().unwrap(),
+    ]);
+    assert_eq!(algorithms[2]["runs"][0]["best_cost"], tuned["best_cost"]);
+    // The number of workers changes nothing but the times.
+    let (two, _) = study("two", "2");
+    let without_times = |v: &Value| {
+        let mut v = v["algorithms"].clone();
+        for a in v.as_array_mut().unwrap() {
+            for r in a["runs"].as_array_mut().unwrap() {
+                r.as_object_mut().unwrap().remove("wall_s");
+            }
+        }
+        v
+    };
+    assert_eq!(without_times(&one), without_times(&two));
     std::fs::remove_dir_all(dir).unwrap();
 }
