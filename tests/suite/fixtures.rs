@@ -197,6 +197,56 @@ fn committed_gain_sets_reproduce_their_provenance_and_beat_the_paper() {
     }
 }
 
+/// Kinematic scenarios and the MSE_path each must stay below.
+type KinematicBounds = &'static [(&'static str, f64)];
+
+#[test]
+fn the_physics_sets_reproduce_their_provenance_and_hold_the_papers_cases_on_the_kinematic_plant() {
+    let star = ["dynamic/star", "dynamic/star-robust", "paper/star"];
+    let infinity = [
+        "dynamic/infinity",
+        "dynamic/infinity-robust",
+        "paper/infinity-aligned",
+    ];
+    // (gain set, the scenarios its tuner recorded, kinematic cases and the MSE_path each stays
+    // below: the paper's, except the nominal star, which stays below Table II's 6.1557e-5 and
+    // misses the paper's 3.0401e-5 by 8%: docs/physics.md)
+    let cases: [(&str, [&str; 3], KinematicBounds); 4] = [
+        (
+            "tuned-star-physics",
+            star,
+            &[("paper/star", 6.1557e-5), ("paper/star-robust", 4.135e-3)],
+        ),
+        (
+            "tuned-infinity-physics",
+            infinity,
+            &[
+                ("paper/infinity-aligned", 5.0333e-7),
+                ("paper/infinity-robust", 1.793e-3),
+            ],
+        ),
+        ("kanayama-star-physics", star, &[]),
+        ("kanayama-infinity-physics", infinity, &[]),
+    ];
+    for (gains, recorded_on, bounds) in cases {
+        let text = std::fs::read_to_string(format!("../configs/gains/{gains}.toml")).unwrap();
+        let recorded: toml::Table = toml::from_str(&text).unwrap();
+        let mse = recorded["provenance"]["mse_path"].as_table().unwrap();
+        for scenario in recorded_on {
+            let name = Scenario::load(scenario).unwrap().name;
+            assert_eq!(
+                mse_with(scenario, gains),
+                mse[&name].as_float().unwrap(),
+                "{gains} on {scenario}"
+            );
+        }
+        for &(scenario, bound) in bounds {
+            let ours = mse_with(scenario, gains);
+            assert!(ours < bound, "{gains} on {scenario}: {ours} vs {bound}");
+        }
+    }
+}
+
 #[test]
 fn feed_forward_tracks_the_nominal_paths_exactly() {
     for name in ["feedforward/star", "feedforward/infinity-aligned"] {
@@ -257,6 +307,55 @@ fn the_monte_carlo_tuned_sets_hold_up_on_draws_they_were_not_tuned_on() {
         assert!(q(&tuned, "p95") <= q(&table2, "p95"), "{json}");
         assert!(q(&tuned, "max") <= q(&table2, "max"), "{json}");
         assert!(q(&tuned, "p50") <= 0.5 * q(&table2, "p50"), "{json}");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
+
+#[test]
+fn the_physics_sets_hold_up_on_a_kinematic_monte_carlo_they_were_not_tuned_on() {
+    // Tuned on the dynamic plant (draws of seed 1, validated on seed 2); here the kinematic
+    // plant on 200 draws of seed 3, both controllers with the same `[controller] actuator` as
+    // in the tuning (and the star also without): no worse than Table II in p95 and max, none
+    // diverged. Without the actuator table the infinity set's p95 is 5x Table II's
+    // (docs/physics.md).
+    let actuator = "gains = \"table2\"\nactuator = { max_wheel_acceleration = 5.0, anti_windup = \"conditional\" }";
+    for (tuned, scenario, actuator_aware) in [
+        ("tuned-star-physics", "star-robust", false),
+        ("tuned-star-physics", "star-robust", true),
+        ("tuned-infinity-physics", "infinity-robust", true),
+    ] {
+        let dir = crate::cli::scratch_dir("held-out-physics");
+        let text = std::fs::read_to_string(format!("../configs/paper/{scenario}.toml")).unwrap();
+        let text = if actuator_aware {
+            text.replace("gains = \"table2\"", actuator)
+        } else {
+            text
+        };
+        let config = dir.join("scenario.toml");
+        std::fs::write(&config, text).unwrap();
+        let json = crate::cli::stdout_json(&crate::cli::it2track(&[
+            "study",
+            "monte-carlo",
+            "--config",
+            config.to_str().unwrap(),
+            "--gains",
+            "table2",
+            "--gains",
+            tuned,
+            "--runs",
+            "200",
+            "--seed",
+            "3",
+            "--json",
+            "--out",
+            dir.to_str().unwrap(),
+        ]));
+        let [table2, tuned_set] = [0, 1].map(|i| json["sets"][i].clone());
+        let q = |set: &serde_json::Value, k: &str| set["mse_path"][k].as_f64().unwrap();
+        let case = format!("{tuned} on {scenario}, actuator-aware {actuator_aware}");
+        assert_eq!(tuned_set["diverged"], 0, "{case}: {json}");
+        assert!(q(&tuned_set, "p95") <= q(&table2, "p95"), "{case}: {json}");
+        assert!(q(&tuned_set, "max") <= q(&table2, "max"), "{case}: {json}");
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -220,6 +220,9 @@ fn study_markup(study: &StudyOutcome, command: &str) -> Result<Markup> {
         p { (study.setup) }
         p.note { "Command: " code { (command) } }
         (table_markup(&study.table))
+        @if let Some(summary) = &study.summary {
+            (table_markup(summary))
+        }
         (figures(&study.figures)?)
     })
 }

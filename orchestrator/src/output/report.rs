@@ -140,6 +140,8 @@ pub struct StudyOutcome {
     /// One paragraph: the setup, so the table can be read alone.
     pub setup: String,
     pub table: Table,
+    /// The table summed up, where its rows are many.
+    pub summary: Option<Table>,
     pub json: Value,
     /// Output directory with the study's CSV and figures.
     pub dir: std::path::PathBuf,
@@ -156,6 +158,9 @@ impl StudyOutcome {
         }
         println!("{}\n{}\n", self.title, self.setup);
         print!("{}", self.table.text());
+        if let Some(summary) = &self.summary {
+            print!("\n{}", summary.text());
+        }
         println!("files: {}", self.dir.display());
     }
 }

@@ -135,6 +135,7 @@ pub fn run(args: &MonteCarloArgs) -> Result<StudyOutcome> {
             base.name, args.runs, args.position_spread, args.heading_spread, p.x, p.y, p.theta
         ),
         table,
+        summary: None,
         json: json!({"study": "monte-carlo", "scenario": base.name, "seed": args.output.seed,
                      "sets": summaries, "out": dir.display().to_string()}),
         dir,

@@ -27,49 +27,56 @@ pub struct PhysicsArgs {
     pub output: StudyOutput,
 }
 
-/// A controller: a gain set, type-1 when its footprint is zero, with or without
-/// [`ACTUATOR_AWARE`] limits.
+/// A controller: a gain set (`{path}` stands for the scenario's path, star or infinity),
+/// with or without [`ACTUATOR_AWARE`] limits.
 struct Contender {
     label: &'static str,
     gains: &'static str,
-    type1: bool,
     actuator_aware: bool,
 }
 
-/// `[controller] actuator` of the actuator-aware contenders: wheel commands ramped at 5 m/s^2,
-/// about half what friction 1 gives, with conditional integration.
+impl Contender {
+    /// The gain set on `scenario` (named after its path).
+    fn gains_on(&self, scenario: &str) -> String {
+        let path = scenario.split('-').next().unwrap_or(scenario);
+        self.gains.replace("{path}", path)
+    }
+}
+
+/// `[controller] actuator` of the actuator-aware contenders (configs/dynamic): wheel commands
+/// ramped at 5 m/s^2, about half what friction 1 gives, with conditional integration.
 const ACTUATOR_AWARE: (f64, &str) = (5.0, "conditional");
 
-const CONTENDERS: [Contender; 5] = [
+const CONTENDERS: [Contender; 6] = [
     Contender {
         label: "IT2, Table II",
         gains: "table2",
-        type1: false,
         actuator_aware: false,
     },
     Contender {
         label: "IT2, Table II, actuator-aware",
         gains: "table2",
-        type1: false,
         actuator_aware: true,
     },
     Contender {
-        label: "IT2, tuned-star-robust",
-        gains: "tuned-star-robust",
-        type1: false,
+        label: "IT2, tuned-*-monte-carlo",
+        gains: "tuned-{path}-monte-carlo",
         actuator_aware: false,
     },
     Contender {
-        label: "type-1, type1-star-robust",
-        gains: "type1-star-robust",
-        type1: true,
+        label: "IT2, tuned-*-physics, actuator-aware",
+        gains: "tuned-{path}-physics",
+        actuator_aware: true,
+    },
+    Contender {
+        label: "Kanayama, kanayama-*-monte-carlo",
+        gains: "kanayama-{path}-monte-carlo",
         actuator_aware: false,
     },
     Contender {
-        label: "Kanayama, kanayama-star",
-        gains: "kanayama-star",
-        type1: false,
-        actuator_aware: false,
+        label: "Kanayama, kanayama-*-physics, actuator-aware",
+        gains: "kanayama-{path}-physics",
+        actuator_aware: true,
     },
 ];
 
@@ -84,7 +91,8 @@ enum Engine {
 /// The dynamic plant's MSE_path within this fraction of MuJoCo's counts as agreeing.
 const AGREEMENT: f64 = 0.25;
 
-/// A robot: the `[plant.mujoco]` keys it changes.
+/// A robot: the `[plant.mujoco]` keys it changes. The physics tuners (configs/tune/*-physics)
+/// draw friction from 0.8 and payloads up to 1.5 kg: the robots named "held out" lie outside.
 struct Robot {
     label: &'static str,
     keys: &'static [(&'static str, f64)],
@@ -102,11 +110,11 @@ const ROBOTS: [Robot; 4] = [
         keys: &[],
     },
     Robot {
-        label: "grips, friction lowered to 0.6",
+        label: "held out: grips, friction lowered to 0.6",
         keys: &[("friction", 0.6), ("force_limit", 3.0)],
     },
     Robot {
-        label: "grips, 2 kg payload",
+        label: "held out: grips, 2 kg payload",
         keys: &[
             ("friction", 2.0),
             ("force_limit", 3.0),
@@ -130,7 +138,7 @@ const FIGURES: [&str; 4] = [
     "physics-infinity-robust",
 ];
 
-/// The scenario text on `engine` with the robot's keys and, for type-1, a zero footprint.
+/// The scenario text on `engine` with the robot's keys and the contender's actuator limits.
 fn variant(text: &str, robot: &Robot, contender: &Contender, engine: Engine) -> Result<String> {
     let mut table: toml::Table = toml::from_str(text)?;
     if engine == Engine::Dynamic {
@@ -164,14 +172,6 @@ fn variant(text: &str, robot: &Robot, contender: &Contender, engine: Engine) -> 
         actuator.insert("anti_windup".into(), anti_windup.into());
         controller.insert("actuator".into(), actuator.into());
     }
-    if contender.type1 {
-        let fis = controller
-            .entry("fis")
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        if let Some(fis) = fis.as_table_mut() {
-            fis.insert("centre_spread".into(), 0.0.into());
-        }
-    }
     Ok(toml::to_string(&table)?)
 }
 
@@ -197,6 +197,66 @@ fn paths(run_dir: &Path) -> Option<(Path2, Path2)> {
         path.push((v(x)?, v(y)?));
     }
     Some((reference, path))
+}
+
+/// One run's outcome on both engines: MSE_path where it tracked.
+struct Row {
+    scenario: &'static str,
+    robot: usize,
+    contender: usize,
+    mse: Option<f64>,
+    dynamic_mse: Option<f64>,
+    agrees: bool,
+}
+
+/// Per contender: rows tracked on MuJoCo (all, and on the held-out robots), on the dynamic
+/// plant, rows where the two agree, and rows within 2x of the best Kanayama set where one tracks.
+fn summary(results: &[Row]) -> Table {
+    let kanayama = |c: usize| CONTENDERS[c].label.starts_with("Kanayama");
+    let best_kanayama = |row: &Row| {
+        results
+            .iter()
+            .filter(|k| k.scenario == row.scenario && k.robot == row.robot && kanayama(k.contender))
+            .filter_map(|k| k.mse)
+            .min_by(f64::total_cmp)
+    };
+    let mut table = Table::new(&[
+        "controller",
+        "MuJoCo: tracked",
+        "held-out robots: tracked",
+        "dynamic plant: tracked",
+        "agrees",
+        "within 2x of the best Kanayama",
+    ]);
+    for (c, contender) in CONTENDERS.iter().enumerate() {
+        let own: Vec<&Row> = results.iter().filter(|r| r.contender == c).collect();
+        let count = |keep: &dyn Fn(&Row) -> bool| {
+            let n = own.iter().filter(|r| keep(r)).count();
+            format!("{n} of {}", own.len())
+        };
+        let held_out: Vec<&&Row> = own
+            .iter()
+            .filter(|r| ROBOTS[r.robot].label.starts_with("held out"))
+            .collect();
+        let held_tracked = held_out.iter().filter(|r| r.mse.is_some()).count();
+        let against: Vec<(Option<f64>, f64)> = own
+            .iter()
+            .filter_map(|r| best_kanayama(r).map(|k| (r.mse, k)))
+            .collect();
+        let within = against
+            .iter()
+            .filter(|(m, k)| m.is_some_and(|m| m <= 2.0 * k))
+            .count();
+        table.rows.push(vec![
+            contender.label.to_string(),
+            count(&|r| r.mse.is_some()),
+            format!("{held_tracked} of {}", held_out.len()),
+            count(&|r| r.dynamic_mse.is_some()),
+            count(&|r| r.agrees),
+            format!("{within} of {}", against.len()),
+        ]);
+    }
+    table
 }
 
 pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
@@ -229,8 +289,9 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
     let outcomes: Vec<Result<[Outcome; 2]>> = pool.install(|| {
         runs.par_iter()
             .map(|(scenario, r, c, [mujoco, dynamic])| {
-                let case = format!("{scenario}-robot{r}-{c}-{}", CONTENDERS[*c].gains);
-                let options = ["--gains".to_string(), CONTENDERS[*c].gains.to_string()];
+                let gains = CONTENDERS[*c].gains_on(scenario);
+                let case = format!("{scenario}-robot{r}-{c}-{gains}");
+                let options = ["--gains".to_string(), gains];
                 let limit = Duration::from_secs(600);
                 Ok([
                     run_scenario(mujoco, &dir.join(&case), &options, limit)?,
@@ -256,6 +317,7 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
         "agrees",
     ]);
     let mut rows = Vec::new();
+    let mut results = Vec::new();
     let mut figures = Vec::new();
     let mut curves: Vec<Vec<plot::Series>> = SCENARIOS.iter().map(|_| Vec::new()).collect();
     for ((scenario, r, c, _), outcome) in runs.iter().zip(outcomes) {
@@ -267,7 +329,7 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
             )),
             None => bail!(
                 "{scenario} with {} failed: {}",
-                CONTENDERS[*c].gains,
+                CONTENDERS[*c].gains_on(scenario),
                 outcome.error.as_deref().unwrap_or("no result")
             ),
         };
@@ -277,6 +339,14 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
             && (diverged
                 || matches!((mse, dynamic_mse),
                             (Some(m), Some(d)) if (d - m).abs() <= AGREEMENT * m));
+        results.push(Row {
+            scenario,
+            robot: *r,
+            contender: *c,
+            mse: mse.filter(|_| !diverged),
+            dynamic_mse: dynamic_mse.filter(|_| !dynamic_diverged),
+            agrees,
+        });
         let stats = actuators(&outcome.run_dir).unwrap_or_default();
         let peak = stats["peak_command_wheel_speed"].as_f64();
         let saturated = stats["saturated_ticks"].as_u64();
@@ -302,7 +372,8 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
             yes_no(agrees),
         ]);
         rows.push(json!({"scenario": scenario, "robot": ROBOTS[*r].label,
-                         "controller": CONTENDERS[*c].label, "gains": CONTENDERS[*c].gains,
+                         "controller": CONTENDERS[*c].label,
+                         "gains": CONTENDERS[*c].gains_on(scenario),
                          "actuator_aware": CONTENDERS[*c].actuator_aware,
                          "mse_path": mse, "diverged": diverged, "actuators": stats,
                          "dynamic": {"mse_path": dynamic_mse, "diverged": dynamic_diverged,
@@ -330,16 +401,20 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
         let [_, png] = plot::save(&figure, &dir.join("plots"))?;
         figures.push(png);
     }
+    let summary = summary(&results);
     Ok(StudyOutcome {
         title: "Physics-engine plant".into(),
         setup: "Lockstep runs with the MuJoCo plant driver (examples/mujoco) in place of the \
                 kinematic plant: 50 physics steps per 0.1 s tick; each controller on four \
-                robots; peak command and torque-saturated ticks from the driver's mujoco.json; \
+                robots, two of them outside the ranges the physics tuners drew (held out); \
+                `*` in a gain set's name is the scenario's path; peak command and torque-saturated ticks from the driver's mujoco.json; \
                 beside each, the same run on the Rust dynamic plant, which agrees when both \
-                diverge or both track within 25%."
+                diverge or both track within 25%. The summary counts rows per controller."
             .into(),
         table,
-        json: json!({"study": "physics", "runs": rows, "out": dir.display().to_string()}),
+        json: json!({"study": "physics", "runs": rows, "summary": summary.rows,
+                     "out": dir.display().to_string()}),
+        summary: Some(summary),
         dir,
         figures,
     })

@@ -137,6 +137,7 @@ pub fn run(args: &ReducersArgs) -> Result<StudyOutcome> {
             args.inputs, args.repeats
         ),
         table,
+        summary: None,
         json,
         dir,
         figures: Vec::new(),

@@ -250,6 +250,7 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
             tuning.source, budget, tuning.file.tuner.population, seeds
         ),
         table,
+        summary: None,
         json,
         dir,
         figures: vec![png],

@@ -260,6 +260,7 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
             args.runs
         ),
         table,
+        summary: None,
         json: json!({"study": "it2-vs-type1", "seed": args.output.seed, "runs": args.runs,
                      "controllers": contenders, "conditions": rows,
                      "out": dir.display().to_string()}),

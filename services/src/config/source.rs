@@ -70,17 +70,20 @@ const SCENARIO_ENTRIES: [(&str, &str); 21] = {
     ]
 };
 
-const GAIN_ENTRIES: [(&str, &str); 15] = embed_configs!("gains":
+const GAIN_ENTRIES: [(&str, &str); 19] = embed_configs!("gains":
     "table2", "tuned-star", "tuned-star-robust", "tuned-star-monte-carlo", "tuned-star-ff",
-    "tuned-infinity", "tuned-infinity-monte-carlo", "tuned-infinity-ff",
+    "tuned-star-physics", "tuned-infinity", "tuned-infinity-monte-carlo", "tuned-infinity-ff",
+    "tuned-infinity-physics",
     "type1-star-robust", "type1-star-monte-carlo", "type1-infinity-monte-carlo",
-    "kanayama-star", "kanayama-star-monte-carlo", "kanayama-infinity", "kanayama-infinity-monte-carlo",
+    "kanayama-star", "kanayama-star-monte-carlo", "kanayama-star-physics",
+    "kanayama-infinity", "kanayama-infinity-monte-carlo", "kanayama-infinity-physics",
 );
 
-const TUNER_ENTRIES: [(&str, &str); 24] = embed_configs!("tune":
+const TUNER_ENTRIES: [(&str, &str); 26] = embed_configs!("tune":
     "star", "star-de", "star-cma-es", "star-ff", "star-robust", "star-monte-carlo", "star-physics",
     "infinity", "infinity-de", "infinity-cma-es", "infinity-ff", "infinity-monte-carlo", "infinity-physics",
-    "kanayama-star", "kanayama-star-monte-carlo", "kanayama-infinity", "kanayama-infinity-monte-carlo",
+    "kanayama-star", "kanayama-star-monte-carlo", "kanayama-star-physics",
+    "kanayama-infinity", "kanayama-infinity-monte-carlo", "kanayama-infinity-physics",
     "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
     "type1-star-robust", "type1-star-monte-carlo", "type1-infinity-monte-carlo",
 );
