@@ -369,14 +369,14 @@ fn a_killed_orchestrators_leftovers_are_listed_and_cleaned() {
         !shm_leftovers(pid).is_empty(),
         "a SIGKILL leaves shared memory"
     );
-    let ps = stdout_json(&it2track(&["ps", "--json"]));
-    let dead = ps["dead_runs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|d| d["run"] == pid)
-        .cloned()
-        .unwrap_or_else(|| panic!("ps does not list dead run {pid}: {ps}"));
+    // Dead once its services, which outlive the orchestrator by a moment, have stopped too.
+    let dead_run = || {
+        let ps = stdout_json(&it2track(&["ps", "--json"]));
+        let dead = ps["dead_runs"].as_array().unwrap();
+        dead.iter().find(|d| d["run"] == pid).cloned()
+    };
+    until_true("ps listing the dead run", || dead_run().is_some());
+    let dead = dead_run().expect("a dead run stays dead");
     assert!(dead["shared_memory_files"].as_u64().unwrap() > 0, "{dead}");
     let text = String::from_utf8(it2track(&["ps"]).stdout).unwrap();
     assert!(

@@ -52,14 +52,38 @@ fn is_alive(pid: u32) -> bool {
     Path::new(&format!("/proc/{pid}")).exists()
 }
 
-/// The resources of every run under this user's runs root whose orchestrator no longer
-/// exists: its root and its shared memory.
+/// Every live service process, with the orchestrator pid it was started by.
+fn service_processes() -> Vec<(String, u32)> {
+    let marker = format!("{}=", it2track_iceoryx2::ORCHESTRATOR_PID_VAR);
+    let mut services = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(environ) = std::fs::read(entry.path().join("environ")) else {
+            continue;
+        };
+        let orchestrator = environ
+            .split(|b| *b == 0)
+            .find_map(|v| v.strip_prefix(marker.as_bytes()))
+            .and_then(|p| std::str::from_utf8(p).ok()?.parse::<u32>().ok());
+        if let Some(orchestrator) = orchestrator {
+            services.push((
+                entry.file_name().to_string_lossy().to_string(),
+                orchestrator,
+            ));
+        }
+    }
+    services
+}
+
+/// The resources of every run under this user's runs root whose orchestrator and services no
+/// longer exist: its root and its shared memory. A run whose services are still stopping is
+/// not dead yet: they may still write under its root.
 pub fn dead_runs() -> BTreeMap<u32, Leftovers> {
     let mut runs: BTreeMap<u32, Leftovers> = BTreeMap::new();
+    let serving: Vec<u32> = service_processes().into_iter().map(|(_, o)| o).collect();
     if let Ok(roots) = std::fs::read_dir(runs_root()) {
         for root in roots.flatten() {
             let pid = root.file_name().to_string_lossy().parse::<u32>().ok();
-            if let Some(pid) = pid.filter(|p| !is_alive(*p)) {
+            if let Some(pid) = pid.filter(|p| !is_alive(*p) && !serving.contains(p)) {
                 runs.entry(pid).or_default().root = Some(root.path());
             }
         }
@@ -85,16 +109,11 @@ pub fn dead_runs() -> BTreeMap<u32, Leftovers> {
 /// What the run of orchestrator `pid` left once it exited: its services' processes (by the
 /// orchestrator pid they were started with), its shared-memory files and its root.
 pub fn leftovers_of(pid: u32) -> Vec<String> {
-    let marker = format!("{}={pid}", it2track_iceoryx2::ORCHESTRATOR_PID_VAR);
-    let mut left = Vec::new();
-    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-        let Ok(environ) = std::fs::read(entry.path().join("environ")) else {
-            continue;
-        };
-        if environ.split(|b| *b == 0).any(|v| v == marker.as_bytes()) {
-            left.push(format!("process {}", entry.file_name().to_string_lossy()));
-        }
-    }
+    let mut left: Vec<String> = service_processes()
+        .into_iter()
+        .filter(|(_, orchestrator)| *orchestrator == pid)
+        .map(|(process, _)| format!("process {process}"))
+        .collect();
     let prefix = prefix_for(pid);
     for entry in std::fs::read_dir("/dev/shm")
         .into_iter()
