@@ -284,23 +284,7 @@ fn the_monte_carlo_tuned_sets_hold_up_on_draws_they_were_not_tuned_on() {
             "{tuned} on {scenario}"
         );
         let dir = crate::cli::scratch_dir("held-out");
-        let json = crate::cli::stdout_json(&crate::cli::it2track(&[
-            "study",
-            "monte-carlo",
-            "--config",
-            scenario,
-            "--gains",
-            "table2",
-            "--gains",
-            tuned,
-            "--runs",
-            "200",
-            "--seed",
-            "3",
-            "--json",
-            "--out",
-            dir.to_str().unwrap(),
-        ]));
+        let json = held_out_against_table2(scenario, tuned, &dir);
         let [table2, tuned] = [0, 1].map(|i| json["sets"][i].clone());
         let q = |set: &serde_json::Value, k: &str| set["mse_path"][k].as_f64().unwrap();
         assert_eq!(tuned["diverged"], 0, "{json}");
@@ -333,23 +317,7 @@ fn the_physics_sets_hold_up_on_a_kinematic_monte_carlo_they_were_not_tuned_on() 
         };
         let config = dir.join("scenario.toml");
         std::fs::write(&config, text).unwrap();
-        let json = crate::cli::stdout_json(&crate::cli::it2track(&[
-            "study",
-            "monte-carlo",
-            "--config",
-            config.to_str().unwrap(),
-            "--gains",
-            "table2",
-            "--gains",
-            tuned,
-            "--runs",
-            "200",
-            "--seed",
-            "3",
-            "--json",
-            "--out",
-            dir.to_str().unwrap(),
-        ]));
+        let json = held_out_against_table2(config.to_str().unwrap(), tuned, &dir);
         let [table2, tuned_set] = [0, 1].map(|i| json["sets"][i].clone());
         let q = |set: &serde_json::Value, k: &str| set["mse_path"][k].as_f64().unwrap();
         let case = format!("{tuned} on {scenario}, actuator-aware {actuator_aware}");
@@ -358,4 +326,26 @@ fn the_physics_sets_hold_up_on_a_kinematic_monte_carlo_they_were_not_tuned_on() 
         assert!(q(&tuned_set, "max") <= q(&table2, "max"), "{case}: {json}");
         std::fs::remove_dir_all(dir).unwrap();
     }
+}
+
+/// `study monte-carlo` of Table II and `tuned` on 200 draws of seed 3 (a seed no tuning or
+/// validation used) around `config`, as JSON.
+fn held_out_against_table2(config: &str, tuned: &str, dir: &std::path::Path) -> serde_json::Value {
+    crate::cli::stdout_json(&crate::cli::it2track(&[
+        "study",
+        "monte-carlo",
+        "--config",
+        config,
+        "--gains",
+        "table2",
+        "--gains",
+        tuned,
+        "--runs",
+        "200",
+        "--seed",
+        "3",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]))
 }
