@@ -141,6 +141,9 @@ enum StudyCommand {
     /// The tuner's algorithms on one objective and evaluation budget, over several seeds:
     /// best cost against evaluations.
     Tuners(study::tuners::TunersArgs),
+    /// One tuner config's Monte Carlo term summed up by the mean, CVaR and a quantile, and
+    /// over fewer and more draws: the held-out statistics each objective gives.
+    Objectives(study::objectives::ObjectivesArgs),
 }
 
 fn main() {
@@ -194,6 +197,9 @@ fn main() {
         }
         Command::Study(StudyCommand::Tuners(args)) => {
             study::tuners::run(&args).map(|o| o.print(args.output.json))
+        }
+        Command::Study(StudyCommand::Objectives(args)) => {
+            study::objectives::run(&args).map(|o| o.print(args.output.json))
         }
         Command::Report(args) => cli::report::run(&args),
         Command::Fault(args) => cli::fault::run(&args),

@@ -745,6 +745,8 @@ fn the_tuners_study_runs_every_algorithm_on_one_budget() {
             "2",
             "--workers",
             workers,
+            "--held-out-runs",
+            "6",
             "--json",
             "--out",
             out.to_str().unwrap(),
@@ -798,6 +800,28 @@ fn the_tuners_study_runs_every_algorithm_on_one_budget() {
         dir.join("tune").to_str().unwrap(),
     ]);
     assert_eq!(algorithms[2]["runs"][0]["best_cost"], tuned["best_cost"]);
+    // Its held-out statistics are those of `study monte-carlo` on its gain file, seed 3.
+    let held_out = &algorithms[2]["runs"][0]["held_out"];
+    let monte_carlo = stdout_json(&it2track(&[
+        "study",
+        "monte-carlo",
+        "--config",
+        dir.join("short-star.toml").to_str().unwrap(),
+        "--gains",
+        dir.join("tune/gains.toml").to_str().unwrap(),
+        "--runs",
+        "6",
+        "--seed",
+        "3",
+        "--json",
+        "--out",
+        dir.join("monte-carlo").to_str().unwrap(),
+    ]));
+    let mse = &monte_carlo["sets"][0]["mse_path"];
+    assert_eq!(held_out["median_mse_path"], mse["p50"], "{held_out} {mse}");
+    assert_eq!(held_out["p95_mse_path"], mse["p95"]);
+    assert_eq!(held_out["max_mse_path"], mse["max"]);
+    assert_eq!(held_out["diverged"], monte_carlo["sets"][0]["diverged"]);
     // The number of workers changes nothing but the times.
     let (two, _) = study("two", "2");
     let without_times = |v: &Value| {
@@ -810,5 +834,75 @@ fn the_tuners_study_runs_every_algorithm_on_one_budget() {
         v
     };
     assert_eq!(without_times(&one), without_times(&two));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn the_objectives_study_tunes_each_aggregate_and_number_of_draws() {
+    let dir = scratch_dir("study-objectives");
+    let plain = small_config(&dir, "random", "kind = \"random\"", 3);
+    let config = dir.join("tune-random-monte-carlo.toml");
+    std::fs::write(
+        &config,
+        std::fs::read_to_string(&plain).unwrap()
+            + "[objective.monte_carlo]\nconfig = \"short-star.toml\"\ndraws = 3\n\
+               aggregate = \"cvar\"\nlevel = 0.5\n",
+    )
+    .unwrap();
+    let config = config.to_str().unwrap();
+    let json = stdout_json(&it2track(&[
+        "study",
+        "objectives",
+        "--config",
+        config,
+        "--aggregates",
+        "mean,max",
+        "--draws",
+        "2,3",
+        "--seeds",
+        "1",
+        "--held-out-runs",
+        "4",
+        "--json",
+        "--out",
+        dir.join("study").to_str().unwrap(),
+    ]));
+    let rows = json["objectives"].as_array().unwrap();
+    let names: Vec<(&str, u64)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r["objective"].as_str().unwrap(),
+                r["draws"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    // The config's own first, then each asked for once.
+    assert_eq!(
+        names,
+        [("CVaR 0.5", 3), ("mean", 3), ("max", 3), ("CVaR 0.5", 2)]
+    );
+    let best = |i: usize| rows[i]["runs"][0]["best_cost"].as_f64().unwrap();
+    // The config's own row is the tuner's run.
+    let tuned = tune(&[
+        "--config",
+        config,
+        "--seed",
+        "1",
+        "--out",
+        dir.join("tune").to_str().unwrap(),
+    ]);
+    assert_eq!(tuned["best_cost"].as_f64().unwrap(), best(0));
+    // Random search asks for the same candidates whatever their costs: on the same draws the
+    // max costs at least the CVaR, which costs at least the mean.
+    assert!(best(2) >= best(0) && best(0) >= best(1), "{json}");
+    for row in rows {
+        let held_out = &row["runs"][0]["held_out"];
+        assert!(held_out["max_mse_path"].as_f64().unwrap() > 0.0, "{row}");
+    }
+    let without = it2track(&["study", "objectives", "--config", &plain]);
+    let stderr = String::from_utf8_lossy(&without.stderr);
+    assert!(!without.status.success());
+    assert!(stderr.contains("and the config has none"), "{stderr}");
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -1,6 +1,7 @@
 //! Studies beyond the paper's single runs; each is one command and one report section.
 
 pub mod monte_carlo;
+pub mod objectives;
 pub mod physics;
 pub mod reducers;
 pub mod tuners;

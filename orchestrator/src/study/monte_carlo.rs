@@ -7,7 +7,7 @@ use crate::output::report::{StudyOutcome, Table};
 use anyhow::{bail, Result};
 use it2track_services::config::scenario::Scenario;
 use it2track_services::sim::simulate;
-use it2track_services::tune::monte_carlo::{self, quantile, PhysicsSpread, Spread};
+use it2track_services::tune::monte_carlo::{self, quantile, Spread};
 use rayon::prelude::*;
 use serde_json::json;
 use std::fmt::Write as _;
@@ -36,15 +36,7 @@ pub struct MonteCarloArgs {
 /// Run `i`'s scenario: a random start in the disc and heading band, and a random phase of
 /// the wheel sine disturbance, if there is one.
 fn draw(base: &Scenario, args: &MonteCarloArgs, i: u64) -> Scenario {
-    let spread = Spread {
-        position: args.position_spread,
-        heading: args.heading_spread,
-        random_phase: true,
-        wheel_scale: 0.0,
-        wheelbase: 0.0,
-        pose_noise_std: 0.0,
-        physics: PhysicsSpread::default(),
-    };
+    let spread = Spread::starts(args.position_spread, args.heading_spread);
     monte_carlo::draw(base, &spread, args.output.seed, i)
 }
 

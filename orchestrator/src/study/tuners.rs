@@ -8,8 +8,10 @@ use crate::output::report::{StudyOutcome, Table};
 use crate::tune::evaluators::{self, Evaluator};
 use crate::tune::Backend;
 use anyhow::{Context, Result};
+use it2track_services::config::scenario::Scenario;
 use it2track_services::tune::config::{Tuning, GENERATIONS};
-use it2track_services::tune::objective::Trial;
+use it2track_services::tune::monte_carlo::{draw, Spread};
+use it2track_services::tune::objective::{Objective, Trial, Validation};
 use it2track_services::tune::optimize::{Algorithm, Optimizer, Schedule, Settings};
 use serde_json::json;
 use std::time::Instant;
@@ -29,6 +31,13 @@ pub struct TunersArgs {
     /// Parallel evaluations (default: one per core). Results do not depend on it.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
     pub workers: Option<u64>,
+    /// Held-out Monte Carlo draws each run's best set is measured on: the objective's Monte
+    /// Carlo term's kind, or random starts around its last scenario.
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub held_out_runs: u64,
+    /// Seed of the held-out draws; pick one the config's draws and validation do not use.
+    #[arg(long, default_value_t = 3)]
+    pub held_out_seed: u64,
     #[command(flatten)]
     pub output: StudyOutput,
 }
@@ -66,15 +75,29 @@ fn algorithms() -> Vec<Algorithm> {
     ]
 }
 
-/// One run's best cost so far after each batch, counting only the first `budget`
-/// evaluations, as (evaluations, best).
+/// The draws each run's best set is held out on: more of the Monte Carlo term's, or random
+/// starts (as `study monte-carlo`'s) around the objective's last scenario, the robust start
+/// in every paper config.
+pub(super) fn held_out_draws(objective: &Objective, seed: u64, runs: u64) -> Vec<Scenario> {
+    match &objective.monte_carlo {
+        Some(m) => m.more_draws(seed, runs),
+        None => {
+            let centre = &objective.terms.last().expect("an objective term").0;
+            let spread = Spread::starts(0.2, 0.3);
+            (0..runs).map(|i| draw(centre, &spread, seed, i)).collect()
+        }
+    }
+}
+
+/// One run: its best cost so far after each batch, counting only the first `budget`
+/// evaluations, as (evaluations, best), and the best candidate.
 fn best_so_far(
     tuning: &Tuning,
     algorithm: Algorithm,
     seed: u64,
     budget: u64,
     evaluator: &mut dyn Evaluator,
-) -> Result<Vec<(u64, f64)>> {
+) -> Result<(Curve, Option<Vec<f64>>)> {
     let population = tuning.file.tuner.population;
     // The paper schedule's generations vary in size: it runs until the budget is spent.
     let generations = match algorithm {
@@ -96,6 +119,7 @@ fn best_so_far(
         .with_context(|| format!("{}: {}", tuning.source, algorithm.name()))?;
     let mut counted = 0;
     let mut best = f64::INFINITY;
+    let mut best_candidate = None;
     let mut curve = Vec::new();
     while counted < budget {
         let Some(candidates) = optimizer.ask() else {
@@ -106,16 +130,84 @@ fn best_so_far(
         let batch = Trial::batch(candidates, &optimizer.bounds());
         let costs: Vec<f64> = evaluator.evaluate(&batch)?.iter().map(|e| e.cost).collect();
         let within = (budget - counted).min(costs.len() as u64);
-        for &c in &costs[..within as usize] {
+        for (trial, &c) in batch.iter().zip(&costs).take(within as usize) {
             if c < best {
                 best = c;
+                best_candidate = Some(trial.candidate.clone());
             }
         }
         counted += within;
         curve.push((counted, best));
         optimizer.tell(&costs)?;
     }
-    Ok(curve)
+    Ok((curve, best_candidate))
+}
+
+/// Best cost so far against evaluations.
+type Curve = Vec<(u64, f64)>;
+
+/// One tuning run of the study: its best-so-far curve, and its best set on the held-out draws.
+pub(super) struct Run {
+    pub seed: u64,
+    pub curve: Curve,
+    pub candidate: Option<Vec<f64>>,
+    pub held_out: Option<Validation>,
+    pub wall_s: f64,
+}
+
+impl Run {
+    pub(super) fn new(
+        tuning: &Tuning,
+        algorithm: Algorithm,
+        seed: u64,
+        budget: u64,
+        evaluator: &mut dyn Evaluator,
+        held_out: &[Scenario],
+    ) -> Result<Run> {
+        let started = Instant::now();
+        let (curve, candidate) = best_so_far(tuning, algorithm, seed, budget, evaluator)?;
+        let wall_s = started.elapsed().as_secs_f64();
+        let held_out = candidate
+            .as_ref()
+            .map(|c| tuning.objective.held_out(held_out, c))
+            .transpose()?;
+        Ok(Run {
+            seed,
+            curve,
+            candidate,
+            held_out,
+            wall_s,
+        })
+    }
+
+    pub(super) fn best_cost(&self, budget: u64) -> f64 {
+        best_at(&self.curve, budget)
+    }
+
+    pub(super) fn json(&self, budget: u64) -> serde_json::Value {
+        json!({"seed": self.seed, "best_cost": self.best_cost(budget), "best": self.candidate,
+               "held_out": self.held_out, "wall_s": self.wall_s})
+    }
+}
+
+/// The held-out median, p95 and max of the runs' best sets (each the median over the runs),
+/// and how many of their draws diverged; dashes for a run that found no finite cost.
+pub(super) fn held_out_cells(runs: &[Run]) -> Vec<String> {
+    let validations: Vec<&Validation> = runs.iter().filter_map(|r| r.held_out.as_ref()).collect();
+    if validations.len() < runs.len() {
+        return vec!["-".into(); 4];
+    }
+    let median = |f: fn(&&Validation) -> f64| {
+        let values: Vec<f64> = validations.iter().map(f).collect();
+        format!("{:.3e}", spread(&values)[0])
+    };
+    let diverged: usize = validations.iter().map(|v| v.diverged).sum();
+    vec![
+        median(|v| v.median_mse_path),
+        median(|v| v.p95_mse_path),
+        median(|v| v.max_mse_path),
+        diverged.to_string(),
+    ]
 }
 
 /// The best of `curve` within `evaluations` (infinite before its first batch ends).
@@ -128,7 +220,7 @@ fn best_at(curve: &[(u64, f64)], evaluations: u64) -> f64 {
 }
 
 /// Median, smallest and largest.
-fn spread(values: &[f64]) -> [f64; 3] {
+pub(super) fn spread(values: &[f64]) -> [f64; 3] {
     let mut sorted = values.to_vec();
     sorted.sort_by(f64::total_cmp);
     let n = sorted.len();
@@ -164,41 +256,53 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
         "best (median)",
         "best (min)",
         "best (max)",
+        "held-out median",
+        "held-out p95",
+        "held-out max",
+        "held-out diverged",
         "wall s per run",
     ]);
+    let held_out = held_out_draws(&tuning.objective, args.held_out_seed, args.held_out_runs);
     let mut rows = Vec::new();
     let mut series = Vec::new();
     for (algorithm, color) in algorithms().into_iter().zip(plot::PALETTE) {
         let name = algorithm.name();
-        let mut curves = Vec::new();
-        let mut runs = Vec::new();
-        let started = Instant::now();
-        for &seed in &seeds {
-            let run_started = Instant::now();
-            let curve = best_so_far(&tuning, algorithm, seed, budget, evaluator.as_mut())?;
-            let best = best_at(&curve, budget);
-            runs.push(json!({"seed": seed, "best_cost": best,
-                             "wall_s": run_started.elapsed().as_secs_f64()}));
-            curves.push(curve);
-        }
-        let wall_per_run = started.elapsed().as_secs_f64() / seeds.len() as f64;
+        let runs = seeds
+            .iter()
+            .map(|&seed| {
+                Run::new(
+                    &tuning,
+                    algorithm,
+                    seed,
+                    budget,
+                    evaluator.as_mut(),
+                    &held_out,
+                )
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let wall_per_run = runs.iter().map(|r| r.wall_s).sum::<f64>() / runs.len() as f64;
         let at = |evaluations: u64| {
-            let bests: Vec<f64> = curves.iter().map(|c| best_at(c, evaluations)).collect();
+            let bests: Vec<f64> = runs
+                .iter()
+                .map(|r| best_at(&r.curve, evaluations))
+                .collect();
             spread(&bests)
         };
         let points: Vec<(u64, [f64; 3])> = grid.iter().map(|&e| (e, at(e))).collect();
         let [median, min, max] = at(budget);
-        table.push(vec![
+        let mut row = vec![
             name.clone(),
             format!("{:.4e}", at(budget / 10)[0]),
             format!("{:.4e}", at(budget / 2)[0]),
             format!("{median:.4e}"),
             format!("{min:.4e}"),
             format!("{max:.4e}"),
-            format!("{wall_per_run:.1}"),
-        ]);
+        ];
+        row.extend(held_out_cells(&runs));
+        row.push(format!("{wall_per_run:.1}"));
+        table.push(row);
         rows.push(json!({
-            "algorithm": name, "runs": runs,
+            "algorithm": name, "runs": runs.iter().map(|r| r.json(budget)).collect::<Vec<_>>(),
             "curve": points.iter().map(|(e, [median, min, max])| json!({
                 "evaluations": e, "median": median, "min": min, "max": max,
             })).collect::<Vec<_>>(),
@@ -233,6 +337,7 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
     let json = json!({
         "study": "tuners", "config": tuning.source, "evaluations": budget,
         "population": tuning.file.tuner.population, "seeds": seeds,
+        "held_out": {"runs": args.held_out_runs, "seed": args.held_out_seed},
         "algorithms": rows, "out": dir.display().to_string(),
     });
     std::fs::write(
@@ -246,8 +351,15 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
              {} evaluations per run (population {}; CMA-ES: Hansen's lambda, restarts \
              doubling it), seeds {:?}. Best cost within the first N evaluations: the median \
              over the seeds at 10%, 50% and all of the budget, and the smallest and largest \
-             at the end.",
-            tuning.source, budget, tuning.file.tuner.population, seeds
+             at the end. Each run's best set on {} held-out draws of seed {}: MSE_path \
+             median, p95 and max, each the median over the seeds, and the draws diverged \
+             over all seeds.",
+            tuning.source,
+            budget,
+            tuning.file.tuner.population,
+            seeds,
+            args.held_out_runs,
+            args.held_out_seed
         ),
         table,
         summary: None,

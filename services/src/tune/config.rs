@@ -228,15 +228,7 @@ fn monte_carlo_term(
             ),
         );
     }
-    let spread = Spread {
-        position: m.position_spread,
-        heading: m.heading_spread,
-        random_phase: m.random_phase,
-        wheel_scale: m.wheel_scale_spread,
-        wheelbase: m.wheelbase_spread,
-        pose_noise_std: m.pose_noise_std,
-        physics: m.physics,
-    };
+    let spread = m.spread();
     let draws = |seed: u64| {
         (0..m.draws)
             .map(|i| draw(&base, &spread, seed, i))
@@ -245,10 +237,27 @@ fn monte_carlo_term(
     Ok(MonteCarloTerm {
         draws: hardest_first(draws(m.seed)),
         validation: draws(m.validation_seed.unwrap_or(m.seed.wrapping_add(1))),
+        centre: base,
+        spread,
         aggregate: m.aggregate,
         level: m.level,
         weight: m.weight,
     })
+}
+
+impl MonteCarloSection {
+    fn spread(&self) -> Spread {
+        let m = self;
+        Spread {
+            position: m.position_spread,
+            heading: m.heading_spread,
+            random_phase: m.random_phase,
+            wheel_scale: m.wheel_scale_spread,
+            wheelbase: m.wheelbase_spread,
+            pose_noise_std: m.pose_noise_std,
+            physics: m.physics,
+        }
+    }
 }
 
 /// The draws ordered by the cost of their own scenario's gains, highest first. The worst draws

@@ -28,6 +28,22 @@ pub struct Spread {
     pub physics: PhysicsSpread,
 }
 
+impl Spread {
+    /// Random starts within `position` m and `heading` rad, and a random sine phase; no
+    /// mismatch, noise or physics.
+    pub fn starts(position: f64, heading: f64) -> Spread {
+        Spread {
+            position,
+            heading,
+            random_phase: true,
+            wheel_scale: 0.0,
+            wheelbase: 0.0,
+            pose_noise_std: 0.0,
+            physics: PhysicsSpread::default(),
+        }
+    }
+}
+
 /// Ranges `[low, high]` the robot's `[plant.mujoco]` values are drawn from, uniformly; a
 /// missing range keeps the scenario's value.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]

@@ -7,7 +7,7 @@ use crate::model::metrics::EpisodeMetrics;
 use crate::node::NodeError;
 use crate::record::EpisodeResult;
 use crate::sim::{simulate, MAX_CONSECUTIVE_LOST};
-use crate::tune::monte_carlo::{quantile, Aggregate};
+use crate::tune::monte_carlo::{draw, quantile, Aggregate, Spread};
 use it2track_types::Pose;
 use serde::{Deserialize, Serialize};
 
@@ -47,9 +47,21 @@ pub struct Objective {
 pub struct MonteCarloTerm {
     pub draws: Vec<Scenario>,
     pub validation: Vec<Scenario>,
+    /// The scenario the draws stray from, and how far.
+    pub centre: Scenario,
+    pub spread: Spread,
     pub aggregate: Aggregate,
     pub level: f64,
     pub weight: f64,
+}
+
+impl MonteCarloTerm {
+    /// `runs` more draws of the term's kind, from `seed`.
+    pub fn more_draws(&self, seed: u64, runs: u64) -> Vec<Scenario> {
+        (0..runs)
+            .map(|i| draw(&self.centre, &self.spread, seed, i))
+            .collect()
+    }
 }
 
 /// A candidate on the held-out draws.
@@ -158,29 +170,37 @@ impl Objective {
 
     /// The candidate on the held-out draws, in-process (None without a Monte Carlo term).
     pub fn validate(&self, candidate: &[f64]) -> Result<Option<Validation>, NodeError> {
-        let Some(m) = &self.monte_carlo else {
-            return Ok(None);
-        };
-        let episodes = m
-            .validation
+        self.monte_carlo
+            .as_ref()
+            .map(|m| self.held_out(&m.validation, candidate))
+            .transpose()
+    }
+
+    /// The candidate on draws it was not scored on, in-process: its MSE_path statistics, and
+    /// the Monte Carlo term's aggregate of their costs (their mean without a term).
+    pub fn held_out(&self, draws: &[Scenario], candidate: &[f64]) -> Result<Validation, NodeError> {
+        let episodes = draws
             .iter()
             .map(|s| simulate(&s.with_parameters(candidate)))
             .collect::<Result<Vec<_>, _>>()?;
-        let costs: Vec<f64> = m
-            .validation
+        let costs: Vec<f64> = draws
             .iter()
             .zip(&episodes)
             .map(|(s, e)| self.episode_cost(s, e))
             .collect();
+        let aggregate = match &self.monte_carlo {
+            Some(m) => m.aggregate.of(&costs, m.level),
+            None => Aggregate::Mean.of(&costs, 0.0),
+        };
         let mut mse: Vec<f64> = episodes.iter().map(|e| e.metrics.mse.path).collect();
         mse.sort_by(f64::total_cmp);
-        Ok(Some(Validation {
-            aggregate: m.aggregate.of(&costs, m.level),
+        Ok(Validation {
+            aggregate,
             median_mse_path: quantile(&mse, 0.5),
             p95_mse_path: quantile(&mse, 0.95),
             max_mse_path: quantile(&mse, 1.0),
             diverged: episodes.iter().filter(|e| e.diverged).count(),
-        }))
+        })
     }
 
     /// A gain set (and its label, for errors) as a candidate of this objective.
