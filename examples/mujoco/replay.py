@@ -1,6 +1,6 @@
 """Drives the MuJoCo robot of plant_driver.py open loop: a sequence of wheel commands, one per
-period, from the scenario's initial pose, without a pipeline. `it2track study physics` replays
-the same sequences on its dynamic plant and compares the paths.
+period, from the scenario's initial pose, without a pipeline. `it2track open-loop` drives the
+Rust plants (kinematic or dynamic) the same way and compares the paths.
 
     target/release/it2track config resolve configs/physics/star-mujoco.toml > /tmp/s.json
     .venv/bin/python3 examples/mujoco/replay.py --scenario /tmp/s.json \

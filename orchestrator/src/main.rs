@@ -86,6 +86,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Drive a scenario's plant open loop with a sequence of wheel commands from its initial
+    /// pose (the Rust side of examples/mujoco/replay.py), and compare the poses with others.
+    OpenLoop(cli::open_loop::OpenLoopArgs),
     /// Re-run a recorded episode (RUN_DIR/ticks.bin) through every service's step function
     /// and check that the log comes out bit for bit.
     Replay {
@@ -179,6 +182,7 @@ fn main() {
         Command::Bridge(args) => remote::bridge(args),
         Command::Tune(args) => tune::run(args),
         Command::Worker(args) => tune::worker::run(args),
+        Command::OpenLoop(args) => cli::open_loop::run(&args),
         Command::Replay { dir, json, prefix } => cli::replay::run(&dir, json, prefix),
         Command::Ps { json } => cli::ps::run(json),
         Command::Clean { json } => cli::ps::clean(json),

@@ -324,3 +324,89 @@ fn an_actuator_aware_controller_holds_the_star_on_the_default_robot() {
     assert_eq!(run["diverged"], true, "{run}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// The largest position RMS and final heading error of the dynamic plant driven open loop by
+/// the grippy MuJoCo star's wheel commands, against MuJoCo's poses: measured 0.092 m and
+/// -0.012 rad over the 60 s, so about twice that.
+const OPEN_LOOP_RMS: f64 = 0.2;
+const OPEN_LOOP_HEADING: f64 = 0.03;
+
+#[test]
+fn mujocos_wheel_commands_drive_the_dynamic_plant_and_replay_py_open_loop() {
+    let dir = scratch_dir("physics-open-loop");
+    let base = include_str!("../../configs/physics/star-mujoco.toml");
+    let mujoco = physics_scenario(base, Engine::Mujoco, &dir, "mujoco", GRIPPY, "");
+    let run_dir = dir.join("run");
+    let run = run_json(&mujoco, &run_dir, &[]);
+    assert_eq!(run["diverged"], false, "{run}");
+    let ticks = run_dir.join("ticks.csv");
+    let open_loop = |config: &str| {
+        crate::cli::stdout_json(&crate::cli::it2track(&[
+            "open-loop",
+            "--config",
+            config,
+            "--commands",
+            ticks.to_str().unwrap(),
+            "--compare",
+            ticks.to_str().unwrap(),
+            "--json",
+        ]))
+    };
+    let dynamic = physics_scenario(base, Engine::Dynamic, &dir, "dynamic", GRIPPY, "");
+    let compared = open_loop(&dynamic)["compared"].clone();
+    let rms = compared["position_rms_m"].as_f64().unwrap();
+    let heading = compared["final_heading_error_rad"].as_f64().unwrap();
+    assert_eq!(compared["ticks"], 600, "{compared}");
+    assert!(rms > 0.0 && rms <= OPEN_LOOP_RMS, "{compared}");
+    assert!(heading.abs() <= OPEN_LOOP_HEADING, "{compared}");
+
+    // examples/mujoco/replay.py drives the MuJoCo robot with the same commands: the run's poses.
+    let mut reader = csv::Reader::from_path(&ticks).unwrap();
+    let header = reader.headers().unwrap().clone();
+    let column = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let [right, left, x, y, theta] =
+        ["applied_right", "applied_left", "x", "y", "theta"].map(column);
+    let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    let commands: String = rows
+        .iter()
+        .map(|r| format!("{},{}\n", &r[right], &r[left]))
+        .collect();
+    std::fs::write(dir.join("commands.csv"), format!("right,left\n{commands}")).unwrap();
+    let resolved = crate::cli::it2track(&["config", "resolve", &mujoco]);
+    assert!(resolved.status.success());
+    std::fs::write(dir.join("mujoco.json"), &resolved.stdout).unwrap();
+    let output = Command::new(crate::cli::python())
+        .arg(example("replay.py"))
+        .arg("--scenario")
+        .arg(dir.join("mujoco.json"))
+        .arg("--commands")
+        .arg(dir.join("commands.csv"))
+        .arg("--out")
+        .arg(dir.join("poses.csv"))
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let mut replayed = csv::Reader::from_path(dir.join("poses.csv")).unwrap();
+    let poses: Vec<csv::StringRecord> = replayed.records().map(Result::unwrap).collect();
+    assert_eq!(poses.len(), rows.len() + 1);
+    let value = |r: &csv::StringRecord, i: usize| r[i].parse::<f64>().unwrap();
+    let worst = rows
+        .iter()
+        .zip(&poses)
+        .map(|(logged, p)| {
+            [(x, 1), (y, 2), (theta, 3)]
+                .map(|(l, i)| (value(logged, l) - value(p, i)).abs())
+                .into_iter()
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        worst <= 1e-9,
+        "replay.py strays {worst} from the run's poses"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}

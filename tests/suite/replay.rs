@@ -130,3 +130,63 @@ fn a_changed_or_broken_log_is_named() {
     assert!(stderr.contains("the file is damaged"), "{stderr}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn open_loop_drives_the_plant_with_a_logs_commands_to_its_poses_bit_for_bit() {
+    let dir = scratch_dir("open-loop");
+    for config in ["paper/star-robust", "dynamic/infinity"] {
+        let out = dir.join(config.replace('/', "-"));
+        episode_into("sim", config, &out);
+        let ticks = out.join("ticks.csv");
+        let poses = out.join("poses.csv");
+        let json = stdout_json(&it2track(&[
+            "open-loop",
+            "--config",
+            config,
+            "--commands",
+            ticks.to_str().unwrap(),
+            "--compare",
+            ticks.to_str().unwrap(),
+            "--out",
+            poses.to_str().unwrap(),
+            "--json",
+        ]));
+        let logged = std::fs::read_to_string(&ticks).unwrap().lines().count() - 1;
+        assert_eq!(json["commands"], logged, "{json}");
+        assert_eq!(json["compared"]["ticks"], logged, "{json}");
+        assert_eq!(json["compared"]["position_rms_m"], 0.0, "{config}: {json}");
+        assert_eq!(json["compared"]["final_heading_error_rad"], 0.0);
+        let written = std::fs::read_to_string(&poses).unwrap();
+        assert_eq!(written.lines().next(), Some("tick,x,y,theta"));
+        assert_eq!(written.lines().count(), logged + 2);
+    }
+    for (text, problem) in [
+        (
+            "right,left\n0.1,0.2\n0.1,nan\n",
+            "row 2, left: \"nan\" is not a finite number",
+        ),
+        (
+            "right,left\n0.1,abc\n",
+            "row 1, left: \"abc\" is not a finite number",
+        ),
+        (
+            "speed_r,speed_l\n0.1,0.2\n",
+            "the header must have the columns right,left or applied_right,applied_left",
+        ),
+    ] {
+        let commands = dir.join("commands.csv");
+        std::fs::write(&commands, text).unwrap();
+        let output = it2track(&[
+            "open-loop",
+            "--config",
+            "paper/star",
+            "--commands",
+            commands.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success());
+        assert!(stderr.contains(problem), "{stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

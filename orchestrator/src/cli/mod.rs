@@ -4,6 +4,7 @@ pub mod campaign;
 pub mod config;
 pub mod fault;
 pub mod fis;
+pub mod open_loop;
 pub mod plot;
 pub mod ps;
 pub mod replay;
