@@ -174,6 +174,34 @@ fn committed_gain_sets_reproduce_their_provenance_and_beat_the_paper() {
             5.0333e-7,
             1.793e-3,
         ),
+        (
+            "tuned-star-held-out",
+            "paper/star",
+            "paper/star-robust",
+            3.0401e-5,
+            4.135e-3,
+        ),
+        (
+            "kanayama-star-held-out",
+            "paper/star",
+            "paper/star-robust",
+            3.0401e-5,
+            4.135e-3,
+        ),
+        (
+            "tuned-infinity-held-out",
+            "paper/infinity-aligned",
+            "paper/infinity-robust",
+            5.0333e-7,
+            1.793e-3,
+        ),
+        (
+            "kanayama-infinity-held-out",
+            "paper/infinity-aligned",
+            "paper/infinity-robust",
+            5.0333e-7,
+            1.793e-3,
+        ),
     ];
     for (gains, nominal, robust, paper_nominal, paper_robust) in cases {
         let text = std::fs::read_to_string(format!("../configs/gains/{gains}.toml")).unwrap();
@@ -328,24 +356,86 @@ fn the_physics_sets_hold_up_on_a_kinematic_monte_carlo_they_were_not_tuned_on() 
     }
 }
 
+/// The star set is above the best Kanayama set by 7% in median and by 4-10% in max, and below
+/// it in p95 (measured on seeds 3 / 4: 1.072 / 1.067, 0.933 / 0.924, 1.042 / 1.099).
+const STAR_MOST: [f64; 3] = [1.08, 1.0, 1.10];
+
+/// The infinity set is below every Kanayama set in all three, by 2x in median and 2.5-4x in
+/// p95 and max (seeds 3 / 4: 0.507 / 0.526, 0.301 / 0.253, 0.258 / 0.403).
+const INFINITY_MOST: [f64; 3] = [0.55, 0.35, 0.45];
+
+/// Held-out statistics of `study monte-carlo`, in its JSON's keys.
+const STATISTICS: [&str; 3] = ["p50", "p95", "max"];
+
+#[test]
+fn the_held_out_sets_against_every_kanayama_set_on_two_seeds_no_tuning_used() {
+    // Tuned on draws of seed 1 and validated on seed 2; 200 draws of seeds 3 and 4 here. Per
+    // path, the most the IT2 PID set may be above the best Kanayama set in median, p95 and
+    // max (1.0: at most equal; docs/tuning.md gives the measured ratios).
+    for (tuned, scenario, kanayama, most) in [
+        (
+            "tuned-star-held-out",
+            "paper/star-robust",
+            [
+                "kanayama-star",
+                "kanayama-star-monte-carlo",
+                "kanayama-star-physics",
+                "kanayama-star-held-out",
+            ],
+            STAR_MOST,
+        ),
+        (
+            "tuned-infinity-held-out",
+            "paper/infinity-robust",
+            [
+                "kanayama-infinity",
+                "kanayama-infinity-monte-carlo",
+                "kanayama-infinity-physics",
+                "kanayama-infinity-held-out",
+            ],
+            INFINITY_MOST,
+        ),
+    ] {
+        for seed in [3, 4] {
+            let dir = crate::cli::scratch_dir("held-out-kanayama");
+            let mut sets = vec![tuned];
+            sets.extend(kanayama);
+            let json = held_out(scenario, &sets, seed, &dir);
+            let all = json["sets"].as_array().unwrap();
+            let q = |set: &serde_json::Value, k: &str| set["mse_path"][k].as_f64().unwrap();
+            for set in all {
+                assert_eq!(set["diverged"], 0, "{seed}: {set}");
+            }
+            for (statistic, most) in STATISTICS.into_iter().zip(most) {
+                let best = all[1..]
+                    .iter()
+                    .map(|s| q(s, statistic))
+                    .fold(f64::INFINITY, f64::min);
+                let ratio = q(&all[0], statistic) / best;
+                assert!(
+                    ratio <= most,
+                    "{tuned}, seed {seed}, {statistic}: {ratio} x the best Kanayama set"
+                );
+            }
+            std::fs::remove_dir_all(dir).unwrap();
+        }
+    }
+}
+
 /// `study monte-carlo` of Table II and `tuned` on 200 draws of seed 3 (a seed no tuning or
 /// validation used) around `config`, as JSON.
 fn held_out_against_table2(config: &str, tuned: &str, dir: &std::path::Path) -> serde_json::Value {
-    crate::cli::stdout_json(&crate::cli::it2track(&[
-        "study",
-        "monte-carlo",
-        "--config",
-        config,
-        "--gains",
-        "table2",
-        "--gains",
-        tuned,
-        "--runs",
-        "200",
-        "--seed",
-        "3",
-        "--json",
-        "--out",
-        dir.to_str().unwrap(),
-    ]))
+    held_out(config, &["table2", tuned], 3, dir)
+}
+
+/// `study monte-carlo` of `sets` on 200 draws of `seed` around `config`, as JSON.
+fn held_out(config: &str, sets: &[&str], seed: u64, dir: &std::path::Path) -> serde_json::Value {
+    let seed = seed.to_string();
+    let mut args = vec!["study", "monte-carlo", "--config", config];
+    for set in sets {
+        args.extend(["--gains", set]);
+    }
+    args.extend(["--runs", "200", "--seed", &seed, "--json", "--out"]);
+    args.push(dir.to_str().unwrap());
+    crate::cli::stdout_json(&crate::cli::it2track(&args))
 }
