@@ -182,6 +182,13 @@ fn committed_gain_sets_reproduce_their_provenance_and_beat_the_paper() {
             4.135e-3,
         ),
         (
+            "type1-star-held-out",
+            "type1/star",
+            "type1/star-robust",
+            3.0401e-5,
+            4.135e-3,
+        ),
+        (
             "kanayama-star-held-out",
             "paper/star",
             "paper/star-robust",
