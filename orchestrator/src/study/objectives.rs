@@ -2,7 +2,7 @@
 //! and a quantile, and over fewer and more draws, each tuned with the config's algorithm and
 //! budget, and each best set measured on the same held-out draws.
 
-use super::tuners::{held_out_cells, held_out_draws, spread, Run};
+use super::tuners::{held_out_cells, held_out_draws, spread, HeldOutArgs, Run};
 use super::StudyOutput;
 use crate::output::report::{StudyOutcome, Table};
 use crate::tune::evaluators;
@@ -34,11 +34,8 @@ pub struct ObjectivesArgs {
     /// Runs per objective, with the seeds --seed, --seed + 1, ...
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=1000))]
     pub seeds: u64,
-    /// Held-out draws every best set is measured on (the term's kind, seed --held-out-seed).
-    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=100_000))]
-    pub held_out_runs: u64,
-    #[arg(long, default_value_t = 3)]
-    pub held_out_seed: u64,
+    #[command(flatten)]
+    pub held_out: HeldOutArgs,
     /// Parallel evaluations (default: one per core). Results do not depend on it.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
     pub workers: Option<u64>,
@@ -132,7 +129,7 @@ pub fn run(args: &ObjectivesArgs) -> Result<StudyOutcome> {
         || std::thread::available_parallelism().map_or(1, |n| n.get()),
         |w| w as usize,
     );
-    let held_out = held_out_draws(&tuning.objective, args.held_out_seed, args.held_out_runs);
+    let held_out = held_out_draws(&tuning.objective, &args.held_out);
     let seeds: Vec<u64> = (0..args.seeds).map(|k| args.output.seed + k).collect();
     let mut table = Table::new(&[
         "objective",
@@ -186,7 +183,7 @@ pub fn run(args: &ObjectivesArgs) -> Result<StudyOutcome> {
     }
     let json = json!({
         "study": "objectives", "config": tuning.source, "evaluations": budget,
-        "seeds": seeds, "held_out": {"runs": args.held_out_runs, "seed": args.held_out_seed},
+        "seeds": seeds, "held_out": args.held_out.json(),
         "objectives": rows, "out": dir.display().to_string(),
     });
     std::fs::write(
@@ -200,7 +197,7 @@ pub fn run(args: &ObjectivesArgs) -> Result<StudyOutcome> {
              objective with the Monte Carlo term summed up each way; every best set on the same \
              {} held-out draws of seed {}: MSE_path median, p95 and max, each the median over \
              the seeds, and the draws diverged over all seeds. The first row is the config's own.",
-            tuning.source, budget, seeds, args.held_out_runs, args.held_out_seed
+            tuning.source, budget, seeds, args.held_out.held_out_runs, args.held_out.held_out_seed
         ),
         table,
         summary: None,

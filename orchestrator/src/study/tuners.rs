@@ -31,6 +31,15 @@ pub struct TunersArgs {
     /// Parallel evaluations (default: one per core). Results do not depend on it.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
     pub workers: Option<u64>,
+    #[command(flatten)]
+    pub held_out: HeldOutArgs,
+    #[command(flatten)]
+    pub output: StudyOutput,
+}
+
+/// The held-out draws every run's best set is measured on.
+#[derive(clap::Args, Clone)]
+pub struct HeldOutArgs {
     /// Held-out Monte Carlo draws each run's best set is measured on: the objective's Monte
     /// Carlo term's kind, or random starts around its last scenario.
     #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=100_000))]
@@ -38,8 +47,12 @@ pub struct TunersArgs {
     /// Seed of the held-out draws; pick one the config's draws and validation do not use.
     #[arg(long, default_value_t = 3)]
     pub held_out_seed: u64,
-    #[command(flatten)]
-    pub output: StudyOutput,
+}
+
+impl HeldOutArgs {
+    pub(super) fn json(&self) -> serde_json::Value {
+        json!({"runs": self.held_out_runs, "seed": self.held_out_seed})
+    }
 }
 
 /// Points of the best-against-evaluations curves, evenly spaced over the budget.
@@ -78,7 +91,8 @@ fn algorithms() -> Vec<Algorithm> {
 /// The draws each run's best set is held out on: more of the Monte Carlo term's, or random
 /// starts (as `study monte-carlo`'s) around the objective's last scenario, the robust start
 /// in every paper config.
-pub(super) fn held_out_draws(objective: &Objective, seed: u64, runs: u64) -> Vec<Scenario> {
+pub(super) fn held_out_draws(objective: &Objective, args: &HeldOutArgs) -> Vec<Scenario> {
+    let (seed, runs) = (args.held_out_seed, args.held_out_runs);
     match &objective.monte_carlo {
         Some(m) => m.more_draws(seed, runs),
         None => {
@@ -262,7 +276,7 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
         "held-out diverged",
         "wall s per run",
     ]);
-    let held_out = held_out_draws(&tuning.objective, args.held_out_seed, args.held_out_runs);
+    let held_out = held_out_draws(&tuning.objective, &args.held_out);
     let mut rows = Vec::new();
     let mut series = Vec::new();
     for (algorithm, color) in algorithms().into_iter().zip(plot::PALETTE) {
@@ -337,7 +351,7 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
     let json = json!({
         "study": "tuners", "config": tuning.source, "evaluations": budget,
         "population": tuning.file.tuner.population, "seeds": seeds,
-        "held_out": {"runs": args.held_out_runs, "seed": args.held_out_seed},
+        "held_out": args.held_out.json(),
         "algorithms": rows, "out": dir.display().to_string(),
     });
     std::fs::write(
@@ -358,8 +372,8 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
             budget,
             tuning.file.tuner.population,
             seeds,
-            args.held_out_runs,
-            args.held_out_seed
+            args.held_out.held_out_runs,
+            args.held_out.held_out_seed
         ),
         table,
         summary: None,
