@@ -1,4 +1,4 @@
-//! The in-process simulator: the five nodes the service processes run, driven through an
+//! The in-process simulator: the nodes the service processes run, driven through an
 //! in-memory bus with the pipeline's lockstep clock. A published sample reaches its
 //! subscribers as the service graph says, a waking one wakes them, and a tick is over when
 //! nothing is left to deliver, as a lockstep tick is when the logger acknowledges it or its
@@ -6,6 +6,7 @@
 //! wake on their own and read what they have; the simulator then does the same.
 
 use crate::config::scenario::Scenario;
+use crate::episode_clock::{EpisodeClock, Progress};
 use crate::node::controller::ControllerNode;
 use crate::node::disturbance::DisturbanceNode;
 use crate::node::logger::LoggerNode;
@@ -13,17 +14,13 @@ use crate::node::plan::Plan;
 use crate::node::plant::PlantNode;
 use crate::node::reference::ReferenceNode;
 use crate::node::runner::NodeRunner;
-use crate::node::{Counts, Node, NodeError, Outbox};
+use crate::node::{Build, Counts, Node, NodeError, Outbox, Records};
 use crate::record::{Discard, EpisodeResult, EpisodeSource, RecordSink, RunDirectory};
 use it2track_types::graph::{Sample, Service, Topic, Wakes, ORCHESTRATOR};
-use it2track_types::messages::{EpisodeReset, EpisodeResultMsg, Tick, TickDone, TickKind};
+use it2track_types::messages::{EpisodeReset, EpisodeResultMsg, TickDone};
 use std::collections::VecDeque;
 use std::path::Path;
 use std::sync::Arc;
-
-/// Consecutive ticks without an acknowledgement after which a lockstep episode stops:
-/// nothing gets through.
-pub const MAX_CONSECUTIVE_LOST: u64 = 100;
 
 /// Who a topic's samples reach, from the service graph: a bit per service, in
 /// [`Service::ALL`] order.
@@ -78,14 +75,64 @@ const ROUTES: [Route; Topic::ALL.len()] = {
     routes
 };
 
-/// The five nodes, by their place on the bus.
-struct Nodes<S: RecordSink> {
-    reference: NodeRunner<ReferenceNode>,
-    plant: NodeRunner<PlantNode>,
-    disturbance: NodeRunner<DisturbanceNode>,
-    controller: NodeRunner<ControllerNode>,
-    logger: NodeRunner<LoggerNode<S>>,
+macro_rules! simulation_nodes {
+    ($($(#[$doc:meta])* $variant:ident = $wire:literal, $field:ident: $node:ty { $($wiring:tt)* })*) => {
+        /// Every service's node, by its place on the bus.
+        struct Nodes<S: RecordSink> {
+            $($field: NodeRunner<$node>,)*
+        }
+
+        /// The bus as a publisher sees it: every node but the publisher itself, which is taken
+        /// out while it acts. A published sample reaches its subscribers at once, in graph order.
+        struct Bus<'a, S: RecordSink> {
+            $($field: Option<&'a mut NodeRunner<$node>>,)*
+            traffic: &'a mut Traffic,
+        }
+
+        impl<S: RecordSink> Nodes<S> {
+            fn build(plan: Arc<Plan>, records: Records<S>) -> Result<Self, NodeError> {
+                let mut records = Some(records);
+                Ok(Nodes {
+                    $($field: NodeRunner::new(<$node as Build<S>>::build(plan.clone(), &mut records)?),)*
+                })
+            }
+
+            fn bus<'a>(&'a mut self, traffic: &'a mut Traffic) -> Bus<'a, S> {
+                Bus {
+                    $($field: Some(&mut self.$field),)*
+                    traffic,
+                }
+            }
+
+            fn counts(&self) -> [(Service, Counts); Service::COUNT] {
+                [$((Service::$variant, self.$field.counts())),*]
+            }
+        }
+
+        impl<S: RecordSink> Outbox for Bus<'_, S> {
+            #[inline(always)]
+            fn send(&mut self, sample: Sample) -> Result<(), NodeError> {
+                let route = ROUTES[sample.topic() as usize];
+                $(hand(&mut self.$field, self.traffic, route, &sample)?;)*
+                if route.orchestrator {
+                    self.traffic.orchestrator.push(sample);
+                }
+                Ok(())
+            }
+        }
+
+        impl<S: RecordSink> Bus<'_, S> {
+            /// Lets `service`'s node act on what it has, publishing on the rest of the bus.
+            fn wake(&mut self, service: Service) -> Result<(), NodeError> {
+                match service {
+                    $(Service::$variant => act(self.$field.take(), self),)*
+                }
+            }
+        }
+    };
 }
+
+it2track_types::service_table!(simulation_nodes);
 
 /// Everything on the bus but the nodes: the wake schedule, and what reached the orchestrator.
 struct Traffic {
@@ -107,17 +154,6 @@ impl Traffic {
             self.scheduled.push_back(service);
         }
     }
-}
-
-/// The bus as a publisher sees it: every node but the publisher itself, which is taken out
-/// while it acts. A published sample reaches its subscribers at once, in graph order.
-struct Bus<'a, S: RecordSink> {
-    reference: Option<&'a mut NodeRunner<ReferenceNode>>,
-    plant: Option<&'a mut NodeRunner<PlantNode>>,
-    disturbance: Option<&'a mut NodeRunner<DisturbanceNode>>,
-    controller: Option<&'a mut NodeRunner<ControllerNode>>,
-    logger: Option<&'a mut NodeRunner<LoggerNode<S>>>,
-    traffic: &'a mut Traffic,
 }
 
 /// Hands `sample` to `runner` if `route` reaches it, and notes whether that wakes it.
@@ -143,22 +179,6 @@ fn hand<N: Node>(
     Ok(())
 }
 
-impl<S: RecordSink> Outbox for Bus<'_, S> {
-    #[inline(always)]
-    fn send(&mut self, sample: Sample) -> Result<(), NodeError> {
-        let route = ROUTES[sample.topic() as usize];
-        hand(&mut self.reference, self.traffic, route, &sample)?;
-        hand(&mut self.plant, self.traffic, route, &sample)?;
-        hand(&mut self.disturbance, self.traffic, route, &sample)?;
-        hand(&mut self.controller, self.traffic, route, &sample)?;
-        hand(&mut self.logger, self.traffic, route, &sample)?;
-        if route.orchestrator {
-            self.traffic.orchestrator.push(sample);
-        }
-        Ok(())
-    }
-}
-
 /// Lets `runner` act on what it has, publishing on `bus`. A node's wish to wait for a late
 /// input is moot here: everything sent is delivered.
 fn act<N: Node, O: Outbox>(
@@ -171,7 +191,7 @@ fn act<N: Node, O: Outbox>(
     }
 }
 
-/// The five nodes and the bus between them.
+/// The nodes and the bus between them.
 pub struct Simulation<S: RecordSink> {
     nodes: Nodes<S>,
     traffic: Traffic,
@@ -179,53 +199,26 @@ pub struct Simulation<S: RecordSink> {
 }
 
 impl<S: RecordSink> Simulation<S> {
-    pub fn new(plan: Arc<Plan>, sink: S, source: EpisodeSource) -> Self {
-        Simulation {
-            nodes: Nodes {
-                reference: NodeRunner::new(ReferenceNode::new(plan.clone())),
-                plant: NodeRunner::new(PlantNode::new(plan.clone())),
-                disturbance: NodeRunner::new(DisturbanceNode::new(plan.clone())),
-                controller: NodeRunner::new(ControllerNode::new(plan.clone())),
-                logger: NodeRunner::new(LoggerNode::new(plan, sink, source)),
-            },
+    pub fn new(plan: Arc<Plan>, sink: S, source: EpisodeSource) -> Result<Self, NodeError> {
+        Ok(Simulation {
+            nodes: Nodes::build(plan, Records { sink, source })?,
             traffic: Traffic {
-                scheduled: VecDeque::with_capacity(Service::ALL.len()),
-                queued: [false; 5],
-                unread: [false; 5],
+                scheduled: VecDeque::with_capacity(Service::COUNT),
+                queued: [false; Service::COUNT],
+                unread: [false; Service::COUNT],
                 orchestrator: Vec::new(),
             },
             next_episode: 0,
-        }
+        })
     }
 
     fn bus(&mut self) -> Bus<'_, S> {
-        let Nodes {
-            reference,
-            plant,
-            disturbance,
-            controller,
-            logger,
-        } = &mut self.nodes;
-        Bus {
-            reference: Some(reference),
-            plant: Some(plant),
-            disturbance: Some(disturbance),
-            controller: Some(controller),
-            logger: Some(logger),
-            traffic: &mut self.traffic,
-        }
+        self.nodes.bus(&mut self.traffic)
     }
 
     fn wake(&mut self, service: Service) -> Result<(), NodeError> {
-        self.traffic.unread[service as usize] = false;
-        let mut bus = self.bus();
-        match service {
-            Service::Reference => act(bus.reference.take(), &mut bus),
-            Service::Plant => act(bus.plant.take(), &mut bus),
-            Service::Disturbance => act(bus.disturbance.take(), &mut bus),
-            Service::Controller => act(bus.controller.take(), &mut bus),
-            Service::Logger => act(bus.logger.take(), &mut bus),
-        }
+        self.traffic.unread[service.position()] = false;
+        self.bus().wake(service)
     }
 
     /// The orchestrator publishes `sample`; every node it wakes acts, and every node they
@@ -237,7 +230,7 @@ impl<S: RecordSink> Simulation<S> {
 
     fn settle(&mut self) -> Result<(), NodeError> {
         while let Some(service) = self.traffic.scheduled.pop_front() {
-            self.traffic.queued[service as usize] = false;
+            self.traffic.queued[service.position()] = false;
             self.wake(service)?;
         }
         Ok(())
@@ -255,12 +248,10 @@ impl<S: RecordSink> Simulation<S> {
         Ok(polled)
     }
 
-    /// The acknowledgement of tick `k` of `episode` (or of the episode's end), if it came.
-    fn acknowledgement(&self, episode: u64, k: u64) -> Option<TickDone> {
+    /// What completes tick `k` on `clock`, if it came.
+    fn acknowledgement(&self, clock: &EpisodeClock, k: u64) -> Option<TickDone> {
         self.traffic.orchestrator.iter().find_map(|s| match s {
-            Sample::TickDone(d) if d.episode == episode && (d.tick == k || d.episode_over == 1) => {
-                Some(*d)
-            }
+            Sample::TickDone(d) if clock.completes(d, k) => Some(*d),
             _ => None,
         })
     }
@@ -268,46 +259,34 @@ impl<S: RecordSink> Simulation<S> {
     /// Runs one episode of scenario `reset.scenario` (its episode id is the simulation's own)
     /// in lockstep: the reset, `steps` step ticks and the final tick.
     pub fn episode(&mut self, reset: EpisodeReset, steps: u64) -> Result<EpisodeResult, NodeError> {
-        let episode = self.next_episode;
+        let reset = EpisodeReset {
+            episode: self.next_episode,
+            ..reset
+        };
         self.next_episode += 1;
-        let reset = EpisodeReset { episode, ..reset };
-        self.publish(Sample::Episode(Box::new(reset)))?;
-        self.publish(Sample::Tick(Tick::new(episode, 0, TickKind::Reset)))?;
-        let mut unacknowledged = 0;
-        for k in 0..=steps {
-            let kind = if k == steps {
-                TickKind::Final
-            } else {
-                TickKind::Step
-            };
+        let mut clock = EpisodeClock::new(&reset, steps);
+        for sample in clock.opening(reset) {
+            self.publish(sample)?;
+        }
+        for k in clock.ticks() {
             self.traffic.orchestrator.clear();
-            self.publish(Sample::Tick(Tick::new(episode, k, kind)))?;
-            let mut done = self.acknowledgement(episode, k);
+            self.publish(Sample::Tick(clock.tick(k)))?;
+            let mut done = self.acknowledgement(&clock, k);
             while done.is_none() && self.poll()? {
-                done = self.acknowledgement(episode, k);
+                done = self.acknowledgement(&clock, k);
             }
-            match done {
-                Some(d) if d.episode_over == 1 => {
-                    return self.result(episode).ok_or_else(|| {
-                        NodeError::Protocol(format!(
-                            "episode {episode} ended without the logger's result"
-                        ))
-                    })
-                }
-                Some(_) => unacknowledged = 0,
-                None => {
-                    unacknowledged += 1;
-                    if unacknowledged >= MAX_CONSECUTIVE_LOST {
-                        return Err(NodeError::NothingGetsThrough {
-                            from: k + 1 - unacknowledged,
-                            to: k,
-                        });
-                    }
-                }
+            if clock.settle(k, done.as_ref(), false)? == Progress::Over {
+                let episode = clock.episode();
+                return self.result(episode).ok_or_else(|| {
+                    NodeError::Protocol(format!(
+                        "episode {episode} ended without the logger's result"
+                    ))
+                });
             }
         }
         Err(NodeError::Protocol(format!(
-            "episode {episode} did not end at its final tick"
+            "episode {} did not end at its final tick",
+            clock.episode()
         )))
     }
 
@@ -321,22 +300,15 @@ impl<S: RecordSink> Simulation<S> {
     }
 
     /// Every service's counts in the last episode, in graph order.
-    pub fn counts(&self) -> [(Service, Counts); 5] {
-        let n = &self.nodes;
-        [
-            (Service::Reference, n.reference.counts()),
-            (Service::Plant, n.plant.counts()),
-            (Service::Disturbance, n.disturbance.counts()),
-            (Service::Controller, n.controller.counts()),
-            (Service::Logger, n.logger.counts()),
-        ]
+    pub fn counts(&self) -> [(Service, Counts); Service::COUNT] {
+        self.nodes.counts()
     }
 }
 
 /// Runs a whole episode of `scenario` in-process; nothing is written.
 pub fn simulate(scenario: &Scenario) -> Result<EpisodeResult, NodeError> {
     let plan = Arc::new(Plan::single(scenario.clone()));
-    Simulation::new(plan, Discard, EpisodeSource::default())
+    Simulation::new(plan, Discard, EpisodeSource::default())?
         .episode(EpisodeReset::default(), scenario.steps)
 }
 
@@ -347,9 +319,9 @@ pub fn simulate_into(
     scenario: &Scenario,
     dir: &Path,
     source: EpisodeSource,
-) -> Result<(EpisodeResult, [(Service, Counts); 5]), NodeError> {
+) -> Result<(EpisodeResult, [(Service, Counts); Service::COUNT]), NodeError> {
     let plan = Arc::new(Plan::single(scenario.clone()));
-    let mut simulation = Simulation::new(plan, RunDirectory::new(dir), source);
+    let mut simulation = Simulation::new(plan, RunDirectory::new(dir), source)?;
     let result = simulation.episode(EpisodeReset::default(), scenario.steps)?;
     Ok((result, simulation.counts()))
 }

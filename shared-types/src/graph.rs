@@ -207,82 +207,128 @@ pub const ORCHESTRATOR: Wiring = Wiring {
     rejoinable: false,
 };
 
-/// The five services, in the order a tick passes through them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Service {
-    Reference,
-    Plant,
-    Disturbance,
-    Controller,
-    Logger,
+/// The service table: per service, in the order a tick passes through them, its number on
+/// the wire (fixed, whatever its place here), its node's field and type in the services crate,
+/// and its wiring. The service enum, its names, heartbeat numbers, the graph, the simulator's
+/// nodes and every process's dispatch derive from it: `service_table!(callback)` hands the
+/// rows to `callback!`.
+#[macro_export]
+macro_rules! service_table {
+    ($callback:ident) => {
+        $callback! {
+            /// The reference trajectory's generator.
+            Reference = 0, reference: ReferenceNode {
+                name: "reference",
+                publishes: [Reference, Heartbeat],
+                subscribes: [waking(Tick), passive(Episode)],
+                rejoinable: true,
+            }
+            /// The robot, simulated or a driver.
+            Plant = 1, plant: PlantNode {
+                name: "plant",
+                publishes: [Pose, Heartbeat],
+                subscribes: [waking(Tick), passive(Episode), passive(Wheels)],
+                rejoinable: false,
+            }
+            /// The disturbance injector between the plant and the controller.
+            Disturbance = 2, disturbance: DisturbanceNode {
+                name: "disturbance",
+                publishes: [MeasuredPose, Wheels, Heartbeat],
+                subscribes: [passive(Tick), passive(Episode), waking(Pose), waking(Control)],
+                rejoinable: true,
+            }
+            /// The tracking controller.
+            Controller = 3, controller: ControllerNode {
+                name: "controller",
+                publishes: [Control, Heartbeat],
+                subscribes: [
+                    passive(Tick),
+                    passive(Episode),
+                    awaited(Reference),
+                    waking(MeasuredPose),
+                ],
+                rejoinable: true,
+            }
+            /// The logger: the run's records and each tick's acknowledgement.
+            Logger = 4, logger: LoggerNode<S> {
+                name: "logger",
+                publishes: [TickDone, EpisodeResult, Heartbeat],
+                subscribes: [
+                    passive(Tick),
+                    passive(Episode),
+                    passive(Reference),
+                    passive(Pose),
+                    passive(MeasuredPose),
+                    passive(Control),
+                    waking(Wheels),
+                ],
+                rejoinable: false,
+            }
+        }
+    };
 }
 
-const WIRINGS: [Wiring; 5] = [
-    Wiring {
-        name: "reference",
-        publishes: &[Topic::Reference, Topic::Heartbeat],
-        subscribes: &[waking(Topic::Tick), passive(Topic::Episode)],
-        rejoinable: true,
-    },
-    Wiring {
-        name: "plant",
-        publishes: &[Topic::Pose, Topic::Heartbeat],
-        subscribes: &[
-            waking(Topic::Tick),
-            passive(Topic::Episode),
-            passive(Topic::Wheels),
-        ],
-        rejoinable: false,
-    },
-    Wiring {
-        name: "disturbance",
-        publishes: &[Topic::MeasuredPose, Topic::Wheels, Topic::Heartbeat],
-        subscribes: &[
-            passive(Topic::Tick),
-            passive(Topic::Episode),
-            waking(Topic::Pose),
-            waking(Topic::Control),
-        ],
-        rejoinable: true,
-    },
-    Wiring {
-        name: "controller",
-        publishes: &[Topic::Control, Topic::Heartbeat],
-        subscribes: &[
-            passive(Topic::Tick),
-            passive(Topic::Episode),
-            awaited(Topic::Reference),
-            waking(Topic::MeasuredPose),
-        ],
-        rejoinable: true,
-    },
-    Wiring {
-        name: "logger",
-        publishes: &[Topic::TickDone, Topic::EpisodeResult, Topic::Heartbeat],
-        subscribes: &[
-            passive(Topic::Tick),
-            passive(Topic::Episode),
-            passive(Topic::Reference),
-            passive(Topic::Pose),
-            passive(Topic::MeasuredPose),
-            passive(Topic::Control),
-            waking(Topic::Wheels),
-        ],
-        rejoinable: false,
-    },
-];
+macro_rules! define_services {
+    ($($(#[$doc:meta])* $variant:ident = $wire:literal, $field:ident: $node:ty {
+        name: $name:literal,
+        publishes: [$($published:ident),* $(,)?],
+        subscribes: [$($wakes:ident($subscribed:ident)),* $(,)?],
+        rejoinable: $rejoinable:literal $(,)?
+    })*) => {
+        /// The services, in the order a tick passes through them.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum Service {
+            $($(#[$doc])* $variant,)*
+        }
+
+        const WIRINGS: [Wiring; Service::COUNT] = [$(Wiring {
+            name: $name,
+            publishes: &[$(Topic::$published),*],
+            subscribes: &[$($wakes(Topic::$subscribed)),*],
+            rejoinable: $rejoinable,
+        }),*];
+
+        impl Service {
+            pub const COUNT: usize = [$(Service::$variant),*].len();
+            pub const ALL: [Service; Service::COUNT] = [$(Service::$variant),*];
+
+            /// The number heartbeats carry.
+            pub const fn wire_number(self) -> u32 {
+                match self {
+                    $(Service::$variant => $wire,)*
+                }
+            }
+
+            pub const fn from_wire_number(number: u32) -> Option<Service> {
+                match number {
+                    $($wire => Some(Service::$variant),)*
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+service_table!(define_services);
+
+const _: () = {
+    let mut a = 0;
+    while a < Service::COUNT {
+        let mut b = a + 1;
+        while b < Service::COUNT {
+            assert!(
+                Service::ALL[a].wire_number() != Service::ALL[b].wire_number(),
+                "two services share a wire number"
+            );
+            b += 1;
+        }
+        a += 1;
+    }
+};
 
 impl Service {
-    pub const ALL: [Service; 5] = [
-        Service::Reference,
-        Service::Plant,
-        Service::Disturbance,
-        Service::Controller,
-        Service::Logger,
-    ];
-
     pub const fn wiring(self) -> &'static Wiring {
-        &WIRINGS[self as usize]
+        &WIRINGS[self.position()]
     }
 
     #[inline]
@@ -290,13 +336,10 @@ impl Service {
         self.wiring().name
     }
 
-    /// Its index in [`Service::ALL`], as heartbeats carry it.
-    pub const fn index(self) -> u32 {
-        self as u32
-    }
-
-    pub fn from_index(index: u32) -> Option<Service> {
-        Service::ALL.get(index as usize).copied()
+    /// Its place in [`Service::ALL`].
+    #[inline(always)]
+    pub const fn position(self) -> usize {
+        self as usize
     }
 
     pub fn from_name(name: &str) -> Option<Service> {
@@ -304,7 +347,7 @@ impl Service {
     }
 
     /// The names of every service, for messages.
-    pub fn names() -> [&'static str; 5] {
+    pub fn names() -> [&'static str; Service::COUNT] {
         Service::ALL.map(Service::name)
     }
 }

@@ -237,7 +237,7 @@ pub struct TickDone {
 )]
 #[repr(C)]
 pub struct Heartbeat {
-    /// The service, by its index in [`crate::graph::Service::ALL`].
+    /// The service, by its [`crate::graph::Service::wire_number`].
     pub service: u32,
     pub pid: u32,
     /// The episode the service is in (`u64::MAX` before the first reset).

@@ -1,7 +1,7 @@
 //! The service graph as data: its consistency, the wire form of its samples, the topic table
 //! of docs/interfaces.md, and the layering the crates and modules keep.
 
-use it2track_types::graph::{participants, publishers, subscribers, Sample, Topic, Wakes};
+use it2track_types::graph::{participants, publishers, subscribers, Sample, Service, Topic, Wakes};
 use it2track_types::messages::PoseMsg;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -53,6 +53,35 @@ fn samples_travel_as_their_bytes() {
         Sample::from_bytes(Topic::MeasuredPose, &bytes),
         Some(Sample::MeasuredPose(_))
     ));
+}
+
+#[test]
+fn the_five_services_keep_their_heartbeat_numbers() {
+    // Fixed on the wire: drivers in other languages send them (docs/interfaces.md).
+    let numbers = [
+        ("reference", 0),
+        ("plant", 1),
+        ("disturbance", 2),
+        ("controller", 3),
+        ("logger", 4),
+    ];
+    for (name, number) in numbers {
+        let service = Service::from_name(name).unwrap();
+        assert_eq!(service.wire_number(), number, "{name}");
+        assert_eq!(Service::from_wire_number(number), Some(service), "{name}");
+    }
+    assert_eq!(Service::from_wire_number(u32::MAX), None);
+    let listed: Vec<String> = numbers.iter().map(|(n, i)| format!("{i} {n}")).collect();
+    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let interfaces = std::fs::read_to_string(workspace.join("docs/interfaces.md")).unwrap();
+    let interfaces = interfaces.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(
+        interfaces.contains(&format!("u32 service ({}", listed.join(", "))),
+        "docs/interfaces.md does not list the heartbeat numbers {listed:?}"
+    );
+    let driver =
+        std::fs::read_to_string(workspace.join("examples/python/it2track_plant.py")).unwrap();
+    assert!(driver.contains("PLANT_SERVICE_INDEX = 1 "));
 }
 
 /// The topic table docs/interfaces.md must hold, made from the graph.

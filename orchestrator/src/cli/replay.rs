@@ -5,6 +5,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use it2track_services::model::disturbance::Disturbance;
 use it2track_services::model::plant::PlantModel;
 use it2track_services::record::{read_binary, TickRecord, BINARY_FILE};
+use it2track_types::graph::Service;
 use it2track_types::messages::EpisodeReset;
 use serde_json::{json, Value};
 use std::path::Path;
@@ -76,8 +77,7 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
     let reference = scenario.reference();
     let mut controller = scenario.controller()?;
     let mut disturbance = Disturbance::new(scenario.disturbance.clone(), scenario.period);
-    let [mut reference_check, mut plant_check, mut disturbance_check, mut controller_check, mut logger_check] =
-        <[Check; 5]>::default();
+    let mut checks: [Check; Service::COUNT] = Default::default();
     let mut previous: Option<&TickRecord> = None;
     let mut plant = scenario
         .plant
@@ -88,7 +88,7 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
         let k = row.tick;
         let r = reference.sample(k as usize);
         let logged = &row.reference;
-        reference_check.compare(
+        checks[Service::Reference.position()].compare(
             k,
             "reference",
             &[r.pose.x, r.pose.y, r.pose.theta, r.v, r.omega],
@@ -109,9 +109,19 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
             }
             Some(p) => plant.step(&scenario.plant, p.applied, scenario.period),
         };
-        plant_check.compare(k, "pose", &pose(&expected_pose), &pose(&row.pose));
+        checks[Service::Plant.position()].compare(
+            k,
+            "pose",
+            &pose(&expected_pose),
+            &pose(&row.pose),
+        );
         let measured = disturbance.measure(k, row.pose);
-        disturbance_check.compare(k, "measured pose", &pose(&measured), &pose(&row.measured));
+        checks[Service::Disturbance.position()].compare(
+            k,
+            "measured pose",
+            &pose(&measured),
+            &pose(&row.measured),
+        );
         let out = controller.step(&row.reference, &row.measured);
         let flat = |o: &it2track_services::model::controller::ControllerOutput| {
             let mut v = vec![o.command.right, o.command.left];
@@ -119,21 +129,21 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
             v.extend(o.signals);
             v
         };
-        controller_check.compare(
+        checks[Service::Controller.position()].compare(
             k,
             "command, error seen and signals",
             &flat(&out),
             &flat(&row.controller),
         );
         let applied = disturbance.disturb_command(k, row.controller.command);
-        disturbance_check.compare(
+        checks[Service::Disturbance.position()].compare(
             k,
             "applied command",
             &[applied.right, applied.left],
             &[row.applied.right, row.applied.left],
         );
         let error = scenario.tracking_error(&row.reference.pose, &row.pose);
-        logger_check.compare(
+        checks[Service::Logger.position()].compare(
             k,
             "tracking error",
             &error.as_array(),
@@ -141,13 +151,7 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
         );
         previous = Some(row);
     }
-    let checks = [
-        ("reference", &reference_check),
-        ("plant", &plant_check),
-        ("disturbance", &disturbance_check),
-        ("controller", &controller_check),
-        ("logger", &logger_check),
-    ];
+    let checks: Vec<(&str, &Check)> = Service::ALL.iter().map(|s| s.name()).zip(&checks).collect();
     let reproduced = checks.iter().all(|(_, c)| c.mismatches == 0);
     if json_output {
         let services: serde_json::Map<String, Value> = checks

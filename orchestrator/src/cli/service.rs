@@ -5,12 +5,8 @@
 use anyhow::{anyhow, bail, Result};
 use it2track_iceoryx2::{host, Runtime};
 use it2track_services::config::zenoh::ZenohSection;
-use it2track_services::node::controller::ControllerNode;
-use it2track_services::node::disturbance::DisturbanceNode;
-use it2track_services::node::logger::LoggerNode;
 use it2track_services::node::plan::Plan;
-use it2track_services::node::plant::PlantNode;
-use it2track_services::node::reference::ReferenceNode;
+use it2track_services::node::{with_node, Node, NodeError, NodeVisitor, Records};
 use it2track_services::record::{EpisodeSource, RunDirectory};
 use it2track_types::graph::Service;
 use std::path::PathBuf;
@@ -115,15 +111,21 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         return crate::remote::serve_ros2_plant(plan, &iox_config);
     }
     let rt = Runtime::start(&iox_config, service.name())?;
-    match service {
-        Service::Reference => host(rt, ReferenceNode::new(plan)),
-        Service::Plant => host(rt, PlantNode::new(plan)),
-        Service::Disturbance => host(rt, DisturbanceNode::new(plan)),
-        Service::Controller => host(rt, ControllerNode::new(plan)),
-        Service::Logger => host(
-            rt,
-            LoggerNode::new(plan, RunDirectory::new(&run_dir), source),
-        ),
+    let records = Records {
+        sink: RunDirectory::new(&run_dir),
+        source,
+    };
+    with_node(service, plan, records, OnSharedMemory(rt))
+        .and_then(|hosted| hosted)
+        .map_err(|e| anyhow!("service {}: {e}", service.name()))
+}
+
+/// Hosts a node on the run's shared memory.
+struct OnSharedMemory(Runtime);
+
+impl NodeVisitor for OnSharedMemory {
+    type Output = Result<(), NodeError>;
+    fn visit<N: Node>(self, node: N) -> Self::Output {
+        host(self.0, node)
     }
-    .map_err(|e| anyhow!("service {}: {e}", service.name()))
 }

@@ -9,13 +9,10 @@ use it2track_services::config::resolved::resolved_json;
 use it2track_services::config::scenario::Scenario;
 use it2track_services::config::source::{Catalogue, GAINS, SCENARIOS};
 use it2track_services::config::zenoh::ZenohSection;
-use it2track_services::node::controller::ControllerNode;
-use it2track_services::node::disturbance::DisturbanceNode;
 use it2track_services::node::host::serve;
-use it2track_services::node::logger::LoggerNode;
 use it2track_services::node::plan::Plan;
 use it2track_services::node::plant::PlantNode;
-use it2track_services::node::reference::ReferenceNode;
+use it2track_services::node::{with_node, Node, NodeError, NodeVisitor, Records};
 use it2track_services::record::{EpisodeSource, RunDirectory};
 use it2track_services::tune::config::Tuning;
 use it2track_services::tune::objective::{Evaluation, Trial};
@@ -94,18 +91,13 @@ pub fn serve_service(
             scenario.name,
             short(&offer.fingerprint)
         );
-        let plan = plan.clone();
-        match service {
-            Service::Reference => serve(&mut ports, ReferenceNode::new(plan)),
-            Service::Plant => serve(&mut ports, PlantNode::new(plan)),
-            Service::Disturbance => serve(&mut ports, DisturbanceNode::new(plan)),
-            Service::Controller => serve(&mut ports, ControllerNode::new(plan)),
-            Service::Logger => serve(
-                &mut ports,
-                LoggerNode::new(plan, RunDirectory::new(run_dir), source.clone()),
-            ),
-        }
-        .map_err(|e| anyhow!("service {name}: {e}"))?;
+        let records = Records {
+            sink: RunDirectory::new(run_dir),
+            source: source.clone(),
+        };
+        with_node(service, plan.clone(), records, OnZenoh(&mut ports))
+            .and_then(|served| served)
+            .map_err(|e| anyhow!("service {name}: {e}"))?;
         match ports.outcome() {
             Outcome::Finished | Outcome::Stopped => return Ok(()),
             Outcome::RunGone => eprintln!(
@@ -114,6 +106,16 @@ pub fn serve_service(
                 bridge_key(parse_run(&offer.run).unwrap_or_default(), service)
             ),
         }
+    }
+}
+
+/// Serves a node on a run's Zenoh bridge.
+struct OnZenoh<'a>(&'a mut RemotePorts);
+
+impl NodeVisitor for OnZenoh<'_> {
+    type Output = Result<(), NodeError>;
+    fn visit<N: Node>(self, node: N) -> Self::Output {
+        serve(self.0, node)
     }
 }
 

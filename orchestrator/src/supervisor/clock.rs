@@ -6,11 +6,10 @@ use super::link::{Interruption, Supervisor};
 use super::rejoin::Rejoin;
 use super::status::STATUS_INTERVAL;
 use anyhow::anyhow;
-use it2track_services::node::NodeError;
+use it2track_services::episode_clock::{EpisodeClock, Progress};
 use it2track_services::record::EpisodeResult;
-use it2track_services::sim::MAX_CONSECUTIVE_LOST;
 use it2track_types::graph::{Sample, Topic};
-use it2track_types::messages::{EpisodeReset, Tick, TickDone, TickKind};
+use it2track_types::messages::{EpisodeReset, TickDone};
 use serde_json::json;
 use std::time::{Duration, Instant};
 
@@ -45,17 +44,18 @@ impl Supervisor {
         faults: &mut Vec<FaultRecord>,
     ) -> Result<(EpisodeResult, serde_json::Value), Interruption> {
         let episode = reset.episode;
-        self.ports.send(&Sample::Episode(Box::new(reset)))?;
+        let mut clock = EpisodeClock::new(&reset, steps);
+        for sample in clock.opening(reset) {
+            self.ports.send(&sample)?;
+        }
         let mut rejoin: Option<Rejoin> = None;
-        self.ports
-            .send(&Sample::Tick(Tick::new(episode, 0, TickKind::Reset)))?;
         let start = Instant::now();
         let (mut lateness, mut overruns) = (Vec::new(), 0u64);
-        let (mut over, mut late_ticks) = (false, 0u64);
+        let mut over = false;
         // The longest a completed tick took, from its tick to its acknowledgement.
         let mut slowest_tick = Duration::ZERO;
         let mut last_sent = 0;
-        for k in 0..=steps {
+        for k in clock.ticks() {
             if let Some(period) = pacing {
                 let due = start + Duration::from_secs_f64(period * k as f64);
                 let now = Instant::now();
@@ -76,13 +76,7 @@ impl Supervisor {
                     s.injected_s = Some(super::status::epoch_s());
                 }
             }
-            let kind = if k == steps {
-                TickKind::Final
-            } else {
-                TickKind::Step
-            };
-            self.ports
-                .send(&Sample::Tick(Tick::new(episode, k, kind)))?;
+            self.ports.send(&Sample::Tick(clock.tick(k)))?;
             self.status.clock_tick = Some(k);
             last_sent = k;
             // While a service is away, the clock keeps its schedule and those ticks are lost;
@@ -97,7 +91,7 @@ impl Supervisor {
             };
             let away = rejoin.as_ref().map(|r| r.slot);
             let sent = Instant::now();
-            let done = match self.wait_done(episode, k, deadline, away) {
+            let done = match self.wait_done(&clock, k, deadline, away) {
                 Err(Interruption::Failure(f, at))
                     if pacing.is_some()
                         && rejoin.is_none()
@@ -117,23 +111,9 @@ impl Supervisor {
             if self.status_written.elapsed() >= STATUS_INTERVAL {
                 self.write_status()?;
             }
-            match done {
-                Some(d) if d.episode_over == 1 => {
-                    over = true;
-                    break;
-                }
-                Some(_) => late_ticks = 0,
-                None if rejoin.is_some() => {}
-                None => {
-                    late_ticks += 1;
-                    if late_ticks >= MAX_CONSECUTIVE_LOST {
-                        return Err(NodeError::NothingGetsThrough {
-                            from: k + 1 - late_ticks,
-                            to: k,
-                        }
-                        .into());
-                    }
-                }
+            if clock.settle(k, done.as_ref(), rejoin.is_some())? == Progress::Over {
+                over = true;
+                break;
             }
         }
         // A service that is not back by the end: the episode runs again. An external one may
@@ -151,7 +131,7 @@ impl Supervisor {
         // The final tick may complete after its deadline: wait for the end of the episode.
         if !over
             && self
-                .wait_done(episode, steps, Instant::now() + TICK_TIMEOUT, None)?
+                .wait_done(&clock, steps, Instant::now() + TICK_TIMEOUT, None)?
                 .is_none()
         {
             return Err(anyhow!("episode {episode} did not end within {TICK_TIMEOUT:?}").into());
@@ -204,11 +184,11 @@ impl Supervisor {
         }
     }
 
-    /// Waits until the logger completes `tick` (or ends the episode), watching the services
+    /// Waits until the logger completes `tick` of `clock`'s episode, watching the services
     /// (but `away`, which is being handled) meanwhile; `None` if `deadline` passes first.
     fn wait_done(
         &mut self,
-        episode: u64,
+        clock: &EpisodeClock,
         tick: u64,
         deadline: Instant,
         away: Option<usize>,
@@ -222,7 +202,7 @@ impl Supervisor {
                 self.receive_done()?
             };
             for d in done {
-                if d.episode == episode && (d.tick == tick || d.episode_over == 1) {
+                if clock.completes(&d, tick) {
                     return Ok(Some(d));
                 }
             }

@@ -266,7 +266,9 @@ impl Services {
     /// Notes the heartbeats of the current processes (an external service's, whatever its pid).
     pub fn note_heartbeats(&mut self, beats: &[Heartbeat]) {
         for b in beats {
-            let Some(slot) = self.slots.get_mut(b.service as usize) else {
+            let slot =
+                Service::from_wire_number(b.service).and_then(|s| self.slots.get_mut(s.position()));
+            let Some(slot) = slot else {
                 continue;
             };
             let current = match (&slot.child, slot.spec.external) {

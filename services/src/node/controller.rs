@@ -2,9 +2,10 @@
 
 use super::inbox::Inbox;
 use super::plan::Plan;
-use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
+use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
 use crate::model::controller::Controller;
 use crate::model::limits::Limits;
+use crate::record::RecordSink;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{ControlMsg, EpisodeReset, PoseMsg, ReferenceMsg};
 use std::collections::VecDeque;
@@ -74,6 +75,12 @@ impl ControllerNode {
             poses: Inbox::new(Self::SERVICE, Topic::MeasuredPose),
             inputs: ControllerInputs::default(),
         }
+    }
+}
+
+impl<S: RecordSink> Build<S> for ControllerNode {
+    fn build(plan: Arc<Plan>, _: &mut Option<Records<S>>) -> Result<Self, NodeError> {
+        Ok(ControllerNode::new(plan))
     }
 }
 

@@ -3,9 +3,10 @@
 
 use super::inbox::Inbox;
 use super::plan::Plan;
-use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
+use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
 use crate::model::disturbance::Disturbance;
 use crate::model::limits::Limits;
+use crate::record::RecordSink;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{ControlMsg, EpisodeReset, PoseMsg, WheelMsg};
 use std::sync::Arc;
@@ -25,6 +26,12 @@ impl DisturbanceNode {
             poses: Inbox::new(Self::SERVICE, Topic::Pose),
             commands: Inbox::new(Self::SERVICE, Topic::Control),
         }
+    }
+}
+
+impl<S: RecordSink> Build<S> for DisturbanceNode {
+    fn build(plan: Arc<Plan>, _: &mut Option<Records<S>>) -> Result<Self, NodeError> {
+        Ok(DisturbanceNode::new(plan))
     }
 }
 

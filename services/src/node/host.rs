@@ -65,7 +65,7 @@ pub fn serve<N: Node, T: Transport>(transport: &mut T, node: N) -> Result<(), No
     let mut runner = NodeRunner::new(node);
     let mut heartbeat = HeartbeatSender {
         beat: Heartbeat {
-            service: N::SERVICE.index(),
+            service: N::SERVICE.wire_number(),
             pid: std::process::id(),
             episode: u64::MAX,
             ..Heartbeat::default()

@@ -4,7 +4,7 @@
 
 use super::inbox::Inbox;
 use super::plan::Plan;
-use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
+use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
 use crate::config::scenario::Scenario;
 use crate::model::controller::ControllerOutput;
 use crate::model::limits::Limits;
@@ -132,6 +132,15 @@ impl<S: RecordSink> LoggerNode<S> {
         } else if let Some(part) = e.part(tick) {
             put(part);
         }
+    }
+}
+
+impl<S: RecordSink> Build<S> for LoggerNode<S> {
+    fn build(plan: Arc<Plan>, records: &mut Option<Records<S>>) -> Result<Self, NodeError> {
+        let Records { sink, source } = records
+            .take()
+            .ok_or_else(|| NodeError::Plan("a second logger: its records are taken".into()))?;
+        Ok(LoggerNode::new(plan, sink, source))
     }
 }
 

@@ -1,6 +1,6 @@
-//! The five services as transport-free nodes. A node owns its state, its inputs' acceptance
+//! The services as transport-free nodes. A node owns its state, its inputs' acceptance
 //! rules (order, staleness, limits, counting) and its outputs; it never sees a transport. The
-//! simulator drives the five nodes through an in-memory bus ([`crate::sim`]), and every
+//! simulator drives every node through an in-memory bus ([`crate::sim`]), and every
 //! transport drives one node per process through [`host::serve`].
 
 pub mod controller;
@@ -13,10 +13,17 @@ pub mod plant;
 pub mod reference;
 pub mod runner;
 
-use crate::record::LogError;
+use crate::record::{EpisodeSource, LogError, RecordSink};
+use controller::ControllerNode;
+use disturbance::DisturbanceNode;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{EpisodeReset, Tick};
+use logger::LoggerNode;
+use plan::Plan;
+use plant::PlantNode;
+use reference::ReferenceNode;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// A receiver's counts within one episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -94,6 +101,43 @@ pub trait Node {
     /// Acts on what has come.
     fn wake<O: Outbox>(&mut self, io: &mut Io<O>) -> Result<Wake, NodeError>;
 }
+
+/// Where the logger's records go, and what they say they come from.
+pub struct Records<S: RecordSink> {
+    pub sink: S,
+    pub source: EpisodeSource,
+}
+
+/// How a service's node is made: from the run's plan, and the logger from the records, which
+/// it takes.
+pub trait Build<S: RecordSink>: Node + Sized {
+    fn build(plan: Arc<Plan>, records: &mut Option<Records<S>>) -> Result<Self, NodeError>;
+}
+
+/// Code that runs one service's node: [`with_node`] calls it with that node.
+pub trait NodeVisitor {
+    type Output;
+    fn visit<N: Node>(self, node: N) -> Self::Output;
+}
+
+macro_rules! dispatch {
+    ($($(#[$doc:meta])* $variant:ident = $wire:literal, $field:ident: $node:ty { $($wiring:tt)* })*) => {
+        /// Builds `service`'s node and hands it to `visitor`.
+        pub fn with_node<S: RecordSink, V: NodeVisitor>(
+            service: Service,
+            plan: Arc<Plan>,
+            records: Records<S>,
+            visitor: V,
+        ) -> Result<V::Output, NodeError> {
+            let mut records = Some(records);
+            Ok(match service {
+                $(Service::$variant => visitor.visit(<$node as Build<S>>::build(plan, &mut records)?),)*
+            })
+        }
+    };
+}
+
+it2track_types::service_table!(dispatch);
 
 /// The error for a sample on a topic the node does not subscribe to.
 pub(crate) fn unexpected(service: Service, sample: &Sample) -> NodeError {

@@ -4,9 +4,10 @@
 
 use super::inbox::Inbox;
 use super::plan::Plan;
-use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
+use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
 use crate::config::scenario::Scenario;
 use crate::model::plant::{PlantState, Watchdog};
+use crate::record::RecordSink;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{EpisodeReset, PoseMsg, Tick, TickKind, WheelMsg};
 use it2track_types::{Pose, WheelCommand};
@@ -85,6 +86,12 @@ impl<B: Body> PlantNode<B> {
             wheels: Inbox::new(Service::Plant, Topic::Wheels),
             body,
         }
+    }
+}
+
+impl<S: RecordSink> Build<S> for PlantNode {
+    fn build(plan: Arc<Plan>, _: &mut Option<Records<S>>) -> Result<Self, NodeError> {
+        Ok(PlantNode::new(plan))
     }
 }
 

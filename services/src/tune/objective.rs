@@ -3,10 +3,11 @@
 use crate::config::error::ConfigError;
 use crate::config::gain_file::GainFile;
 use crate::config::scenario::Scenario;
+use crate::episode_clock::MAX_CONSECUTIVE_LOST;
 use crate::model::metrics::EpisodeMetrics;
 use crate::node::NodeError;
 use crate::record::EpisodeResult;
-use crate::sim::{simulate, MAX_CONSECUTIVE_LOST};
+use crate::sim::simulate;
 use crate::tune::monte_carlo::{draw, quantile, Aggregate, Spread};
 use it2track_types::Pose;
 use serde::{Deserialize, Serialize};

@@ -674,7 +674,7 @@ pub fn bridge(
         let mut received = Vec::new();
         let pass_on = |local: &mut dyn Transport, arrival: Arrival| -> Result<(), BridgeError> {
             match arrival.map_err(NodeError::Transport)? {
-                Sample::Heartbeat(beat) if beat.service != service.index() => {}
+                Sample::Heartbeat(beat) if beat.service != service.wire_number() => {}
                 Sample::Heartbeat(mut beat) => {
                     beat.pid = pid;
                     local.send(Sample::Heartbeat(beat))?;
