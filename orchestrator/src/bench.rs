@@ -2,12 +2,13 @@
 //! printed as JSON.
 
 use crate::supervisor::faults::FaultRecord;
+use crate::supervisor::isolation;
 use crate::supervisor::services::Launch;
 use crate::supervisor::{Pipeline, START_TIMEOUT};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use iceoryx2::prelude::*;
-use it2track_iceoryx2::{open_topic, wait_loop, Input, Output, Runtime, ORCHESTRATOR_PID_VAR};
+use it2track_iceoryx2::{open_topic, wait_loop, Input, Output, Runtime};
 use it2track_services::config::scenario::{ControllerSpec, Scenario};
 use it2track_services::config::supervision::{FaultAction, ProcessFault, ServiceSpec};
 use it2track_services::model::fuzzy::{FisConfig, TypeReducer};
@@ -358,24 +359,11 @@ fn pyit2fls_block(repeats: usize) -> Value {
 /// files.
 fn leftovers() -> (usize, usize) {
     let pid = std::process::id();
-    let marker = format!("{ORCHESTRATOR_PID_VAR}={pid}");
-    let processes = std::fs::read_dir("/proc")
+    let processes = isolation::service_processes()
         .into_iter()
-        .flatten()
-        .flatten()
-        .filter(|e| {
-            std::fs::read(e.path().join("environ"))
-                .is_ok_and(|env| env.split(|b| *b == 0).any(|v| v == marker.as_bytes()))
-        })
+        .filter(|(_, orchestrator)| *orchestrator == pid)
         .count();
-    let prefix = crate::supervisor::isolation::prefix_for(pid);
-    let files = std::fs::read_dir("/dev/shm")
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-        .count();
-    (processes, files)
+    (processes, isolation::shared_memory_of(pid).len())
 }
 
 fn spread(mut values: Vec<f64>) -> Value {
@@ -405,7 +393,7 @@ fn soak(cycles: u64) -> Result<Value> {
     let mut pipeline = Pipeline::start(&launch, &dir, START_TIMEOUT)?;
     for i in 0..cycles {
         let fault = ProcessFault {
-            service: Service::ALL[(i % 5) as usize].name().to_string(),
+            service: Service::ALL[i as usize % Service::COUNT].name().to_string(),
             action: FaultAction::Kill,
             tick: STEPS / 2,
         };

@@ -177,7 +177,7 @@ impl Supervisor {
                 Some(r) => r,
             };
             let waited = self.ports.wait_for(Topic::TickDone, SUPERVISION_SLICE);
-            if self.ports.runtime().should_stop() {
+            if self.ports.should_stop() {
                 return Err(anyhow!("interrupted at tick {k}").into());
             }
             waited?;
@@ -211,8 +211,7 @@ impl Supervisor {
             }
             if self.supervised.elapsed() >= SUPERVISION_SLICE {
                 self.supervised = Instant::now();
-                let config = self.ports.runtime().config.clone();
-                if let Some(f) = self.services.failure(&config, away)? {
+                if let Some(f) = self.services.failure(&*self.ports, away)? {
                     return Err(Interruption::Failure(f, tick));
                 }
             }
@@ -226,7 +225,7 @@ impl Supervisor {
             }
             // A signal interrupts the wait itself; the stop flag tells it apart from a failure.
             let waited = self.ports.wait_for(Topic::TickDone, SUPERVISION_SLICE);
-            if self.ports.runtime().should_stop() {
+            if self.ports.should_stop() {
                 return Err(anyhow!("interrupted at tick {tick}").into());
             }
             waited?;

@@ -48,12 +48,41 @@ pub struct Leftovers {
     pub root: Option<PathBuf>,
 }
 
+/// Every it2track file in `/dev/shm`, with the orchestrator pid of the run it belongs to.
+fn shared_memory_files() -> Vec<(u32, PathBuf)> {
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        let name = entry.file_name().to_string_lossy().to_string();
+        let pid = name
+            .strip_prefix("it2t")
+            .and_then(|rest| rest.split_once('_'))
+            .and_then(|(p, _)| p.parse::<u32>().ok());
+        if let Some(pid) = pid {
+            files.push((pid, entry.path()));
+        }
+    }
+    files
+}
+
+/// The shared-memory files of the run of orchestrator `pid`.
+pub fn shared_memory_of(pid: u32) -> Vec<PathBuf> {
+    shared_memory_files()
+        .into_iter()
+        .filter(|(run, _)| *run == pid)
+        .map(|(_, path)| path)
+        .collect()
+}
+
 fn is_alive(pid: u32) -> bool {
     Path::new(&format!("/proc/{pid}")).exists()
 }
 
 /// Every live service process, with the orchestrator pid it was started by.
-fn service_processes() -> Vec<(String, u32)> {
+pub fn service_processes() -> Vec<(String, u32)> {
     let marker = format!("{}=", it2track_iceoryx2::ORCHESTRATOR_PID_VAR);
     let mut services = Vec::new();
     for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
@@ -88,16 +117,9 @@ pub fn dead_runs() -> BTreeMap<u32, Leftovers> {
             }
         }
     }
-    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-        for entry in entries.flatten() {
-            let name = entry.file_name().to_string_lossy().to_string();
-            let pid = name
-                .strip_prefix("it2t")
-                .and_then(|rest| rest.split('_').next())
-                .and_then(|p| p.parse::<u32>().ok());
-            if let Some(leftovers) = pid.and_then(|p| runs.get_mut(&p)) {
-                leftovers.shared_memory.push(entry.path());
-            }
+    for (pid, file) in shared_memory_files() {
+        if let Some(leftovers) = runs.get_mut(&pid) {
+            leftovers.shared_memory.push(file);
         }
     }
     for leftovers in runs.values_mut() {
@@ -114,17 +136,11 @@ pub fn leftovers_of(pid: u32) -> Vec<String> {
         .filter(|(_, orchestrator)| *orchestrator == pid)
         .map(|(process, _)| format!("process {process}"))
         .collect();
-    let prefix = prefix_for(pid);
-    for entry in std::fs::read_dir("/dev/shm")
-        .into_iter()
-        .flatten()
-        .flatten()
-    {
-        let name = entry.file_name().to_string_lossy().to_string();
-        if name.starts_with(&prefix) {
-            left.push(format!("/dev/shm/{name}"));
-        }
-    }
+    left.extend(
+        shared_memory_of(pid)
+            .into_iter()
+            .map(|f| f.display().to_string()),
+    );
     let root = runs_root().join(pid.to_string());
     if root.exists() {
         left.push(root.display().to_string());
@@ -148,7 +164,7 @@ pub fn clean_dead_runs() -> BTreeMap<u32, Leftovers> {
 
 /// The run's iceoryx2 resources: a prefix and a root path nobody else uses.
 pub struct Isolation {
-    prefix: String,
+    pid: u32,
     root: PathBuf,
     pub config_file: PathBuf,
 }
@@ -169,7 +185,7 @@ impl Isolation {
             ),
         )?;
         Ok(Isolation {
-            prefix,
+            pid,
             root,
             config_file,
         })
@@ -189,23 +205,17 @@ impl Isolation {
     /// segment (a node counter) open to all users; everything else is owner-only already.
     pub fn restrict(&self) -> Result<()> {
         use std::os::unix::fs::PermissionsExt;
-        for e in std::fs::read_dir("/dev/shm")?.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&self.prefix) {
-                std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600))
-                    .with_context(|| format!("cannot restrict {}", e.path().display()))?;
-            }
+        for file in shared_memory_of(self.pid) {
+            std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o600))
+                .with_context(|| format!("cannot restrict {}", file.display()))?;
         }
         Ok(())
     }
 
     /// Deletes every shared-memory file and the root directory of the run.
     pub fn remove(&self) {
-        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-            for e in entries.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&self.prefix) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
+        for file in shared_memory_of(self.pid) {
+            let _ = std::fs::remove_file(file);
         }
         let _ = std::fs::remove_dir_all(&self.root);
     }

@@ -4,8 +4,8 @@
 use super::faults::{seen_signal, take_note, take_scheduled, Injection, Scheduled};
 use super::services::{Failure, Services};
 use super::status::{RunStatus, STATUS_INTERVAL};
+use super::transport::RunTransport;
 use anyhow::{anyhow, Result};
-use it2track_iceoryx2::{missing_subscribers, Ports};
 use it2track_services::config::supervision::{FaultAction, ProcessFault};
 use it2track_types::graph::{participants, Sample, Topic};
 use it2track_types::messages::{EpisodeResultMsg, TickDone};
@@ -39,7 +39,7 @@ impl<E: Into<anyhow::Error>> From<E> for Interruption {
 /// The supervisor's connection to a running pipeline: its ports, the service processes and
 /// the status it publishes for `ps`.
 pub struct Supervisor {
-    pub ports: Ports,
+    pub ports: Box<dyn RunTransport>,
     pub services: Services,
     pub status: RunStatus,
     pub status_file: PathBuf,
@@ -84,15 +84,14 @@ impl Supervisor {
                 external.join(", ")
             )
         };
-        while let Some((topic, have, need)) = missing_subscribers(self.ports.runtime())? {
-            if self.ports.runtime().should_stop() {
+        while let Some((topic, have, need)) = self.ports.missing_subscribers()? {
+            if self.ports.should_stop() {
                 return Err(anyhow!("interrupted during start-up{waiting}").into());
             }
             // Heartbeats of the services already up keep them from looking hung meanwhile;
             // acknowledgements of an interrupted episode are stale.
             self.receive()?;
-            let config = self.ports.runtime().config.clone();
-            if let Some(f) = self.services.failure(&config, None)? {
+            if let Some(f) = self.services.failure(&*self.ports, None)? {
                 return Err(Interruption::Failure(f, 0));
             }
             if self.status_written.elapsed() >= STATUS_INTERVAL {

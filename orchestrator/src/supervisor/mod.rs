@@ -12,6 +12,7 @@ mod link;
 mod rejoin;
 pub mod services;
 pub mod status;
+mod transport;
 
 use anyhow::{anyhow, bail, Context, Result};
 use faults::{FaultRecord, Scheduled};
@@ -115,7 +116,7 @@ impl Pipeline {
             services: services.statuses(),
         };
         let supervisor = pipeline.supervisor.insert(Supervisor {
-            ports,
+            ports: Box::new(ports),
             services,
             status,
             status_file: pipeline.isolation.status_file(),
@@ -264,10 +265,7 @@ impl Pipeline {
                 return Ok(false);
             }
             let delay = s.services.restart_delay(i);
-            s.ports
-                .runtime()
-                .node
-                .blocking_cleanup_dead_nodes(Duration::from_millis(100));
+            s.ports.clean_up_dead();
             std::thread::sleep(delay);
             s.services.start(i)?;
             s.services.count_restart(i);

@@ -6,7 +6,6 @@ use super::faults::{FaultRecord, Injection};
 use super::link::{Interruption, Supervisor};
 use super::services::Failure;
 use super::status::epoch_s;
-use it2track_iceoryx2::missing_subscribers;
 use it2track_types::graph::{Sample, Service};
 use it2track_types::messages::{EpisodeReset, Tick, TickKind};
 use std::time::{Duration, Instant};
@@ -88,10 +87,7 @@ impl Supervisor {
             }
         } else {
             self.services.stop_for_good(i);
-            self.ports
-                .runtime()
-                .node
-                .blocking_cleanup_dead_nodes(Duration::from_millis(100));
+            self.ports.clean_up_dead();
             let delay = self.services.restart_delay(i);
             Return::Restart {
                 start_at: detected + delay,
@@ -128,7 +124,7 @@ impl Supervisor {
                     self.services.count_restart(r.slot);
                     *started = true;
                 }
-                if !*started || missing_subscribers(self.ports.runtime())?.is_some() {
+                if !*started || self.ports.missing_subscribers()?.is_some() {
                     return Ok(Some(r));
                 }
                 self.ports.send(&Sample::Episode(Box::new(reset)))?;

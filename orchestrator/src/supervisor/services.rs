@@ -2,9 +2,9 @@
 //! iceoryx2 nodes of external ones), signalling them, and the restart policy.
 
 use super::status::{epoch_s, ServiceStatus};
+use super::transport::RunTransport;
 use anyhow::{anyhow, bail, Context, Result};
-use iceoryx2::prelude::Config;
-use it2track_iceoryx2::{node_states, ORCHESTRATOR_PID_VAR, RUN_ID_VAR};
+use it2track_iceoryx2::{ORCHESTRATOR_PID_VAR, RUN_ID_VAR};
 use it2track_services::config::supervision::{RestartPolicy, ServiceSpec};
 use it2track_types::graph::Service;
 use it2track_types::messages::Heartbeat;
@@ -293,7 +293,7 @@ impl Services {
     }
 
     /// An external service whose node, once seen alive, is dead or gone.
-    fn lost_external(&mut self, config: &Config) -> Option<Failure> {
+    fn lost_external(&mut self, transport: &dyn RunTransport) -> Option<Failure> {
         if !self.slots.iter().any(|s| s.spec.external)
             || self
                 .externals_checked
@@ -302,7 +302,7 @@ impl Services {
             return None;
         }
         self.externals_checked = Some(Instant::now());
-        let nodes = node_states(config);
+        let nodes = transport.participants();
         for (i, slot) in self.slots.iter_mut().enumerate() {
             if !slot.spec.external {
                 continue;
@@ -328,8 +328,15 @@ impl Services {
 
     /// The first service that has exited, or whose heartbeats stopped for its deadline, or
     /// an external one whose node is gone. `skip` is a slot already being handled.
-    pub fn failure(&mut self, config: &Config, skip: Option<usize>) -> Result<Option<Failure>> {
-        if let Some(f) = self.lost_external(config).filter(|f| Some(f.slot) != skip) {
+    pub fn failure(
+        &mut self,
+        transport: &dyn RunTransport,
+        skip: Option<usize>,
+    ) -> Result<Option<Failure>> {
+        if let Some(f) = self
+            .lost_external(transport)
+            .filter(|f| Some(f.slot) != skip)
+        {
             return Ok(Some(f));
         }
         for (i, slot) in self.slots.iter_mut().enumerate() {
