@@ -1,14 +1,21 @@
 //! `it2track replay RUN_DIR`: feeds every logged tick's inputs back through each service's
-//! step function and checks that its logged outputs come out bit for bit.
+//! node, one at a time, and checks that its logged outputs come out bit for bit.
 
 use anyhow::{anyhow, bail, Context, Result};
-use it2track_services::model::disturbance::Disturbance;
-use it2track_services::model::plant::PlantModel;
-use it2track_services::record::{read_binary, TickRecord, BINARY_FILE};
-use it2track_types::graph::Service;
-use it2track_types::messages::EpisodeReset;
+use it2track_services::episode_clock::EpisodeClock;
+use it2track_services::node::runner::NodeRunner;
+use it2track_services::node::{with_node, Node, NodeError, NodeVisitor, Outbox, Records};
+use it2track_services::record::{
+    read_binary, EpisodeResult, EpisodeSource, LogEnd, LogError, LogHeader, RecordSink, TickRecord,
+    BINARY_FILE,
+};
+use it2track_types::graph::{Sample, Service};
+use it2track_types::messages::{ControlMsg, EpisodeReset, PoseMsg, ReferenceMsg, WheelMsg};
+use it2track_types::Pose;
 use serde_json::{json, Value};
+use std::cell::RefCell;
 use std::path::Path;
+use std::rc::Rc;
 
 /// Mismatches of one service's outputs.
 #[derive(Default)]
@@ -19,23 +26,142 @@ struct Check {
 }
 
 impl Check {
-    /// Compares `replayed` with `logged` bit for bit (NaN equals NaN of the same bits).
-    fn compare(&mut self, tick: u64, what: &str, replayed: &[f64], logged: &[f64]) {
+    /// Compares `replayed` with `logged` bit for bit: their bytes, and what to show of them.
+    fn compare(
+        &mut self,
+        tick: u64,
+        what: &str,
+        replayed: Option<(&[u8], &dyn std::fmt::Debug)>,
+        logged: (&[u8], &dyn std::fmt::Debug),
+    ) {
         self.checked += 1;
-        let same = replayed
-            .iter()
-            .zip(logged)
-            .all(|(a, b)| a.to_bits() == b.to_bits());
-        if !same {
-            self.mismatches += 1;
-            self.first.get_or_insert_with(|| {
-                format!("tick {tick}: {what} logged {logged:?}, replayed {replayed:?}")
-            });
+        if replayed.is_some_and(|(bytes, _)| bytes == logged.0) {
+            return;
         }
+        self.mismatches += 1;
+        self.first.get_or_insert_with(|| match replayed {
+            Some((_, r)) => format!("tick {tick}: {what} logged {:?}, replayed {r:?}", logged.1),
+            None => format!(
+                "tick {tick}: {what} logged {:?}, nothing replayed",
+                logged.1
+            ),
+        });
     }
 
     fn json(&self) -> Value {
         json!({"checked": self.checked, "mismatches": self.mismatches, "first": self.first})
+    }
+}
+
+/// The samples of a logged tick, in the order they travel within it.
+fn logged_samples(episode: u64, row: &TickRecord) -> [Sample; 5] {
+    let (tick, c) = (row.tick, &row.controller);
+    let pose = |pose: Pose| PoseMsg {
+        episode,
+        tick,
+        pose,
+    };
+    [
+        Sample::Reference(ReferenceMsg {
+            episode,
+            tick,
+            reference: row.reference,
+        }),
+        Sample::Pose(pose(row.pose)),
+        Sample::MeasuredPose(pose(row.measured)),
+        Sample::Control(ControlMsg {
+            episode,
+            tick,
+            command: c.command,
+            error: c.error,
+            signals: c.signals,
+        }),
+        Sample::Wheels(WheelMsg {
+            episode,
+            tick,
+            command: row.applied,
+        }),
+    ]
+}
+
+/// Where a replayed node's samples go: kept, to be compared with the log's.
+#[derive(Default)]
+struct Collected(Vec<Sample>);
+
+impl Outbox for Collected {
+    fn send(&mut self, sample: Sample) -> Result<(), NodeError> {
+        self.0.push(sample);
+        Ok(())
+    }
+}
+
+/// The logger's records, kept to be compared with the log's.
+#[derive(Default, Clone)]
+struct Captured(Rc<RefCell<Vec<TickRecord>>>);
+
+impl RecordSink for Captured {
+    fn begin(&mut self, _: &LogHeader) -> Result<(), LogError> {
+        Ok(())
+    }
+    fn record(&mut self, record: &TickRecord) -> Result<(), LogError> {
+        self.0.borrow_mut().push(*record);
+        Ok(())
+    }
+    fn gap(&mut self, _: u64, _: &str, _: Option<Pose>) -> Result<(), LogError> {
+        Ok(())
+    }
+    fn finish(&mut self, _: LogEnd, _: &EpisodeResult) -> Result<(), LogError> {
+        Ok(())
+    }
+}
+
+/// One service's node run through the logged episode: each tick's clock and the logged
+/// samples it subscribes to go in, in their order, and what it publishes that the log holds
+/// is compared with the log.
+struct Replay<'a> {
+    clock: EpisodeClock,
+    reset: EpisodeReset,
+    rows: &'a [TickRecord],
+}
+
+impl NodeVisitor for Replay<'_> {
+    type Output = Result<Check, NodeError>;
+
+    fn visit<N: Node>(self, node: N) -> Self::Output {
+        let wiring = N::SERVICE.wiring();
+        let (mut runner, mut out, mut check) = (
+            NodeRunner::new(node),
+            Collected::default(),
+            Check::default(),
+        );
+        for sample in self.clock.opening(self.reset) {
+            runner.deliver(&sample)?;
+        }
+        runner.wake(&mut out)?;
+        for row in self.rows {
+            let k = row.tick;
+            out.0.clear();
+            runner.deliver(&Sample::Tick(self.clock.tick(k)))?;
+            runner.wake(&mut out)?;
+            let logged = logged_samples(self.reset.episode, row);
+            for sample in logged.iter().filter(|s| wiring.input(s.topic()).is_some()) {
+                runner.deliver(sample)?;
+                runner.wake(&mut out)?;
+            }
+            for sample in logged
+                .iter()
+                .filter(|s| wiring.publishes.contains(&s.topic()))
+            {
+                let replayed = out.0.iter().find(|r| r.topic() == sample.topic());
+                check.compare(
+                    k,
+                    sample.topic().name(),
+                    replayed.map(|r| (r.bytes(), r as &dyn std::fmt::Debug)),
+                    (sample.bytes(), sample),
+                );
+            }
+        }
+        Ok(check)
     }
 }
 
@@ -68,88 +194,51 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
         );
     }
     let source = &header.source;
-    let plan = super::plan_of(source)
-        .with_context(|| format!("{}: cannot rebuild the logged episode", path.display()))?;
+    let plan = std::sync::Arc::new(
+        super::plan_of(source)
+            .with_context(|| format!("{}: cannot rebuild the logged episode", path.display()))?,
+    );
     let reset =
         EpisodeReset::with_parameters(header.episode, source.scenario_index, &source.parameters)
             .ok_or_else(|| anyhow!("{}: too many parameters in its header", path.display()))?;
-    let scenario = plan.scenario(&reset)?;
-    let reference = scenario.reference();
-    let mut controller = scenario.controller()?;
-    let mut disturbance = Disturbance::new(scenario.disturbance.clone(), scenario.period);
-    let mut checks: [Check; Service::COUNT] = Default::default();
-    let mut previous: Option<&TickRecord> = None;
-    let mut plant = scenario
-        .plant
-        .start(scenario.initial_pose, scenario.period)
-        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
-    let pose = |p: &it2track_types::Pose| [p.x, p.y, p.theta];
-    for row in rows {
-        let k = row.tick;
-        let r = reference.sample(k as usize);
-        let logged = &row.reference;
-        checks[Service::Reference.position()].compare(
-            k,
-            "reference",
-            &[r.pose.x, r.pose.y, r.pose.theta, r.v, r.omega],
-            &[
-                logged.pose.x,
-                logged.pose.y,
-                logged.pose.theta,
-                logged.v,
-                logged.omega,
-            ],
-        );
-        // The kinematic plant's step from each logged pose; the dynamic plant's motion
-        // (velocities, wheel speeds) is not logged, so its replay carries its own.
-        let expected_pose = match previous {
-            None => scenario.initial_pose,
-            Some(p) if scenario.plant.model == PlantModel::Kinematic => {
-                scenario.plant.step(p.pose, p.applied, scenario.period)
-            }
-            Some(p) => plant.step(&scenario.plant, p.applied, scenario.period),
+    let steps = plan.scenario(&reset)?.steps;
+    let records = Captured::default();
+    let mut checks = Vec::with_capacity(Service::COUNT);
+    for service in Service::ALL {
+        let replay = Replay {
+            clock: EpisodeClock::new(&reset, steps),
+            reset,
+            rows,
         };
-        checks[Service::Plant.position()].compare(
-            k,
-            "pose",
-            &pose(&expected_pose),
-            &pose(&row.pose),
-        );
-        let measured = disturbance.measure(k, row.pose);
-        checks[Service::Disturbance.position()].compare(
-            k,
-            "measured pose",
-            &pose(&measured),
-            &pose(&row.measured),
-        );
-        let out = controller.step(&row.reference, &row.measured);
-        let flat = |o: &it2track_services::model::controller::ControllerOutput| {
-            let mut v = vec![o.command.right, o.command.left];
-            v.extend(o.error.as_array());
-            v.extend(o.signals);
-            v
+        let sink = Records {
+            sink: records.clone(),
+            source: EpisodeSource::default(),
         };
-        checks[Service::Controller.position()].compare(
-            k,
-            "command, error seen and signals",
-            &flat(&out),
-            &flat(&row.controller),
-        );
-        let applied = disturbance.disturb_command(k, row.controller.command);
-        checks[Service::Disturbance.position()].compare(
-            k,
-            "applied command",
-            &[applied.right, applied.left],
-            &[row.applied.right, row.applied.left],
-        );
-        let error = scenario.tracking_error(&row.reference.pose, &row.pose);
-        checks[Service::Logger.position()].compare(
-            k,
+        let check = with_node(service, plan.clone(), sink, replay)
+            .and_then(|replayed| replayed)
+            .map_err(|e| anyhow!("{}: replaying {}: {e}", path.display(), service.name()))?;
+        checks.push(check);
+    }
+    // The logger's outputs are the records themselves.
+    let logger = &mut checks[Service::Logger.position()];
+    let recorded = records.0.borrow();
+    let bytes = |r: &TickRecord| -> Vec<u8> {
+        r.error
+            .as_array()
+            .iter()
+            .flat_map(|v| v.to_bits().to_le_bytes())
+            .collect()
+    };
+    for (i, row) in rows.iter().enumerate() {
+        let replayed = recorded.get(i).map(|r| (bytes(r), r.error));
+        logger.compare(
+            row.tick,
             "tracking error",
-            &error.as_array(),
-            &row.error.as_array(),
+            replayed
+                .as_ref()
+                .map(|(b, e)| (b.as_slice(), e as &dyn std::fmt::Debug)),
+            (&bytes(row), &row.error),
         );
-        previous = Some(row);
     }
     let checks: Vec<(&str, &Check)> = Service::ALL.iter().map(|s| s.name()).zip(&checks).collect();
     let reproduced = checks.iter().all(|(_, c)| c.mismatches == 0);
