@@ -90,6 +90,11 @@ macro_rules! topics {
                 }
             }
 
+            /// The sample of `topic` carrying `payload`; `None` if it is not the topic's payload.
+            pub fn of<T: Payload>(topic: Topic, payload: &T) -> Option<Sample> {
+                Sample::from_bytes(topic, bytemuck::bytes_of(payload))
+            }
+
             /// The sample of `topic` whose payload is `bytes`; `None` if the size is wrong.
             pub fn from_bytes(topic: Topic, bytes: &[u8]) -> Option<Sample> {
                 if bytes.len() != topic.payload_size() {

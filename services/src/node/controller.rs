@@ -1,6 +1,6 @@
 //! The controller: the IT2 PID (or Kanayama's) on each tick's reference and measured pose.
 
-use super::inbox::Inbox;
+use super::inbox::{EpisodeInput, Inbox};
 use super::plan::Plan;
 use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
 use crate::model::controller::Controller;
@@ -58,9 +58,15 @@ impl ControllerInputs {
 /// The measured pose wakes the controller: the reference of the same tick went out at the
 /// tick itself, so it is normally here already; if not, the controller asks to be woken by
 /// it too.
+/// The controller's state within one episode.
+struct ControllerEpisode {
+    controller: Controller,
+    limits: Limits,
+}
+
 pub struct ControllerNode {
     plan: Arc<Plan>,
-    state: Option<(Controller, Limits)>,
+    state: Option<ControllerEpisode>,
     references: Inbox<ReferenceMsg>,
     poses: Inbox<PoseMsg>,
     inputs: ControllerInputs,
@@ -87,20 +93,18 @@ impl<S: RecordSink> Build<S> for ControllerNode {
 impl Node for ControllerNode {
     const SERVICE: Service = Service::Controller;
 
-    fn reset(
-        &mut self,
-        reset: &EpisodeReset,
-        from: u64,
-        early: &mut Vec<Sample>,
-    ) -> Result<(), NodeError> {
+    fn reset(&mut self, reset: &EpisodeReset) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
-        let controller = scenario.controller().map_err(|e| NodeError::Plan(e.0))?;
-        self.state = Some((controller, scenario.limits));
+        self.state = Some(ControllerEpisode {
+            controller: scenario.controller().map_err(|e| NodeError::Plan(e.0))?,
+            limits: scenario.limits,
+        });
         self.inputs = ControllerInputs::default();
-        self.references
-            .reset(reset.episode, from, Sample::Reference, early)?;
-        self.poses
-            .reset(reset.episode, from, Sample::MeasuredPose, early)
+        Ok(())
+    }
+
+    fn inboxes(&mut self) -> Vec<&mut dyn EpisodeInput> {
+        vec![&mut self.references, &mut self.poses]
     }
 
     #[inline(always)]
@@ -117,7 +121,7 @@ impl Node for ControllerNode {
                 if let Some(p) = self.poses.admit(p, counts)? {
                     inputs.poses_through = Some(p.tick);
                     match &self.state {
-                        Some((_, limits)) if limits.pose_ok(&p.pose) => inputs.poses.push_back(p),
+                        Some(e) if e.limits.pose_ok(&p.pose) => inputs.poses.push_back(p),
                         _ => counts.rejected += 1,
                     }
                 }
@@ -128,7 +132,7 @@ impl Node for ControllerNode {
     }
 
     fn wake<O: Outbox>(&mut self, io: &mut Io<O>) -> Result<Wake, NodeError> {
-        let Some((controller, _)) = self.state.as_mut() else {
+        let Some(ControllerEpisode { controller, .. }) = self.state.as_mut() else {
             return Ok(Wake::Done);
         };
         let inputs = &mut self.inputs;

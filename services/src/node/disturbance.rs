@@ -1,7 +1,7 @@
 //! The disturbance injector: it turns the true pose into the measured one and the controller's
 //! command into the applied one, with noise, biases, steps and data faults.
 
-use super::inbox::Inbox;
+use super::inbox::{EpisodeInput, Inbox};
 use super::plan::Plan;
 use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
 use crate::model::disturbance::Disturbance;
@@ -11,9 +11,15 @@ use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{ControlMsg, EpisodeReset, PoseMsg, WheelMsg};
 use std::sync::Arc;
 
+/// The injector's state within one episode.
+struct DisturbanceEpisode {
+    injector: Disturbance,
+    limits: Limits,
+}
+
 pub struct DisturbanceNode {
     plan: Arc<Plan>,
-    state: Option<(Disturbance, Limits)>,
+    state: Option<DisturbanceEpisode>,
     poses: Inbox<PoseMsg>,
     commands: Inbox<ControlMsg>,
 }
@@ -38,20 +44,17 @@ impl<S: RecordSink> Build<S> for DisturbanceNode {
 impl Node for DisturbanceNode {
     const SERVICE: Service = Service::Disturbance;
 
-    fn reset(
-        &mut self,
-        reset: &EpisodeReset,
-        from: u64,
-        early: &mut Vec<Sample>,
-    ) -> Result<(), NodeError> {
+    fn reset(&mut self, reset: &EpisodeReset) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
-        self.state = Some((
-            Disturbance::new(scenario.disturbance, scenario.period),
-            scenario.limits,
-        ));
-        self.poses.reset(reset.episode, from, Sample::Pose, early)?;
-        self.commands
-            .reset(reset.episode, from, Sample::Control, early)
+        self.state = Some(DisturbanceEpisode {
+            injector: Disturbance::new(scenario.disturbance, scenario.period),
+            limits: scenario.limits,
+        });
+        Ok(())
+    }
+
+    fn inboxes(&mut self) -> Vec<&mut dyn EpisodeInput> {
+        vec![&mut self.poses, &mut self.commands]
     }
 
     #[inline(always)]
@@ -64,7 +67,7 @@ impl Node for DisturbanceNode {
     }
 
     fn wake<O: Outbox>(&mut self, io: &mut Io<O>) -> Result<Wake, NodeError> {
-        let Some((injector, limits)) = self.state.as_mut() else {
+        let Some(DisturbanceEpisode { injector, limits }) = self.state.as_mut() else {
             return Ok(Wake::Done);
         };
         for &p in self.poses.take() {

@@ -2,7 +2,7 @@
 //! with stale, repeated and late samples refused and skipped ticks counted.
 
 use super::{Counts, NodeError};
-use it2track_types::graph::{Sample, Service, Topic};
+use it2track_types::graph::{Payload, Sample, Service, Topic};
 use it2track_types::messages::{ControlMsg, PoseMsg, ReferenceMsg, WheelMsg};
 
 /// Where a stream of samples stands: the current episode and the tick expected next.
@@ -85,7 +85,7 @@ impl Sequence {
 }
 
 /// A sample of an input stream, with its episode and tick.
-pub trait Stamped: Copy {
+pub trait Stamped: Payload + Copy {
     fn stamp(&self) -> (u64, u64);
 }
 
@@ -125,28 +125,6 @@ impl<T: Stamped> Inbox<T> {
             taken: Vec::new(),
             sequence: Sequence::default(),
         }
-    }
-
-    /// Enters `episode` at tick `from`: samples of earlier episodes and ticks are dropped,
-    /// and those of this episode that came early are appended to `early`, in order and
-    /// made samples by `wrap`, for the node to take in again.
-    pub fn reset(
-        &mut self,
-        episode: u64,
-        from: u64,
-        wrap: impl Fn(T) -> Sample,
-        early: &mut Vec<Sample>,
-    ) -> Result<(), NodeError> {
-        self.sequence.reset_from(self.service, episode, from)?;
-        self.ready.clear();
-        let later = std::mem::take(&mut self.later);
-        early.extend(
-            later
-                .into_iter()
-                .filter(|s| s.stamp() >= (episode, from))
-                .map(wrap),
-        );
-        Ok(())
     }
 
     /// The sample, if it is the current episode's next; `None` if it is refused (and
@@ -191,5 +169,39 @@ impl<T: Stamped> Inbox<T> {
         std::mem::swap(&mut self.ready, &mut self.taken);
         self.ready.clear();
         &self.taken
+    }
+}
+
+/// An input stream as its node's runner sees it at an episode's start.
+pub trait EpisodeInput {
+    fn topic(&self) -> Topic;
+
+    /// Enters `episode` at tick `from`: samples of earlier episodes and ticks are dropped,
+    /// and those of this episode that came early are appended to `early`, in order, for the
+    /// node to take in again.
+    fn reset(&mut self, episode: u64, from: u64, early: &mut Vec<Sample>) -> Result<(), NodeError>;
+}
+
+impl<T: Stamped> EpisodeInput for Inbox<T> {
+    fn topic(&self) -> Topic {
+        self.topic
+    }
+
+    fn reset(&mut self, episode: u64, from: u64, early: &mut Vec<Sample>) -> Result<(), NodeError> {
+        self.sequence.reset_from(self.service, episode, from)?;
+        self.ready.clear();
+        for sample in std::mem::take(&mut self.later) {
+            if sample.stamp() >= (episode, from) {
+                early.push(Sample::of(self.topic, &sample).ok_or_else(|| {
+                    NodeError::Protocol(format!(
+                        "{}: {} does not carry {}",
+                        self.service.name(),
+                        self.topic.name(),
+                        std::any::type_name::<T>()
+                    ))
+                })?);
+            }
+        }
+        Ok(())
     }
 }

@@ -2,7 +2,7 @@
 //! in order, lists the ticks it could not record, computes the episode's metrics and
 //! acknowledges each recorded tick.
 
-use super::inbox::Inbox;
+use super::inbox::{EpisodeInput, Inbox};
 use super::plan::Plan;
 use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
 use crate::config::scenario::Scenario;
@@ -147,12 +147,7 @@ impl<S: RecordSink> Build<S> for LoggerNode<S> {
 impl<S: RecordSink> Node for LoggerNode<S> {
     const SERVICE: Service = Service::Logger;
 
-    fn reset(
-        &mut self,
-        reset: &EpisodeReset,
-        from: u64,
-        early: &mut Vec<Sample>,
-    ) -> Result<(), NodeError> {
+    fn reset(&mut self, reset: &EpisodeReset) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         let header = LogHeader::new(
             reset.episode,
@@ -175,14 +170,17 @@ impl<S: RecordSink> Node for LoggerNode<S> {
             lost_ticks: 0,
             recorded: 0,
         });
-        let episode = reset.episode;
-        self.references
-            .reset(episode, from, Sample::Reference, early)?;
-        self.poses.reset(episode, from, Sample::Pose, early)?;
-        self.measured
-            .reset(episode, from, Sample::MeasuredPose, early)?;
-        self.controls.reset(episode, from, Sample::Control, early)?;
-        self.wheels.reset(episode, from, Sample::Wheels, early)
+        Ok(())
+    }
+
+    fn inboxes(&mut self) -> Vec<&mut dyn EpisodeInput> {
+        vec![
+            &mut self.references,
+            &mut self.poses,
+            &mut self.measured,
+            &mut self.controls,
+            &mut self.wheels,
+        ]
     }
 
     fn tick<O: Outbox>(&mut self, tick: &Tick, _io: &mut Io<O>) -> Result<(), NodeError> {

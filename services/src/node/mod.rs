@@ -16,6 +16,7 @@ pub mod runner;
 use crate::record::{EpisodeSource, LogError, RecordSink};
 use controller::ControllerNode;
 use disturbance::DisturbanceNode;
+use inbox::EpisodeInput;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{EpisodeReset, Tick};
 use logger::LoggerNode;
@@ -79,15 +80,13 @@ pub trait Node {
     /// Its row in the service graph.
     const SERVICE: Service;
 
-    /// Starts episode `reset.episode` at tick `from` (0, or later for a replacement joining a
-    /// running episode); the episode's samples that came early go to `early`, to be received
-    /// again.
-    fn reset(
-        &mut self,
-        reset: &EpisodeReset,
-        from: u64,
-        early: &mut Vec<Sample>,
-    ) -> Result<(), NodeError>;
+    /// Starts episode `reset.episode`: its own state. Its inboxes are the runner's to reset.
+    fn reset(&mut self, reset: &EpisodeReset) -> Result<(), NodeError>;
+
+    /// Its input streams: one per data input of its row in the service graph.
+    fn inboxes(&mut self) -> Vec<&mut dyn EpisodeInput> {
+        Vec::new()
+    }
 
     /// A step or final tick of the current episode.
     fn tick<O: Outbox>(&mut self, _tick: &Tick, _io: &mut Io<O>) -> Result<(), NodeError> {
@@ -146,4 +145,41 @@ pub(crate) fn unexpected(service: Service, sample: &Sample) -> NodeError {
         service.name(),
         sample.topic().name()
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::scenario::Scenario;
+    use crate::record::Discard;
+
+    /// Each node's inputs, as its inboxes declare them.
+    struct Inboxes;
+
+    impl NodeVisitor for Inboxes {
+        type Output = Vec<Topic>;
+        fn visit<N: Node>(self, mut node: N) -> Vec<Topic> {
+            node.inboxes().iter().map(|i| i.topic()).collect()
+        }
+    }
+
+    #[test]
+    fn every_nodes_inboxes_are_its_wirings_data_inputs_in_order() {
+        let plan = Arc::new(Plan::single(Scenario::load("paper/star").unwrap()));
+        for service in Service::ALL {
+            let records = Records {
+                sink: Discard,
+                source: EpisodeSource::default(),
+            };
+            let inboxes = with_node(service, plan.clone(), records, Inboxes).unwrap();
+            let data_inputs: Vec<Topic> = service
+                .wiring()
+                .subscribes
+                .iter()
+                .map(|input| input.topic)
+                .filter(|t| !matches!(t, Topic::Tick | Topic::Episode))
+                .collect();
+            assert_eq!(inboxes, data_inputs, "{}", service.name());
+        }
+    }
 }

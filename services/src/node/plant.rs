@@ -2,7 +2,7 @@
 //! for `plant.watchdog_ticks` periods when none came, then stopping), and publishes its pose.
 //! What the command drives is its [`Body`]: the kinematic model, or a robot's driver.
 
-use super::inbox::Inbox;
+use super::inbox::{EpisodeInput, Inbox};
 use super::plan::Plan;
 use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
 use crate::config::scenario::Scenario;
@@ -64,9 +64,15 @@ impl Body for Simulated {
     }
 }
 
+/// The plant's state within one episode.
+struct PlantEpisode {
+    scenario: Scenario,
+    watchdog: Watchdog,
+}
+
 pub struct PlantNode<B: Body = Simulated> {
     plan: Arc<Plan>,
-    state: Option<(Scenario, Watchdog)>,
+    state: Option<PlantEpisode>,
     wheels: Inbox<WheelMsg>,
     body: B,
 }
@@ -98,21 +104,22 @@ impl<S: RecordSink> Build<S> for PlantNode {
 impl<B: Body> Node for PlantNode<B> {
     const SERVICE: Service = Service::Plant;
 
-    fn reset(
-        &mut self,
-        reset: &EpisodeReset,
-        from: u64,
-        early: &mut Vec<Sample>,
-    ) -> Result<(), NodeError> {
+    fn reset(&mut self, reset: &EpisodeReset) -> Result<(), NodeError> {
         let scenario = self.plan.scenario(reset)?;
         self.body.reset(&scenario)?;
-        self.state = Some((scenario, Watchdog::default()));
-        self.wheels
-            .reset(reset.episode, from, Sample::Wheels, early)
+        self.state = Some(PlantEpisode {
+            scenario,
+            watchdog: Watchdog::default(),
+        });
+        Ok(())
+    }
+
+    fn inboxes(&mut self) -> Vec<&mut dyn EpisodeInput> {
+        vec![&mut self.wheels]
     }
 
     fn tick<O: Outbox>(&mut self, tick: &Tick, io: &mut Io<O>) -> Result<(), NodeError> {
-        let (scenario, watchdog) = self
+        let PlantEpisode { scenario, watchdog } = self
             .state
             .as_mut()
             .ok_or_else(|| NodeError::Protocol("plant: tick before reset".into()))?;

@@ -31,12 +31,7 @@ impl<S: RecordSink> Build<S> for ReferenceNode {
 impl Node for ReferenceNode {
     const SERVICE: Service = Service::Reference;
 
-    fn reset(
-        &mut self,
-        reset: &EpisodeReset,
-        _: u64,
-        _: &mut Vec<Sample>,
-    ) -> Result<(), NodeError> {
+    fn reset(&mut self, reset: &EpisodeReset) -> Result<(), NodeError> {
         self.reference = Some(self.plan.scenario(reset)?.reference());
         Ok(())
     }

@@ -1,6 +1,7 @@
 //! The clock protocol every node follows, written once: ticks are checked for order, each
-//! reset or join tick is paired with its episode reset, a restarted node ignores the running
-//! episode's ticks until it is let in, and a shutdown tick ends it.
+//! reset or join tick is paired with its episode reset (the node's inboxes enter the episode
+//! and hand back what came early), a restarted node ignores the running episode's ticks until
+//! it is let in, and a shutdown tick ends it.
 
 use super::inbox::{Admit, Sequence};
 use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
@@ -86,8 +87,11 @@ impl<N: Node> NodeRunner<N> {
                     let from = if kind == TickKind::Join { t.tick } else { 0 };
                     self.clock.reset_from(N::SERVICE, t.episode, from)?;
                     *io.counts = Counts::default();
+                    self.node.reset(&reset)?;
                     let mut early = Vec::new();
-                    self.node.reset(&reset, from, &mut early)?;
+                    for inbox in self.node.inboxes() {
+                        inbox.reset(t.episode, from, &mut early)?;
+                    }
                     for sample in &early {
                         self.node.receive(sample, io.counts)?;
                     }
