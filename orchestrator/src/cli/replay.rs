@@ -6,8 +6,8 @@ use it2track_services::episode_clock::EpisodeClock;
 use it2track_services::node::runner::NodeRunner;
 use it2track_services::node::{with_node, Node, NodeError, NodeVisitor, Outbox, Records};
 use it2track_services::record::{
-    read_binary, EpisodeResult, EpisodeSource, LogEnd, LogError, LogHeader, RecordSink, TickRecord,
-    BINARY_FILE,
+    read_binary, BinaryLog, EpisodeResult, EpisodeSource, LogEnd, LogError, LogHeader, RecordSink,
+    TickRecord, BINARY_FILE,
 };
 use it2track_types::graph::{Sample, Service};
 use it2track_types::messages::{ControlMsg, EpisodeReset, PoseMsg, ReferenceMsg, WheelMsg};
@@ -168,7 +168,19 @@ impl NodeVisitor for Replay<'_> {
 pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
     let path = dir.join(BINARY_FILE);
     let log = read_binary(&path)?;
-    let (header, rows) = (&log.header, &log.records);
+    replayable(&log, dir, prefix)?;
+    let checks = replay_services(&log).map_err(|e| anyhow!("{}: {e:#}", path.display()))?;
+    if !report(&path, &log, &checks, json_output) {
+        bail!("{}: the log is not reproduced", path.display());
+    }
+    Ok(())
+}
+
+/// Refuses a log that cannot be replayed tick by tick: cut short (unless `prefix`),
+/// inconsistent, or with lost ticks.
+fn replayable(log: &BinaryLog, dir: &Path, prefix: bool) -> Result<()> {
+    let path = dir.join(BINARY_FILE);
+    let rows = &log.records;
     match log.end {
         None if !prefix => bail!(
             "{}: incomplete: {} ticks and no end entry (the episode was cut short, or the log \
@@ -193,14 +205,18 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
             dir.join(it2track_services::record::GAPS_FILE).display()
         );
     }
+    Ok(())
+}
+
+/// Every service's node through the log, its checks in graph order.
+fn replay_services(log: &BinaryLog) -> Result<Vec<Check>> {
+    let (header, rows) = (&log.header, &log.records);
     let source = &header.source;
-    let plan = std::sync::Arc::new(
-        super::plan_of(source)
-            .with_context(|| format!("{}: cannot rebuild the logged episode", path.display()))?,
-    );
+    let plan =
+        std::sync::Arc::new(super::plan_of(source).context("cannot rebuild the logged episode")?);
     let reset =
         EpisodeReset::with_parameters(header.episode, source.scenario_index, &source.parameters)
-            .ok_or_else(|| anyhow!("{}: too many parameters in its header", path.display()))?;
+            .ok_or_else(|| anyhow!("too many parameters in its header"))?;
     let steps = plan.scenario(&reset)?.steps;
     let records = Captured::default();
     let mut checks = Vec::with_capacity(Service::COUNT);
@@ -216,7 +232,7 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
         };
         let check = with_node(service, plan.clone(), sink, replay)
             .and_then(|replayed| replayed)
-            .map_err(|e| anyhow!("{}: replaying {}: {e}", path.display(), service.name()))?;
+            .map_err(|e| anyhow!("replaying {}: {e}", service.name()))?;
         checks.push(check);
     }
     // The logger's outputs are the records themselves.
@@ -240,7 +256,14 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
             (&bytes(row), &row.error),
         );
     }
-    let checks: Vec<(&str, &Check)> = Service::ALL.iter().map(|s| s.name()).zip(&checks).collect();
+    drop(recorded);
+    Ok(checks)
+}
+
+/// Prints the checks; true if the log is reproduced.
+fn report(path: &Path, log: &BinaryLog, checks: &[Check], json_output: bool) -> bool {
+    let (header, rows) = (&log.header, &log.records);
+    let checks: Vec<(&str, &Check)> = Service::ALL.iter().map(|s| s.name()).zip(checks).collect();
     let reproduced = checks.iter().all(|(_, c)| c.mismatches == 0);
     if json_output {
         let services: serde_json::Map<String, Value> = checks
@@ -285,8 +308,5 @@ pub fn run(dir: &Path, json_output: bool, prefix: bool) -> Result<()> {
             }
         );
     }
-    if !reproduced {
-        bail!("{}: the log is not reproduced", path.display());
-    }
-    Ok(())
+    reproduced
 }

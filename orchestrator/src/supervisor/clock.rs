@@ -19,16 +19,76 @@ const TICK_TIMEOUT: Duration = Duration::from_secs(10);
 /// completion before they are: the delay until a crash is seen.
 const SUPERVISION_SLICE: Duration = Duration::from_millis(5);
 
-/// Per-tick timing of a real-time run.
-fn jitter_summary(lateness: &mut [f64], overruns: u64, period: f64) -> serde_json::Value {
-    lateness.sort_by(f64::total_cmp);
-    let pick = |q: f64| {
-        lateness
-            .get(((lateness.len() as f64 - 1.0) * q).round() as usize)
-            .copied()
-            .unwrap_or(0.0)
-    };
-    json!({"period_s": period, "overruns": overruns, "lateness_s": {"p50": pick(0.5), "p99": pick(0.99), "max": pick(1.0)}})
+/// An episode's time: its ticks on an absolute schedule (paced) or as fast as they complete
+/// (lockstep), and the timing it reports.
+struct EpisodeTime {
+    start: Instant,
+    pacing: Option<f64>,
+    lateness: Vec<f64>,
+    overruns: u64,
+    /// The longest a completed tick took, from its tick to its acknowledgement.
+    slowest_tick: Duration,
+}
+
+impl EpisodeTime {
+    fn new(pacing: Option<f64>) -> Self {
+        EpisodeTime {
+            start: Instant::now(),
+            pacing,
+            lateness: Vec::new(),
+            overruns: 0,
+            slowest_tick: Duration::ZERO,
+        }
+    }
+
+    /// When paced, sleeps until tick `k` is due, noting how late it goes out.
+    fn await_tick(&mut self, k: u64) {
+        let Some(period) = self.pacing else {
+            return;
+        };
+        let due = self.start + Duration::from_secs_f64(period * k as f64);
+        let now = Instant::now();
+        if now < due {
+            std::thread::sleep(due - now);
+        } else if k > 0 {
+            self.overruns += 1;
+        }
+        let late = Instant::now().saturating_duration_since(due);
+        self.lateness.push(late.as_secs_f64());
+    }
+
+    /// How long tick `k` may take: its deadline, or while a service is away (paced), the
+    /// schedule's next tick; a clock already behind it still gives each tick one period, so an
+    /// overloaded machine does not run out the episode before the service is back.
+    fn deadline(&self, k: u64, tick_deadline: Duration, away: bool) -> Instant {
+        match self.pacing {
+            Some(period) if away => {
+                let due = self.start + Duration::from_secs_f64(period * (k + 1) as f64);
+                due.max(Instant::now() + Duration::from_secs_f64(period))
+            }
+            _ => Instant::now() + tick_deadline,
+        }
+    }
+
+    fn summary(mut self) -> serde_json::Value {
+        let Some(period) = self.pacing else {
+            return json!({
+                "mode": "lockstep",
+                "elapsed_s": self.start.elapsed().as_secs_f64(),
+                "slowest_tick_s": self.slowest_tick.as_secs_f64(),
+            });
+        };
+        let lateness = &mut self.lateness;
+        lateness.sort_by(f64::total_cmp);
+        let pick = |q: f64| {
+            lateness
+                .get(((lateness.len() as f64 - 1.0) * q).round() as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
+        let timing = json!({"period_s": period, "overruns": self.overruns, "lateness_s": {"p50": pick(0.5), "p99": pick(0.99), "max": pick(1.0)}});
+        json!({"mode": "realtime", "timing": timing})
+    }
 }
 
 impl Supervisor {
@@ -49,46 +109,20 @@ impl Supervisor {
             self.ports.send(&sample)?;
         }
         let mut rejoin: Option<Rejoin> = None;
-        let start = Instant::now();
-        let (mut lateness, mut overruns) = (Vec::new(), 0u64);
+        let mut time = EpisodeTime::new(pacing);
         let mut over = false;
-        // The longest a completed tick took, from its tick to its acknowledgement.
-        let mut slowest_tick = Duration::ZERO;
         let mut last_sent = 0;
         for k in clock.ticks() {
-            if let Some(period) = pacing {
-                let due = start + Duration::from_secs_f64(period * k as f64);
-                let now = Instant::now();
-                if now < due {
-                    std::thread::sleep(due - now);
-                } else if k > 0 {
-                    overruns += 1;
-                }
-                lateness.push(Instant::now().saturating_duration_since(due).as_secs_f64());
-            }
+            time.await_tick(k);
             if let Some(r) = rejoin.take() {
                 rejoin = self.advance_rejoin(r, reset, k, faults)?;
             }
-            for s in scheduled.iter_mut() {
-                if s.fault.tick == k && !s.fired {
-                    self.inject(s.fault)?;
-                    s.fired = true;
-                    s.injected_s = Some(super::status::epoch_s());
-                }
-            }
+            self.fire_scheduled(scheduled, k)?;
             self.ports.send(&Sample::Tick(clock.tick(k)))?;
             self.status.clock_tick = Some(k);
             last_sent = k;
-            // While a service is away, the clock keeps its schedule and those ticks are lost;
-            // a clock already behind it still gives each tick one period, so an overloaded
-            // machine does not run out the episode before the service is back.
-            let deadline = match (pacing, &rejoin) {
-                (Some(period), Some(_)) => {
-                    let due = start + Duration::from_secs_f64(period * (k + 1) as f64);
-                    due.max(Instant::now() + Duration::from_secs_f64(period))
-                }
-                _ => Instant::now() + tick_deadline,
-            };
+            // While a service is away, the clock keeps its schedule and those ticks are lost.
+            let deadline = time.deadline(k, tick_deadline, rejoin.is_some());
             let away = rejoin.as_ref().map(|r| r.slot);
             let sent = Instant::now();
             let done = match self.wait_done(&clock, k, deadline, away) {
@@ -105,7 +139,7 @@ impl Supervisor {
             };
             self.status.episode = episode;
             if done.is_some() {
-                slowest_tick = slowest_tick.max(sent.elapsed());
+                time.slowest_tick = time.slowest_tick.max(sent.elapsed());
                 self.status.tick = Some(k);
             }
             if self.status_written.elapsed() >= STATUS_INTERVAL {
@@ -136,6 +170,24 @@ impl Supervisor {
         {
             return Err(anyhow!("episode {episode} did not end within {TICK_TIMEOUT:?}").into());
         }
+        let result = self.take_result(episode)?;
+        Ok((result, time.summary()))
+    }
+
+    /// Injects the scheduled faults due at tick `k`.
+    fn fire_scheduled(&mut self, scheduled: &mut [Scheduled], k: u64) -> anyhow::Result<()> {
+        for s in scheduled.iter_mut() {
+            if s.fault.tick == k && !s.fired {
+                self.inject(s.fault)?;
+                s.fired = true;
+                s.injected_s = Some(super::status::epoch_s());
+            }
+        }
+        Ok(())
+    }
+
+    /// The logger's result of `episode`, once received; earlier episodes' are dropped.
+    fn take_result(&mut self, episode: u64) -> Result<EpisodeResult, Interruption> {
         self.receive()?;
         let position = self
             .results
@@ -144,17 +196,7 @@ impl Supervisor {
             .ok_or_else(|| anyhow!("episode {episode} ended without the logger's result"))?;
         let result = self.results.swap_remove(position);
         self.results.retain(|r| r.episode > episode);
-        let timing = match pacing {
-            Some(period) => {
-                json!({"mode": "realtime", "timing": jitter_summary(&mut lateness, overruns, period)})
-            }
-            None => json!({
-                "mode": "lockstep",
-                "elapsed_s": start.elapsed().as_secs_f64(),
-                "slowest_tick_s": slowest_tick.as_secs_f64(),
-            }),
-        };
-        Ok((EpisodeResult::from(&result), timing))
+        Ok(EpisodeResult::from(&result))
     }
 
     /// An external service whose data ended the episode while it was away: back once its

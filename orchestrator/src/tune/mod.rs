@@ -5,6 +5,7 @@ pub mod worker;
 
 use crate::output::report::controller_label;
 use anyhow::{bail, Context, Result};
+use evaluators::Evaluator;
 use indicatif::{ProgressBar, ProgressStyle};
 use it2track_iceoryx2::stop_flag;
 use it2track_services::config::gain_file::GainFile;
@@ -209,6 +210,67 @@ pub fn run(args: TuneArgs) -> Result<()> {
             workers,
         )?,
     };
+    let started = Instant::now();
+    let evaluations_before = state.optimizer.evaluations();
+    let search = search(&args, &tuning, &mut state, &dir, evaluator.as_mut())?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let Some((best, cost)) = state.optimizer.best() else {
+        bail!("stopped before any candidate was evaluated; nothing to save");
+    };
+    let best = best.to_vec();
+    let evaluation = match search.best_episodes {
+        Some(e) => e,
+        None => tuning.objective.evaluate(&best)?,
+    };
+    let validation = match search.validation {
+        Some(v) => Some(v),
+        None => tuning.objective.validate(&best)?,
+    };
+    let report = Report {
+        tuning: &tuning,
+        state: &state,
+        best: &best,
+        cost,
+        evaluation: &evaluation,
+        validation: validation.as_ref(),
+        backend: evaluator.name(),
+        workers,
+        hosts: evaluator.hosts(),
+        wall_s,
+        evaluations_this_run: state.optimizer.evaluations() - evaluations_before,
+        episodes_run: search.episodes_run,
+        interrupted: search.interrupted,
+    };
+    report.write(&dir, &args)?;
+    if search.interrupted {
+        bail!(
+            "interrupted after generation {}; the best so far is in {}; continue with --resume {}",
+            state.optimizer.generation(),
+            dir.join(GAINS_FILE).display(),
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// What a search leaves besides its checkpoint.
+struct Search {
+    /// The best candidate's evaluation, from the batch that found it.
+    best_episodes: Option<Evaluation>,
+    /// The best candidate on the held-out draws, measured whenever the best changes.
+    validation: Option<Validation>,
+    episodes_run: u64,
+    interrupted: bool,
+}
+
+/// Runs generations until the budget, `--stop-after` or a Ctrl-C, checkpointing each.
+fn search(
+    args: &TuneArgs,
+    tuning: &Tuning,
+    state: &mut Checkpoint,
+    dir: &Path,
+    evaluator: &mut dyn Evaluator,
+) -> Result<Search> {
     let stop = stop_flag()?;
     if state.history.is_empty() {
         write_atomically(&dir.join(CHECKPOINT_FILE), &serde_json::to_string(&state)?)?;
@@ -271,7 +333,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
             state.history.push(HistoryRow { summary, elapsed_s });
             state.elapsed_s = elapsed_s;
             write_atomically(&dir.join(CHECKPOINT_FILE), &serde_json::to_string(&state)?)?;
-            write_history(&dir, &state.history)?;
+            write_history(dir, &state.history)?;
             let rate = (state.optimizer.evaluations() - evaluations_before) as f64
                 / started.elapsed().as_secs_f64();
             let held_out = validation.as_ref().map_or(String::new(), |v| {
@@ -288,63 +350,12 @@ pub fn run(args: TuneArgs) -> Result<()> {
         }
     }
     bar.finish_and_clear();
-    let wall_s = started.elapsed().as_secs_f64();
-    let Some((best, cost)) = state.optimizer.best() else {
-        bail!("stopped before any candidate was evaluated; nothing to save");
-    };
-    let best = best.to_vec();
-    let evaluation = match best_episodes {
-        Some(e) => e,
-        None => tuning.objective.evaluate(&best)?,
-    };
-    let validation = match validation {
-        Some(v) => Some(v),
-        None => tuning.objective.validate(&best)?,
-    };
-    let report = Report {
-        tuning: &tuning,
-        state: &state,
-        best: &best,
-        cost,
-        evaluation: &evaluation,
-        validation: validation.as_ref(),
-        backend: evaluator.name(),
-        workers,
-        hosts: evaluator.hosts(),
-        wall_s,
-        evaluations_this_run: state.optimizer.evaluations() - evaluations_before,
+    Ok(Search {
+        best_episodes,
+        validation,
         episodes_run,
         interrupted,
-    };
-    let gains = report.gain_file();
-    let gains_text = toml::to_string(&gains)?;
-    write_atomically(&dir.join(GAINS_FILE), &gains_text)?;
-    if let Some(path) = &args.gains_out {
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent)?;
-        }
-        write_atomically(path, &gains_text)?;
-    }
-    let result = report.json(&dir);
-    write_atomically(
-        &dir.join(RESULT_FILE),
-        &serde_json::to_string_pretty(&result)?,
-    )?;
-    if args.json {
-        println!("{result}");
-    } else {
-        print!("{}", report.table(&dir));
-    }
-    std::io::stdout().flush()?;
-    if interrupted {
-        bail!(
-            "interrupted after generation {}; the best so far is in {}; continue with --resume {}",
-            state.optimizer.generation(),
-            dir.join(GAINS_FILE).display(),
-            dir.display()
-        );
-    }
-    Ok(())
+    })
 }
 
 struct Report<'a> {
@@ -366,6 +377,30 @@ struct Report<'a> {
 }
 
 impl Report<'_> {
+    /// Writes the gain file (and `--gains-out`) and the result file, and prints the result.
+    fn write(&self, dir: &Path, args: &TuneArgs) -> Result<()> {
+        let gains_text = toml::to_string(&self.gain_file())?;
+        write_atomically(&dir.join(GAINS_FILE), &gains_text)?;
+        if let Some(path) = &args.gains_out {
+            if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+                std::fs::create_dir_all(parent)?;
+            }
+            write_atomically(path, &gains_text)?;
+        }
+        let result = self.json(dir);
+        write_atomically(
+            &dir.join(RESULT_FILE),
+            &serde_json::to_string_pretty(&result)?,
+        )?;
+        if args.json {
+            println!("{result}");
+        } else {
+            print!("{}", self.table(dir));
+        }
+        std::io::stdout().flush()?;
+        Ok(())
+    }
+
     fn scenarios(&self) -> Vec<serde_json::Value> {
         self.tuning
             .objective
