@@ -13,7 +13,8 @@ use it2track_services::tune::config::{Tuning, GENERATIONS};
 use it2track_services::tune::monte_carlo::{draw, Spread};
 use it2track_services::tune::objective::{Objective, Trial, Validation};
 use it2track_services::tune::optimize::{Algorithm, Optimizer, Schedule, Settings};
-use serde_json::json;
+use plotters::style::RGBColor;
+use serde_json::{json, Value};
 use std::time::Instant;
 
 #[derive(clap::Args, Clone)]
@@ -242,6 +243,21 @@ pub(super) fn spread(values: &[f64]) -> [f64; 3] {
     [median, sorted[0], sorted[n - 1]]
 }
 
+/// The study's table: one row per algorithm.
+const COLUMNS: [&str; 11] = [
+    "algorithm",
+    "best at 10% (median)",
+    "best at 50% (median)",
+    "best (median)",
+    "best (min)",
+    "best (max)",
+    "held-out median",
+    "held-out p95",
+    "held-out max",
+    "held-out diverged",
+    "wall s per run",
+];
+
 pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
     let tuning = Tuning::load(&args.config)?;
     let budget = args
@@ -263,19 +279,7 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
     let grid: Vec<u64> = (1..=CURVE_POINTS)
         .map(|k| (budget * k).div_ceil(CURVE_POINTS))
         .collect();
-    let mut table = Table::new(&[
-        "algorithm",
-        "best at 10% (median)",
-        "best at 50% (median)",
-        "best (median)",
-        "best (min)",
-        "best (max)",
-        "held-out median",
-        "held-out p95",
-        "held-out max",
-        "held-out diverged",
-        "wall s per run",
-    ]);
+    let mut table = Table::new(&COLUMNS);
     let held_out = held_out_draws(&tuning.objective, &args.held_out);
     let mut rows = Vec::new();
     let mut series = Vec::new();
@@ -294,46 +298,10 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
                 )
             })
             .collect::<Result<Vec<_>>>()?;
-        let wall_per_run = runs.iter().map(|r| r.wall_s).sum::<f64>() / runs.len() as f64;
-        let at = |evaluations: u64| {
-            let bests: Vec<f64> = runs
-                .iter()
-                .map(|r| best_at(&r.curve, evaluations))
-                .collect();
-            spread(&bests)
-        };
-        let points: Vec<(u64, [f64; 3])> = grid.iter().map(|&e| (e, at(e))).collect();
-        let [median, min, max] = at(budget);
-        let mut row = vec![
-            name.clone(),
-            format!("{:.4e}", at(budget / 10)[0]),
-            format!("{:.4e}", at(budget / 2)[0]),
-            format!("{median:.4e}"),
-            format!("{min:.4e}"),
-            format!("{max:.4e}"),
-        ];
-        row.extend(held_out_cells(&runs));
-        row.push(format!("{wall_per_run:.1}"));
+        let (row, json, [band, median]) = summary(&name, &runs, &grid, budget, color);
         table.push(row);
-        rows.push(json!({
-            "algorithm": name, "runs": runs.iter().map(|r| r.json(budget)).collect::<Vec<_>>(),
-            "curve": points.iter().map(|(e, [median, min, max])| json!({
-                "evaluations": e, "median": median, "min": min, "max": max,
-            })).collect::<Vec<_>>(),
-        }));
-        let finite: Vec<(f64, [f64; 3])> = points
-            .iter()
-            .filter(|(_, s)| s.iter().all(|v| v.is_finite()))
-            .map(|&(e, s)| (e as f64, s))
-            .collect();
-        let edge = |i: usize| finite.iter().map(|(e, s)| (*e, s[i])).collect();
-        series.push(plot::band(
-            &format!("{name}, min-max"),
-            color,
-            edge(1),
-            edge(2),
-        ));
-        series.push(plot::line(&format!("{name}, median"), color, edge(0)));
+        rows.push(json);
+        series.extend([band, median]);
     }
     let figure = plot::Figure {
         name: "study-tuners",
@@ -381,4 +349,50 @@ pub fn run(args: &TunersArgs) -> Result<StudyOutcome> {
         dir,
         figures: vec![png],
     })
+}
+
+/// One algorithm's row, its JSON (runs and curve) and its band and median line, from its runs
+/// on every seed.
+fn summary(
+    name: &str,
+    runs: &[Run],
+    grid: &[u64],
+    budget: u64,
+    color: RGBColor,
+) -> (Vec<String>, Value, [plot::Series; 2]) {
+    let wall_per_run = runs.iter().map(|r| r.wall_s).sum::<f64>() / runs.len() as f64;
+    let at = |evaluations: u64| {
+        let bests: Vec<f64> = runs
+            .iter()
+            .map(|r| best_at(&r.curve, evaluations))
+            .collect();
+        spread(&bests)
+    };
+    let points: Vec<(u64, [f64; 3])> = grid.iter().map(|&e| (e, at(e))).collect();
+    let [median, min, max] = at(budget);
+    let mut row = vec![
+        name.to_string(),
+        format!("{:.4e}", at(budget / 10)[0]),
+        format!("{:.4e}", at(budget / 2)[0]),
+        format!("{median:.4e}"),
+        format!("{min:.4e}"),
+        format!("{max:.4e}"),
+    ];
+    row.extend(held_out_cells(runs));
+    row.push(format!("{wall_per_run:.1}"));
+    let json = json!({
+        "algorithm": name, "runs": runs.iter().map(|r| r.json(budget)).collect::<Vec<_>>(),
+        "curve": points.iter().map(|(e, [median, min, max])| json!({
+            "evaluations": e, "median": median, "min": min, "max": max,
+        })).collect::<Vec<_>>(),
+    });
+    let finite: Vec<(f64, [f64; 3])> = points
+        .iter()
+        .filter(|(_, s)| s.iter().all(|v| v.is_finite()))
+        .map(|&(e, s)| (e as f64, s))
+        .collect();
+    let edge = |i: usize| finite.iter().map(|(e, s)| (*e, s[i])).collect();
+    let band = plot::band(&format!("{name}, min-max"), color, edge(1), edge(2));
+    let median_line = plot::line(&format!("{name}, median"), color, edge(0));
+    (row, json, [band, median_line])
 }

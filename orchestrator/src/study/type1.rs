@@ -13,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde_json::json;
 use std::fmt::Write as _;
+use std::path::Path;
 
 #[derive(clap::Args, Clone)]
 pub struct Type1Args {
@@ -144,20 +145,7 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
             .collect::<Result<Vec<_>, _>>()?;
         mse.push(per_contender);
     }
-    let mut csv = String::from("condition,controller,draw,mse_path,diverged\n");
-    for (condition, per_contender) in CONDITIONS.iter().zip(&mse) {
-        for (contender, values) in CONTENDERS.iter().zip(per_contender) {
-            for (i, (v, diverged)) in values.iter().enumerate() {
-                writeln!(
-                    csv,
-                    "{},{},{i},{v:e},{diverged}",
-                    condition.label(),
-                    contender.label
-                )?;
-            }
-        }
-    }
-    std::fs::write(dir.join("it2-vs-type1.csv"), csv)?;
+    write_csv(&dir, &mse)?;
 
     let mut header = vec!["condition"];
     header.extend(CONTENDERS.iter().map(|c| c.label));
@@ -192,56 +180,7 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
         bail!("a run produced a NaN MSE");
     }
 
-    let sweep = |x_label: &str, pick: &dyn Fn(Condition) -> Option<f64>| {
-        let series = CONTENDERS
-            .iter()
-            .enumerate()
-            .zip(plot::PALETTE)
-            .map(|((k, contender), color)| {
-                let mut points: Vec<(f64, f64)> = CONDITIONS
-                    .iter()
-                    .zip(&medians)
-                    .filter_map(|(&c, m)| {
-                        let level = match c {
-                            Condition::Paper => Some(0.0),
-                            other => pick(other),
-                        }?;
-                        Some((level, m[k]))
-                    })
-                    .collect();
-                points.sort_by(|a, b| a.0.total_cmp(&b.0));
-                plot::line(contender.label, color, points)
-            })
-            .collect();
-        Panel {
-            log_y: true,
-            ..plot::panel(x_label, "median MSE_path", series)
-        }
-    };
-    let figure = plot::Figure {
-        name: "it2-vs-type1",
-        title: format!(
-            "IT2 against type-1 on star-robust, median over {} draws",
-            args.runs
-        ),
-        panels: vec![
-            sweep("pose noise std (m, m, rad)", &|c| match c {
-                Condition::SensorNoise(s) => Some(s),
-                _ => None,
-            }),
-            sweep(
-                "wheel radius mismatch d (right 1+d, left 1-d)",
-                &|c| match c {
-                    Condition::WheelRadius(d) => Some(d),
-                    _ => None,
-                },
-            ),
-            sweep("wheelbase mismatch (robot / model - 1)", &|c| match c {
-                Condition::Wheelbase(d) => Some(d),
-                _ => None,
-            }),
-        ],
-    };
+    let figure = figure(args.runs, &medians);
     let [_, png] = plot::save(&figure, &dir.join("plots"))?;
     let contenders: Vec<_> = CONTENDERS
         .iter()
@@ -267,4 +206,80 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
         dir,
         figures: vec![png],
     })
+}
+
+/// Every draw's MSE_path, by condition and contender.
+type Draws = Vec<Vec<Vec<(f64, bool)>>>;
+
+/// The study's draws, one row each.
+fn write_csv(dir: &Path, mse: &Draws) -> Result<()> {
+    let mut csv = String::from("condition,controller,draw,mse_path,diverged\n");
+    for (condition, per_contender) in CONDITIONS.iter().zip(mse) {
+        for (contender, values) in CONTENDERS.iter().zip(per_contender) {
+            for (i, (v, diverged)) in values.iter().enumerate() {
+                writeln!(
+                    csv,
+                    "{},{},{i},{v:e},{diverged}",
+                    condition.label(),
+                    contender.label
+                )?;
+            }
+        }
+    }
+    std::fs::write(dir.join("it2-vs-type1.csv"), csv)?;
+    Ok(())
+}
+
+/// The median MSE_path against each condition's level, one panel per kind of condition.
+fn figure(runs: u64, medians: &[Vec<f64>]) -> plot::Figure {
+    let sweep = |x_label: &str, pick: &dyn Fn(Condition) -> Option<f64>| {
+        let series = CONTENDERS
+            .iter()
+            .enumerate()
+            .zip(plot::PALETTE)
+            .map(|((k, contender), color)| {
+                let mut points: Vec<(f64, f64)> = CONDITIONS
+                    .iter()
+                    .zip(medians)
+                    .filter_map(|(&c, m)| {
+                        let level = match c {
+                            Condition::Paper => Some(0.0),
+                            other => pick(other),
+                        }?;
+                        Some((level, m[k]))
+                    })
+                    .collect();
+                points.sort_by(|a, b| a.0.total_cmp(&b.0));
+                plot::line(contender.label, color, points)
+            })
+            .collect();
+        Panel {
+            log_y: true,
+            ..plot::panel(x_label, "median MSE_path", series)
+        }
+    };
+    plot::Figure {
+        name: "it2-vs-type1",
+        title: format!(
+            "IT2 against type-1 on star-robust, median over {} draws",
+            runs
+        ),
+        panels: vec![
+            sweep("pose noise std (m, m, rad)", &|c| match c {
+                Condition::SensorNoise(s) => Some(s),
+                _ => None,
+            }),
+            sweep(
+                "wheel radius mismatch d (right 1+d, left 1-d)",
+                &|c| match c {
+                    Condition::WheelRadius(d) => Some(d),
+                    _ => None,
+                },
+            ),
+            sweep("wheelbase mismatch (robot / model - 1)", &|c| match c {
+                Condition::Wheelbase(d) => Some(d),
+                _ => None,
+            }),
+        ],
+    }
 }
