@@ -45,6 +45,38 @@ impl CaseReport {
     }
 }
 
+/// Runs case `i` of `campaign` into its directory under `out` and checks its expectations.
+fn case_report(
+    campaign: &Campaign,
+    i: usize,
+    out: &Path,
+    baseline_metrics: &Metrics,
+) -> Result<CaseReport> {
+    let case = &campaign.cases[i];
+    let outcome = run_case(campaign, &case.scenario, &case_dir(out, i + 1, &case.name))?;
+    let metrics = metrics(&outcome);
+    let checked = case
+        .expectations
+        .iter()
+        .map(|e| e.check(&metrics, Some(baseline_metrics)))
+        .collect();
+    let report = CaseReport {
+        name: case.name.clone(),
+        outcome,
+        metrics,
+        checked,
+    };
+    eprintln!(
+        "case {}/{} {}: {} ({:.1} s)",
+        i + 1,
+        campaign.cases.len(),
+        report.name,
+        if report.passed() { "pass" } else { "FAIL" },
+        report.outcome.duration.as_secs_f64()
+    );
+    Ok(report)
+}
+
 pub fn run(args: &CampaignArgs) -> Result<()> {
     let campaign = Campaign::load(&args.campaign)?;
     let out = args.out.clone().unwrap_or_else(|| {
@@ -76,29 +108,8 @@ pub fn run(args: &CampaignArgs) -> Result<()> {
                 if i >= total || failure.lock().is_ok_and(|f| f.is_some()) {
                     return;
                 }
-                let case = &campaign.cases[i];
-                let dir = case_dir(&out, i + 1, &case.name);
-                match run_case(&campaign, &case.scenario, &dir) {
-                    Ok(outcome) => {
-                        let metrics = metrics(&outcome);
-                        let checked = case
-                            .expectations
-                            .iter()
-                            .map(|e| e.check(&metrics, Some(&baseline_metrics)))
-                            .collect();
-                        let report = CaseReport {
-                            name: case.name.clone(),
-                            outcome,
-                            metrics,
-                            checked,
-                        };
-                        eprintln!(
-                            "case {}/{total} {}: {} ({:.1} s)",
-                            i + 1,
-                            report.name,
-                            if report.passed() { "pass" } else { "FAIL" },
-                            report.outcome.duration.as_secs_f64()
-                        );
+                match case_report(&campaign, i, &out, &baseline_metrics) {
+                    Ok(report) => {
                         if let Ok(mut r) = reports.lock() {
                             r[i] = Some(report);
                         }

@@ -5,6 +5,7 @@ use crate::supervisor::services::Launch;
 use crate::supervisor::Pipeline;
 use anyhow::Result;
 use it2track_services::config::resolved::resolved_json;
+use it2track_services::config::scenario::Scenario;
 use it2track_types::messages::EpisodeReset;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -28,11 +29,8 @@ pub fn absolute_arg(path_or_name: &str) -> String {
     }
 }
 
-pub fn run(options: RunOptions) -> Result<()> {
-    let scenario = super::load_scenario(&options.config, options.gains.as_ref())?;
-    let run_dir = options.out.clone().unwrap_or_else(|| {
-        PathBuf::from("runs").join(format!("{}-{}", scenario.name, std::process::id()))
-    });
+/// The run's services, each given the scenario (and gain set) by absolute path.
+fn launch(options: &RunOptions, scenario: &Scenario) -> Launch {
     let config = absolute_arg(&options.config);
     let mut plan_args = vec!["--config".to_string(), config.clone()];
     if let Some(g) = &options.gains {
@@ -41,13 +39,21 @@ pub fn run(options: RunOptions) -> Result<()> {
             absolute_arg(&g.display().to_string()),
         ]);
     }
-    let launch = Launch {
+    Launch {
         plan_args,
         config: Some(config),
-        scenario_json: Some(resolved_json(&scenario).to_string()),
+        scenario_json: Some(resolved_json(scenario).to_string()),
         services: scenario.services.clone(),
         source: scenario.source.clone(),
-    };
+    }
+}
+
+pub fn run(options: RunOptions) -> Result<()> {
+    let scenario = super::load_scenario(&options.config, options.gains.as_ref())?;
+    let run_dir = options.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-{}", scenario.name, std::process::id()))
+    });
+    let launch = launch(&options, &scenario);
     let failed = |error: anyhow::Error, run_dir: &Path, supervision: serde_json::Value| {
         // The run's JSON on every exit, a failed run's too.
         if options.json {

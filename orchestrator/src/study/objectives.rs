@@ -104,6 +104,17 @@ fn variant_text(text: &str, variant: Variant, level: f64) -> Result<String> {
     Ok(toml::to_string(&table)?)
 }
 
+/// The study's table: one row per objective.
+const COLUMNS: [&str; 7] = [
+    "objective",
+    "draws",
+    "held-out median",
+    "held-out p95",
+    "held-out max",
+    "held-out diverged",
+    "wall s per run",
+];
+
 pub fn run(args: &ObjectivesArgs) -> Result<StudyOutcome> {
     if !(args.level > 0.0 && args.level < 1.0) {
         bail!("--level must lie in (0, 1) (got {})", args.level);
@@ -131,15 +142,7 @@ pub fn run(args: &ObjectivesArgs) -> Result<StudyOutcome> {
     );
     let held_out = held_out_draws(&tuning.objective, &args.held_out);
     let seeds: Vec<u64> = (0..args.seeds).map(|k| args.output.seed + k).collect();
-    let mut table = Table::new(&[
-        "objective",
-        "draws",
-        "held-out median",
-        "held-out p95",
-        "held-out max",
-        "held-out diverged",
-        "wall s per run",
-    ]);
+    let mut table = Table::new(&COLUMNS);
     let mut rows = Vec::new();
     for variant in variants(own, args) {
         let level = if variant.aggregate == own.aggregate {
