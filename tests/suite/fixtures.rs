@@ -203,6 +203,13 @@ fn committed_gain_sets_reproduce_their_provenance_and_beat_the_paper() {
             1.793e-3,
         ),
         (
+            "type1-infinity-held-out",
+            "type1/infinity-aligned",
+            "type1/infinity-robust",
+            5.0333e-7,
+            1.793e-3,
+        ),
+        (
             "kanayama-infinity-held-out",
             "paper/infinity-aligned",
             "paper/infinity-robust",
