@@ -256,20 +256,8 @@ fn embedded_text(catalogue: &Catalogue, name: &str) -> &'static str {
     catalogue.embedded(name).map_or("", |(_, t)| t)
 }
 
-pub fn run(args: &ReportArgs) -> Result<()> {
-    let out = &args.out;
-    std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
-    let experiments = EXPERIMENTS
-        .iter()
-        .map(|(config, tuned)| run_experiment(config, tuned, out))
-        .collect::<Result<Vec<_>>>()?;
-    let fis_figures: Vec<PathBuf> =
-        plot::save_all(&plot::fis_figures(&FisConfig::default())?, &out.join("fis"))?
-            .into_iter()
-            .filter(|p| p.extension().is_some_and(|e| e == "png"))
-            .collect();
-    let runs = args.study_runs;
-    let studies_dir = out.join("studies");
+/// The report's studies on `runs` draws each, with the command that runs each alone.
+fn run_studies(runs: u64, studies_dir: &Path) -> Result<[(StudyOutcome, String); 3]> {
     let monte_carlo_args = monte_carlo::MonteCarloArgs {
         config: "paper/star-robust".into(),
         gains: ["table2", "tuned-star", "tuned-star-robust", "kanayama-star"]
@@ -289,7 +277,7 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         repeats: 11,
         output: StudyOutput::at(studies_dir.join("reducers")),
     };
-    let studies = [
+    Ok([
         (
             type1::run(&type1_args)?,
             format!("it2track study it2-vs-type1 --runs {runs}"),
@@ -305,7 +293,23 @@ pub fn run(args: &ReportArgs) -> Result<()> {
             reducers::run(&reducers_args)?,
             "it2track study reducers".to_string(),
         ),
-    ];
+    ])
+}
+
+pub fn run(args: &ReportArgs) -> Result<()> {
+    let out = &args.out;
+    std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
+    let experiments = EXPERIMENTS
+        .iter()
+        .map(|(config, tuned)| run_experiment(config, tuned, out))
+        .collect::<Result<Vec<_>>>()?;
+    let fis_figures: Vec<PathBuf> =
+        plot::save_all(&plot::fis_figures(&FisConfig::default())?, &out.join("fis"))?
+            .into_iter()
+            .filter(|p| p.extension().is_some_and(|e| e == "png"))
+            .collect();
+    let runs = args.study_runs;
+    let studies = run_studies(runs, &out.join("studies"))?;
     let machine = machine();
     let data = json!({
         "machine": machine,

@@ -254,46 +254,8 @@ fn read_rows(path: &Path) -> Result<Vec<Row>> {
 fn episode_figures(rows: &[Row], name: &str) -> Vec<Figure> {
     let series = |f: &dyn Fn(&TickRecord) -> f64| rows.iter().map(|(t, r)| (*t, f(r))).collect();
     let t = "time (s)";
-    let mut sums = [0.0; 3];
-    let mut mse: [Vec<(f64, f64)>; 4] = Default::default();
-    for (k, (time, r)) in rows.iter().enumerate() {
-        for (s, e) in sums.iter_mut().zip(r.error.as_array()) {
-            *s += e * e;
-        }
-        let n = (k + 1) as f64;
-        for (axis, curve) in mse.iter_mut().enumerate() {
-            let value = if axis == 3 {
-                sums.iter().sum::<f64>() / n
-            } else {
-                sums[axis] / n
-            };
-            curve.push((*time, value));
-        }
-    }
-    let [mse_x, mse_y, mse_theta, mse_path] = mse;
     vec![
-        Figure {
-            name: "path",
-            title: format!("{name}: reference and actual path"),
-            panels: vec![panel(
-                "x (m)",
-                "y (m)",
-                vec![
-                    dashed(
-                        "reference",
-                        BLACK_,
-                        rows.iter()
-                            .map(|(_, r)| (r.reference.pose.x, r.reference.pose.y))
-                            .collect(),
-                    ),
-                    line(
-                        "robot",
-                        BLUE_,
-                        rows.iter().map(|(_, r)| (r.pose.x, r.pose.y)).collect(),
-                    ),
-                ],
-            )],
-        },
+        path_figure(rows, name),
         Figure {
             name: "states",
             title: format!("{name}: pose against the reference"),
@@ -367,24 +329,72 @@ fn episode_figures(rows: &[Row], name: &str) -> Vec<Figure> {
                 ),
             ],
         },
-        Figure {
-            name: "mse",
-            title: format!("{name}: MSE up to time t"),
-            panels: vec![Panel {
-                log_y: true,
-                ..panel(
-                    t,
-                    "MSE (m^2, rad^2)",
-                    vec![
-                        line("MSE x", BLUE_, mse_x),
-                        line("MSE y", RED_, mse_y),
-                        line("MSE theta", GREEN_, mse_theta),
-                        dashed("MSE path", BLACK_, mse_path),
-                    ],
-                )
-            }],
-        },
+        mse_figure(rows, name),
     ]
+}
+
+/// The reference path and the robot's in the plane.
+fn path_figure(rows: &[Row], name: &str) -> Figure {
+    Figure {
+        name: "path",
+        title: format!("{name}: reference and actual path"),
+        panels: vec![panel(
+            "x (m)",
+            "y (m)",
+            vec![
+                dashed(
+                    "reference",
+                    BLACK_,
+                    rows.iter()
+                        .map(|(_, r)| (r.reference.pose.x, r.reference.pose.y))
+                        .collect(),
+                ),
+                line(
+                    "robot",
+                    BLUE_,
+                    rows.iter().map(|(_, r)| (r.pose.x, r.pose.y)).collect(),
+                ),
+            ],
+        )],
+    }
+}
+
+/// The running MSE of each axis and of the path against time.
+fn mse_figure(rows: &[Row], name: &str) -> Figure {
+    let mut sums = [0.0; 3];
+    let mut mse: [Vec<(f64, f64)>; 4] = Default::default();
+    for (k, (time, r)) in rows.iter().enumerate() {
+        for (s, e) in sums.iter_mut().zip(r.error.as_array()) {
+            *s += e * e;
+        }
+        let n = (k + 1) as f64;
+        for (axis, curve) in mse.iter_mut().enumerate() {
+            let value = if axis == 3 {
+                sums.iter().sum::<f64>() / n
+            } else {
+                sums[axis] / n
+            };
+            curve.push((*time, value));
+        }
+    }
+    let [mse_x, mse_y, mse_theta, mse_path] = mse;
+    Figure {
+        name: "mse",
+        title: format!("{name}: MSE up to time t"),
+        panels: vec![Panel {
+            log_y: true,
+            ..panel(
+                "time (s)",
+                "MSE (m^2, rad^2)",
+                vec![
+                    line("MSE x", BLUE_, mse_x),
+                    line("MSE y", RED_, mse_y),
+                    line("MSE theta", GREEN_, mse_theta),
+                    dashed("MSE path", BLACK_, mse_path),
+                ],
+            )
+        }],
+    }
 }
 
 #[derive(Deserialize)]

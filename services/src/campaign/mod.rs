@@ -193,34 +193,14 @@ impl Campaign {
         })?;
         let gains = match &h.gains {
             None => None,
-            Some(name) => {
-                let gains = GAINS.locate(name, origin.dir(), &label, "campaign.gains")?;
-                Some(match gains.origin {
-                    Origin::File(path) => path.canonicalize().unwrap_or(path).display().to_string(),
-                    Origin::Embedded(_) => name.clone(),
-                })
-            }
+            Some(name) => Some(gains_arg(name, origin, &label)?),
         };
         let counts = BaseCounts::of(&base);
         let mut cases = Vec::new();
         for (i, spec) in file.case.iter().enumerate() {
             let at = format!("case[{i}]");
-            let mut faults = Vec::new();
-            for (j, f) in spec.faults.iter().enumerate() {
-                let tick = match (f.tick, f.seed) {
-                    (Some(tick), None) => tick,
-                    (None, Some(seed)) => random_ticks(seed, 1, scenario.steps)[0],
-                    _ => {
-                        return Err(fail(
-                            &format!("{at}.faults[{j}]"),
-                            "give tick or seed (a random tick), one of them".into(),
-                        ))
-                    }
-                };
-                faults.push((f.service.clone(), f.action, tick));
-            }
             let additions = Additions {
-                faults,
+                faults: case_faults(spec, &at, scenario.steps, &label)?,
                 data_faults: spec.data_faults.clone(),
                 services: spec.services.clone(),
             };
@@ -311,6 +291,40 @@ struct Additions {
     faults: Vec<(String, FaultAction, u64)>,
     data_faults: Vec<toml::Table>,
     services: toml::Table,
+}
+
+/// A case's process faults, each at its tick or at a random tick drawn from its seed.
+fn case_faults(
+    spec: &CaseSpec,
+    at: &str,
+    steps: u64,
+    label: &str,
+) -> Result<Vec<(String, FaultAction, u64)>, ConfigError> {
+    let mut faults = Vec::new();
+    for (j, f) in spec.faults.iter().enumerate() {
+        let tick = match (f.tick, f.seed) {
+            (Some(tick), None) => tick,
+            (None, Some(seed)) => random_ticks(seed, 1, steps)[0],
+            _ => {
+                return Err(ConfigError::new(
+                    label,
+                    &format!("{at}.faults[{j}]"),
+                    "give tick or seed (a random tick), one of them",
+                ))
+            }
+        };
+        faults.push((f.service.clone(), f.action, tick));
+    }
+    Ok(faults)
+}
+
+/// The `--gains` argument of the campaign's gain set: an absolute path, or an embedded name.
+fn gains_arg(name: &str, origin: &Origin, label: &str) -> Result<String, ConfigError> {
+    let gains = GAINS.locate(name, origin.dir(), label, "campaign.gains")?;
+    Ok(match gains.origin {
+        Origin::File(path) => path.canonicalize().unwrap_or(path).display().to_string(),
+        Origin::Embedded(_) => name.to_string(),
+    })
 }
 
 /// How many faults the base scenario has already, so that a case's errors count its own.

@@ -417,6 +417,66 @@ impl ControllerSection {
     }
 }
 
+/// The `[services]` tables (known services, valid specs, a ROS 2 robot only as the
+/// kinematic plant), `[zenoh]`, and the faults (known, the orchestrator's, within the
+/// episode).
+fn validate_services(
+    services: &BTreeMap<String, ServiceSpec>,
+    faults: &[ProcessFault],
+    zenoh: &ZenohSection,
+    plant: &PlantConfig,
+    steps: u64,
+    label: &str,
+) -> Result<(), ConfigError> {
+    let fail = |key: &str, problem: String| ConfigError::new(label, key, problem);
+    let known = Service::names().join(", ");
+    for (name, spec) in services {
+        let key = format!("services.{name}");
+        if Service::from_name(name).is_none() {
+            return Err(fail(&key, format!("unknown service (services: {known})")));
+        }
+        spec.validate()
+            .map_err(|(field, problem)| fail(&format!("{key}.{field}"), problem))?;
+        if spec.ros2.is_some() && name != Service::Plant.name() {
+            return Err(fail(
+                &format!("{key}.ros2"),
+                "only the plant can be a ROS 2 robot".into(),
+            ));
+        }
+        if spec.ros2.is_some() && plant.model != PlantModel::Kinematic {
+            return Err(fail(
+                "plant.model",
+                "a ROS 2 robot is its own plant: no model to simulate".into(),
+            ));
+        }
+    }
+    zenoh
+        .validate()
+        .map_err(|(k, p)| fail(&format!("zenoh.{k}"), p))?;
+    let fault_ticks = Whole::new(1, steps);
+    for (i, fault) in faults.iter().enumerate() {
+        if Service::from_name(&fault.service).is_none() {
+            return Err(fail(
+                &format!("faults[{i}].service"),
+                format!("unknown service {:?} (services: {known})", fault.service),
+            ));
+        }
+        if services.get(&fault.service).is_some_and(|s| s.external) {
+            return Err(fail(
+                &format!("faults[{i}].service"),
+                "an external service is not the orchestrator's to signal".into(),
+            ));
+        }
+        fault_ticks.check(fault.tick).map_err(|p| {
+            fail(
+                &format!("faults[{i}].tick"),
+                format!("{p}: the ticks of the episode, up to steps"),
+            )
+        })?;
+    }
+    Ok(())
+}
+
 impl Scenario {
     /// A scenario named on the command line: a file, or an embedded scenario's name.
     pub fn load(path_or_name: &str) -> Result<Scenario, ConfigError> {
@@ -494,58 +554,14 @@ impl Scenario {
             .validate()
             .map_err(|(k, p)| fail(&format!("controller.actuator.{k}"), p))?;
         let (controller, gains_reducer) = file.controller.build(&origin, &file.plant)?;
-        let services = Service::names().join(", ");
-        for (name, spec) in &file.services {
-            let key = format!("services.{name}");
-            if Service::from_name(name).is_none() {
-                return Err(fail(
-                    &key,
-                    format!("unknown service (services: {services})"),
-                ));
-            }
-            spec.validate()
-                .map_err(|(field, problem)| fail(&format!("{key}.{field}"), problem))?;
-            if spec.ros2.is_some() && name != Service::Plant.name() {
-                return Err(fail(
-                    &format!("{key}.ros2"),
-                    "only the plant can be a ROS 2 robot".into(),
-                ));
-            }
-            if spec.ros2.is_some() && file.plant.model != PlantModel::Kinematic {
-                return Err(fail(
-                    "plant.model",
-                    "a ROS 2 robot is its own plant: no model to simulate".into(),
-                ));
-            }
-        }
-        file.zenoh
-            .validate()
-            .map_err(|(k, p)| fail(&format!("zenoh.{k}"), p))?;
-        let fault_ticks = Whole::new(1, s.steps);
-        for (i, fault) in file.faults.iter().enumerate() {
-            if Service::from_name(&fault.service).is_none() {
-                return Err(fail(
-                    &format!("faults[{i}].service"),
-                    format!("unknown service {:?} (services: {services})", fault.service),
-                ));
-            }
-            if file
-                .services
-                .get(&fault.service)
-                .is_some_and(|s| s.external)
-            {
-                return Err(fail(
-                    &format!("faults[{i}].service"),
-                    "an external service is not the orchestrator's to signal".into(),
-                ));
-            }
-            fault_ticks.check(fault.tick).map_err(|p| {
-                fail(
-                    &format!("faults[{i}].tick"),
-                    format!("{p}: the ticks of the episode, up to steps"),
-                )
-            })?;
-        }
+        validate_services(
+            &file.services,
+            &file.faults,
+            &file.zenoh,
+            &file.plant,
+            s.steps,
+            &label,
+        )?;
         let [x, y, theta] = s.initial_pose;
         Ok(Scenario {
             name: s.name.clone(),

@@ -177,6 +177,12 @@ impl DisturbanceConfig {
         if self.pose_step.is_some_and(|s| !all_finite(&s.value)) {
             return fail("pose_step", "values must be finite".into());
         }
+        self.validate_data_faults(steps)
+    }
+
+    /// Each data fault within the episode and its limits, and no two overlapping on a signal.
+    fn validate_data_faults(&self, steps: u64) -> Result<(), (String, String)> {
+        let fail = |key: &str, problem: String| Err((key.to_string(), problem));
         for (i, f) in self.data_faults.iter().enumerate() {
             let key = |field: &str| format!("data_faults[{i}].{field}");
             if f.from_tick >= steps {

@@ -388,6 +388,82 @@ pub struct Tuning {
     pub start: Vec<Vec<f64>>,
 }
 
+/// The search's start points: values, or gain sets turned into candidates; at most one per
+/// member of the population.
+fn start_points(
+    file: &TunerFile,
+    objective: &Objective,
+    origin: &Origin,
+) -> Result<Vec<Vec<f64>>, ConfigError> {
+    let label = origin.label();
+    let fail = |key: &str, problem: String| ConfigError::new(&label, key, problem);
+    let dimension = objective.dimension();
+    let mut start = Vec::new();
+    for (i, point) in file.search.start.iter().enumerate() {
+        let key = format!("search.start[{i}]");
+        let values = match point {
+            StartPoint::Values(v) => v.clone(),
+            StartPoint::GainSet(name) => {
+                objective.candidate_of(GainFile::locate(name, origin.dir(), &label, &key)?)?
+            }
+        };
+        if values.len() != dimension || !values.iter().all(|v| v.is_finite()) {
+            return Err(fail(
+                &key,
+                format!("needs {dimension} finite values (got {})", values.len()),
+            ));
+        }
+        start.push(values);
+    }
+    if start.len() > file.tuner.population {
+        return Err(fail(
+            "search.start",
+            format!(
+                "at most tuner.population = {} entries",
+                file.tuner.population
+            ),
+        ));
+    }
+    Ok(start)
+}
+
+/// Scenario `name` of the objective as it scores it: its fuzzy options and controller
+/// replaced; one that sets external services is refused.
+fn objective_scenario(
+    o: &ObjectiveSection,
+    name: &str,
+    key: &str,
+    origin: &Origin,
+) -> Result<Scenario, ConfigError> {
+    let label = origin.label();
+    let fail = |key: &str, problem: String| ConfigError::new(&label, key, problem);
+    let mut scenario = Scenario::locate(name, origin.dir(), &label, key)?;
+    if let Some(service) = scenario.services.keys().next() {
+        return Err(fail(
+            key,
+            format!(
+                "{name} sets [services.{service}], which the tuner does not run: every \
+                 backend evaluates the built-in services; drop the table, or tune on a \
+                 robot with dynamics with [plant] model = \"dynamic\""
+            ),
+        ));
+    }
+    if let (Some(options), ControllerSpec::It2Pid { fis, .. }) = (o.fis, &mut scenario.controller) {
+        options.build().map_err(|p| fail("objective.fis", p.0))?;
+        *fis = options;
+    }
+    match (o.controller, &scenario.controller) {
+        (TunedController::Kanayama, _) => Ok(scenario.with_kanayama()),
+        (TunedController::It2Pid, ControllerSpec::It2Pid { .. }) => Ok(scenario),
+        (TunedController::It2Pid, ControllerSpec::Kanayama(_)) => Err(fail(
+            key,
+            format!(
+                "{name} has a kanayama controller; set objective.controller = \"kanayama\" to tune it"
+            ),
+        )),
+    }
+}
+
 impl Tuning {
     /// A tuner config named on the command line: a file, or an embedded config's name.
     pub fn load(path_or_name: &str) -> Result<Tuning, ConfigError> {
@@ -445,36 +521,7 @@ impl Tuning {
                 ));
             }
         }
-        // A scenario as the objective scores it: its fuzzy options and controller replaced.
-        let prepare = |name: &str, key: &str| -> Result<Scenario, ConfigError> {
-            let mut scenario = Scenario::locate(name, origin.dir(), &label, key)?;
-            if let Some(service) = scenario.services.keys().next() {
-                return Err(fail(
-                    key,
-                    format!(
-                        "{name} sets [services.{service}], which the tuner does not run: every \
-                         backend evaluates the built-in services; drop the table, or tune on a \
-                         robot with dynamics with [plant] model = \"dynamic\""
-                    ),
-                ));
-            }
-            if let (Some(options), ControllerSpec::It2Pid { fis, .. }) =
-                (o.fis, &mut scenario.controller)
-            {
-                options.build().map_err(|p| fail("objective.fis", p.0))?;
-                *fis = options;
-            }
-            match (o.controller, &scenario.controller) {
-                (TunedController::Kanayama, _) => Ok(scenario.with_kanayama()),
-                (TunedController::It2Pid, ControllerSpec::It2Pid { .. }) => Ok(scenario),
-                (TunedController::It2Pid, ControllerSpec::Kanayama(_)) => Err(fail(
-                    key,
-                    format!(
-                        "{name} has a kanayama controller; set objective.controller = \"kanayama\" to tune it"
-                    ),
-                )),
-            }
-        };
+        let prepare = |name: &str, key: &str| objective_scenario(o, name, key, origin);
         let mut terms = Vec::new();
         for (i, term) in o.scenario.iter().enumerate() {
             let key = format!("objective.scenario[{i}]");
@@ -503,30 +550,7 @@ impl Tuning {
             divergence_penalty: o.divergence_penalty,
             wheel_limit: o.wheel_limit,
         };
-        let dimension = objective.dimension();
-        let mut start = Vec::new();
-        for (i, point) in file.search.start.iter().enumerate() {
-            let key = format!("search.start[{i}]");
-            let values = match point {
-                StartPoint::Values(v) => v.clone(),
-                StartPoint::GainSet(name) => {
-                    objective.candidate_of(GainFile::locate(name, origin.dir(), &label, &key)?)?
-                }
-            };
-            if values.len() != dimension || !values.iter().all(|v| v.is_finite()) {
-                return Err(fail(
-                    &key,
-                    format!("needs {dimension} finite values (got {})", values.len()),
-                ));
-            }
-            start.push(values);
-        }
-        if start.len() > t.population {
-            return Err(fail(
-                "search.start",
-                format!("at most tuner.population = {} entries", t.population),
-            ));
-        }
+        let start = start_points(&file, &objective, origin)?;
         Ok(Tuning {
             file,
             algorithm,

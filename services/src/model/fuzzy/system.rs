@@ -315,40 +315,8 @@ struct Scratch {
 
 impl It2Fis {
     pub fn new(spec: FisSpec) -> Result<Self, Invalid> {
+        Self::validate(&spec)?;
         let (lo, hi) = spec.universe;
-        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(Invalid(format!(
-                "universe must be a finite interval lo < hi (got [{lo}, {hi}])"
-            )));
-        }
-        if spec.grid_points < 2 {
-            return Err(Invalid(format!(
-                "grid_points must be at least 2 (got {})",
-                spec.grid_points
-            )));
-        }
-        for (name, sets) in [("input", &spec.input_sets), ("output", &spec.output_sets)] {
-            if sets.is_empty() {
-                return Err(Invalid(format!("{name} sets must not be empty")));
-            }
-            for (i, set) in sets.iter().enumerate() {
-                set.validate().map_err(|e| format!("{name} set {i}: {e}"))?;
-            }
-            if sets.windows(2).any(|w| w[0].centre() > w[1].centre()) {
-                return Err(Invalid(format!("{name} sets must be ordered by centre")));
-            }
-        }
-        if spec.rules.is_empty() {
-            return Err("the rule base must not be empty".into());
-        }
-        for rule in &spec.rules {
-            let n_in = spec.input_sets.len();
-            if rule.e >= n_in || rule.de >= n_in || rule.output >= spec.output_sets.len() {
-                return Err(Invalid(format!(
-                    "rule {rule:?} names a set that does not exist"
-                )));
-            }
-        }
         let n = spec.grid_points;
         let grid = Lines::from_iter(
             CACHELINE_ALIGN,
@@ -419,6 +387,46 @@ impl It2Fis {
             cold_start: reduce::enhanced_start(n),
             switch_memory,
         })
+    }
+
+    /// A finite universe, at least two grid points, ordered valid sets and rules that name
+    /// existing sets.
+    fn validate(spec: &FisSpec) -> Result<(), Invalid> {
+        let (lo, hi) = spec.universe;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(Invalid(format!(
+                "universe must be a finite interval lo < hi (got [{lo}, {hi}])"
+            )));
+        }
+        if spec.grid_points < 2 {
+            return Err(Invalid(format!(
+                "grid_points must be at least 2 (got {})",
+                spec.grid_points
+            )));
+        }
+        for (name, sets) in [("input", &spec.input_sets), ("output", &spec.output_sets)] {
+            if sets.is_empty() {
+                return Err(Invalid(format!("{name} sets must not be empty")));
+            }
+            for (i, set) in sets.iter().enumerate() {
+                set.validate().map_err(|e| format!("{name} set {i}: {e}"))?;
+            }
+            if sets.windows(2).any(|w| w[0].centre() > w[1].centre()) {
+                return Err(Invalid(format!("{name} sets must be ordered by centre")));
+            }
+        }
+        if spec.rules.is_empty() {
+            return Err("the rule base must not be empty".into());
+        }
+        for rule in &spec.rules {
+            let n_in = spec.input_sets.len();
+            if rule.e >= n_in || rule.de >= n_in || rule.output >= spec.output_sets.len() {
+                return Err(Invalid(format!(
+                    "rule {rule:?} names a set that does not exist"
+                )));
+            }
+        }
+        Ok(())
     }
 
     pub fn spec(&self) -> &FisSpec {
