@@ -602,42 +602,21 @@ pub fn bridge(
 ) -> Result<(), BridgeError> {
     let (run, service) = (r.run, r.service);
     let wiring = service.wiring();
-    let offer = serde_json::to_vec(r.offer).expect("an offer serializes");
-    let key = scenario_key(run, service);
-    let _scenario = session
-        .declare_queryable(key.clone())
-        .callback(move |query| {
-            let _ = query.reply(query.key_expr().clone(), offer.clone()).wait();
-        })
-        .wait()
-        .map_err(declare(format!("a queryable on {key}")))?;
+    let _scenario = offer_queryable(session, r)?;
     let admitted = Arc::new(Mutex::new(None));
     let (refusals, refused) = mpsc::channel();
     let _admission = admission(session, r, admitted.clone(), refusals)?;
-    let publishers = wiring
-        .subscribes
-        .iter()
-        .map(|i| {
-            let key = input_key(run, service, i.topic);
-            Ok((i.topic, publisher(session, key)?))
-        })
-        .collect::<Result<Vec<_>, ZenohError>>()?;
+    let publishers = input_publishers(session, run, service)?;
     let _token = token(session, bridge_key(run, service))?;
     let started = Instant::now();
     let mut refused_meanwhile = Vec::new();
-    let remote = loop {
-        pass_refusals(&refused, r.report, &mut refused_meanwhile);
-        if !(r.going)() {
-            return Err(BridgeError::Stopped(service.name()));
-        }
-        if let Some(id) = admitted.lock().expect("not poisoned").clone() {
-            break id;
-        }
-        if started.elapsed() >= r.wait {
-            return Err(never_came(r, started, &refused_meanwhile));
-        }
-        std::thread::sleep(WAIT_POLL);
+    let mut waiting = Waiting {
+        r,
+        started,
+        refused: &refused,
+        refused_meanwhile: &mut refused_meanwhile,
     };
+    let remote = waiting.until(|| Ok(admitted.lock().expect("not poisoned").clone()))?;
     let (sender, arrivals) = mpsc::channel();
     let _subscribers = wiring
         .publishes
@@ -650,19 +629,10 @@ pub fn bridge(
         remote: remote.clone(),
         token: presence.key.clone(),
     };
-    while !presence.alive() {
-        pass_refusals(&refused, r.report, &mut refused_meanwhile);
-        if presence.gone() {
-            return Err(left());
-        }
-        if !(r.going)() {
-            return Err(BridgeError::Stopped(service.name()));
-        }
-        if started.elapsed() >= r.wait {
-            return Err(never_came(r, started, &refused_meanwhile));
-        }
-        std::thread::sleep(WAIT_POLL);
-    }
+    waiting.until(|| match presence.gone() {
+        true => Err(left()),
+        false => Ok(presence.alive().then_some(())),
+    })?;
     let pid = std::process::id();
     let wakes_it = |topic: Topic| {
         wiring
@@ -718,6 +688,69 @@ pub fn bridge(
         }
     };
     attach(&mut carry)
+}
+
+/// A publisher per input of `service`, on the keys its remote subscribes to.
+fn input_publishers(
+    session: &Session,
+    run: u64,
+    service: Service,
+) -> Result<Vec<(Topic, Publisher<'static>)>, ZenohError> {
+    service
+        .wiring()
+        .subscribes
+        .iter()
+        .map(|i| {
+            Ok((
+                i.topic,
+                publisher(session, input_key(run, service, i.topic))?,
+            ))
+        })
+        .collect()
+}
+
+/// Answers the remote's queries for the run's offer (its scenario and gains).
+fn offer_queryable(session: &Session, r: &BridgeRun<'_>) -> Result<Queryable<()>, ZenohError> {
+    let offer = serde_json::to_vec(r.offer).expect("an offer serializes");
+    let key = scenario_key(r.run, r.service);
+    session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let _ = query.reply(query.key_expr().clone(), offer.clone()).wait();
+        })
+        .wait()
+        .map_err(declare(format!("a queryable on {key}")))
+}
+
+/// A bridge waiting for its remote, reporting refusals meanwhile, until the run stops or its
+/// wait runs out.
+struct Waiting<'a, 'r> {
+    r: &'a BridgeRun<'r>,
+    started: Instant,
+    refused: &'a mpsc::Receiver<String>,
+    refused_meanwhile: &'a mut Vec<String>,
+}
+
+impl Waiting<'_, '_> {
+    /// Polls `ready` until it gives a value.
+    fn until<T>(
+        &mut self,
+        mut ready: impl FnMut() -> Result<Option<T>, BridgeError>,
+    ) -> Result<T, BridgeError> {
+        loop {
+            pass_refusals(self.refused, self.r.report, self.refused_meanwhile);
+            if let Some(value) = ready()? {
+                return Ok(value);
+            }
+            if !(self.r.going)() {
+                return Err(BridgeError::Stopped(self.r.service.name()));
+            }
+            if self.started.elapsed() >= self.r.wait {
+                return Err(never_came(self.r, self.started, self.refused_meanwhile));
+            }
+            std::thread::sleep(WAIT_POLL);
+        }
+    }
 }
 
 /// Reports each refusal made since the last call, and keeps it.
