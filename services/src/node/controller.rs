@@ -55,15 +55,15 @@ impl ControllerInputs {
     }
 }
 
-/// The measured pose wakes the controller: the reference of the same tick went out at the
-/// tick itself, so it is normally here already; if not, the controller asks to be woken by
-/// it too.
 /// The controller's state within one episode.
 struct ControllerEpisode {
     controller: Controller,
     limits: Limits,
 }
 
+/// The measured pose wakes the controller: the reference of the same tick went out at the
+/// tick itself, so it is normally here already; if not, the controller asks to be woken by
+/// it too.
 pub struct ControllerNode {
     plan: Arc<Plan>,
     state: Option<ControllerEpisode>,
