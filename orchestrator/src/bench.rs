@@ -393,7 +393,9 @@ fn soak(cycles: u64) -> Result<Value> {
     let mut pipeline = Pipeline::start(&launch, &dir, START_TIMEOUT)?;
     for i in 0..cycles {
         let fault = ProcessFault {
-            service: Service::ALL[i as usize % Service::COUNT].name().to_string(),
+            service: launch.running[i as usize % launch.running.len()]
+                .name()
+                .to_string(),
             action: FaultAction::Kill,
             tick: STEPS / 2,
         };

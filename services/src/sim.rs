@@ -9,6 +9,7 @@ use crate::config::scenario::Scenario;
 use crate::episode_clock::{EpisodeClock, Progress};
 use crate::node::controller::ControllerNode;
 use crate::node::disturbance::DisturbanceNode;
+use crate::node::estimator::EstimatorNode;
 use crate::node::logger::LoggerNode;
 use crate::node::plan::Plan;
 use crate::node::plant::PlantNode;
@@ -138,9 +139,11 @@ it2track_types::service_table!(simulation_nodes);
 struct Traffic {
     /// Nodes to wake, in order, and which of them are queued.
     scheduled: VecDeque<Service>,
-    queued: [bool; 5],
+    queued: [bool; Service::COUNT],
     /// Nodes with samples they have not acted on.
-    unread: [bool; 5],
+    unread: [bool; Service::COUNT],
+    /// The services the plan runs: an optional one no scenario asks for is off the bus.
+    running: [bool; Service::COUNT],
     orchestrator: Vec<Sample>,
 }
 
@@ -164,7 +167,7 @@ fn hand<N: Node>(
     route: Route,
     sample: &Sample,
 ) -> Result<(), NodeError> {
-    if !route.reaches(N::SERVICE) {
+    if !route.reaches(N::SERVICE) || !traffic.running[N::SERVICE.position()] {
         return Ok(());
     }
     let runner = runner.as_deref_mut().ok_or_else(|| {
@@ -200,12 +203,14 @@ pub struct Simulation<S: RecordSink> {
 
 impl<S: RecordSink> Simulation<S> {
     pub fn new(plan: Arc<Plan>, sink: S, source: EpisodeSource) -> Result<Self, NodeError> {
+        let services = plan.services();
         Ok(Simulation {
             nodes: Nodes::build(plan, Records { sink, source })?,
             traffic: Traffic {
                 scheduled: VecDeque::with_capacity(Service::COUNT),
                 queued: [false; Service::COUNT],
                 unread: [false; Service::COUNT],
+                running: Service::ALL.map(|s| services.contains(&s)),
                 orchestrator: Vec::new(),
             },
             next_episode: 0,
@@ -299,9 +304,14 @@ impl<S: RecordSink> Simulation<S> {
         })
     }
 
-    /// Every service's counts in the last episode, in graph order.
-    pub fn counts(&self) -> [(Service, Counts); Service::COUNT] {
-        self.nodes.counts()
+    /// The counts of every service the plan runs in the last episode, in graph order.
+    pub fn counts(&self) -> Vec<(Service, Counts)> {
+        let running = self.traffic.running;
+        self.nodes
+            .counts()
+            .into_iter()
+            .filter(|(s, _)| running[s.position()])
+            .collect()
     }
 }
 
@@ -319,7 +329,7 @@ pub fn simulate_into(
     scenario: &Scenario,
     dir: &Path,
     source: EpisodeSource,
-) -> Result<(EpisodeResult, [(Service, Counts); Service::COUNT]), NodeError> {
+) -> Result<(EpisodeResult, Vec<(Service, Counts)>), NodeError> {
     let plan = Arc::new(Plan::single(scenario.clone()));
     let mut simulation = Simulation::new(plan, RunDirectory::new(dir), source)?;
     let result = simulation.episode(EpisodeReset::default(), scenario.steps)?;

@@ -123,6 +123,8 @@ topics! {
     Pose: PoseMsg = "it2track/plant/pose",
     /// The pose the controller measures (after the disturbance injector).
     MeasuredPose: PoseMsg = "it2track/disturbance/measured_pose",
+    /// The estimator's pose, which the controller uses instead when the scenario has one.
+    PoseEstimate: PoseMsg = "it2track/estimator/pose",
     /// The controller's command and diagnostics.
     Control: ControlMsg = "it2track/controller/command",
     /// The wheel speeds the plant applies (after the disturbance injector).
@@ -184,6 +186,8 @@ pub struct Wiring {
     /// Whether a replacement can join a running (paced) episode: it keeps no state that the
     /// episode cannot do without.
     pub rejoinable: bool,
+    /// Whether it runs only when a scenario of the run asks for it.
+    pub optional: bool,
 }
 
 impl Wiring {
@@ -210,6 +214,7 @@ pub const ORCHESTRATOR: Wiring = Wiring {
         passive(Topic::Heartbeat),
     ],
     rejoinable: false,
+    optional: false,
 };
 
 /// The service table: per service, in the order a tick passes through them, its number on
@@ -227,6 +232,7 @@ macro_rules! service_table {
                 publishes: [Reference, Heartbeat],
                 subscribes: [waking(Tick), passive(Episode)],
                 rejoinable: true,
+                optional: false,
             }
             /// The robot, simulated or a driver.
             Plant = 1, plant: PlantNode {
@@ -234,6 +240,7 @@ macro_rules! service_table {
                 publishes: [Pose, Heartbeat],
                 subscribes: [waking(Tick), passive(Episode), passive(Wheels)],
                 rejoinable: false,
+                optional: false,
             }
             /// The disturbance injector between the plant and the controller.
             Disturbance = 2, disturbance: DisturbanceNode {
@@ -241,6 +248,16 @@ macro_rules! service_table {
                 publishes: [MeasuredPose, Wheels, Heartbeat],
                 subscribes: [passive(Tick), passive(Episode), waking(Pose), waking(Control)],
                 rejoinable: true,
+                optional: false,
+            }
+            /// The state estimator between the measured pose and the controller, when a
+            /// scenario of the run has an `[estimator]`.
+            Estimator = 5, estimator: EstimatorNode {
+                name: "estimator",
+                publishes: [PoseEstimate, Heartbeat],
+                subscribes: [passive(Tick), passive(Episode), passive(Control), waking(MeasuredPose)],
+                rejoinable: true,
+                optional: true,
             }
             /// The tracking controller.
             Controller = 3, controller: ControllerNode {
@@ -251,8 +268,10 @@ macro_rules! service_table {
                     passive(Episode),
                     awaited(Reference),
                     waking(MeasuredPose),
+                    waking(PoseEstimate),
                 ],
                 rejoinable: true,
+                optional: false,
             }
             /// The logger: the run's records and each tick's acknowledgement.
             Logger = 4, logger: LoggerNode<S> {
@@ -268,6 +287,7 @@ macro_rules! service_table {
                     waking(Wheels),
                 ],
                 rejoinable: false,
+                optional: false,
             }
         }
     };
@@ -278,7 +298,8 @@ macro_rules! define_services {
         name: $name:literal,
         publishes: [$($published:ident),* $(,)?],
         subscribes: [$($wakes:ident($subscribed:ident)),* $(,)?],
-        rejoinable: $rejoinable:literal $(,)?
+        rejoinable: $rejoinable:literal,
+        optional: $optional:literal $(,)?
     })*) => {
         /// The services, in the order a tick passes through them.
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -291,6 +312,7 @@ macro_rules! define_services {
             publishes: &[$(Topic::$published),*],
             subscribes: &[$($wakes(Topic::$subscribed)),*],
             rejoinable: $rejoinable,
+            optional: $optional,
         }),*];
 
         impl Service {
@@ -364,7 +386,15 @@ pub fn participants() -> impl Iterator<Item = &'static Wiring> {
 
 /// How many subscribers `topic` has once everyone is connected.
 pub fn subscribers(topic: Topic) -> usize {
-    participants().filter(|w| w.input(topic).is_some()).count()
+    subscribers_among(topic, &Service::ALL)
+}
+
+/// How many subscribers `topic` has once the orchestrator and `services` are connected.
+pub fn subscribers_among(topic: Topic, services: &[Service]) -> usize {
+    std::iter::once(&ORCHESTRATOR)
+        .chain(services.iter().map(|s| s.wiring()))
+        .filter(|w| w.input(topic).is_some())
+        .count()
 }
 
 /// Who publishes `topic`.

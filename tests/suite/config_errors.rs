@@ -648,3 +648,52 @@ fn fixed_size_arrays_refuse_extra_values_naming_the_key() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn bad_estimator_entries_are_rejected() {
+    let cases: [(&'static str, &str, &str); 3] = [
+        (
+            "[estimator]\nmeasurement_noise_std = [0.01, 0.0, 0.01]",
+            "estimator.measurement_noise_std",
+            "positive and finite (got [0.01, 0.0, 0.01])",
+        ),
+        (
+            "[estimator]\nprocess_noise_std = [0.01, nan, 0.01]",
+            "estimator.process_noise_std",
+            "positive and finite",
+        ),
+        (
+            "[estimator]\nkind = \"particle\"",
+            "estimator.kind",
+            "unknown key",
+        ),
+    ];
+    for (table, key, part) in cases {
+        assert_error(&error_of(appended(table)), key, &[part]);
+    }
+    // Supervising or faulting an estimator the scenario does not run is refused.
+    for (table, key) in [
+        (
+            "[services.estimator]\nmax_restarts = 2",
+            "services.estimator",
+        ),
+        (
+            "[[faults]]\nservice = \"estimator\"\naction = \"kill\"\ntick = 5",
+            "faults[0].service",
+        ),
+    ] {
+        assert_error(
+            &error_of(appended(table)),
+            key,
+            &["the estimator does not run in this scenario: it runs with [estimator]"],
+        );
+        let with = format!("{BASE}\n[estimator]\n{table}\n");
+        assert!(Scenario::from_toml(&with, "on.toml").is_ok(), "{with}");
+    }
+    let on = Scenario::from_toml(&appended("[estimator]")(BASE), "on.toml").unwrap();
+    assert_eq!(on.estimator, Some(Default::default()));
+    assert_eq!(
+        Scenario::from_toml(BASE, "off.toml").unwrap().estimator,
+        None
+    );
+}

@@ -235,17 +235,23 @@ fn service_counts(json: &Value) -> Vec<(String, u64, u64)> {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 12, failure_persistence: None, ..ProptestConfig::default() })]
 
-    /// Any schedule of faults, delays longer than the fault included: the
-    /// simulator and the lockstep pipeline agree on every count, every lost tick and every
-    /// logged value.
+    /// Any schedule of faults, delays longer than the fault included, with the estimator or
+    /// without: the simulator and the lockstep pipeline agree on every count, every lost tick
+    /// and every logged value.
     #[test]
     fn any_data_fault_schedule_runs_the_same_in_process_and_through_the_pipeline(
-        faults in prop::collection::vec(any_fault(), 1..6)
+        faults in prop::collection::vec(any_fault(), 1..6),
+        estimator in any::<bool>(),
     ) {
         let dir = scratch_dir("fault-schedule");
         let star = star(40);
         let config = dir.join("faults.toml");
-        std::fs::write(&config, format!("{star}\n{}", fault_tables(&faults, 40))).unwrap();
+        let estimator = if estimator {
+            "[estimator]\nmeasurement_noise_std = [0.005, 0.005, 0.005]\n"
+        } else {
+            ""
+        };
+        std::fs::write(&config, format!("{star}\n{estimator}{}", fault_tables(&faults, 40))).unwrap();
         let config = config.display().to_string();
         let sim_dir = dir.join("sim");
         let sim = crate::cli::stdout_json(&crate::cli::it2track(&[
@@ -257,10 +263,58 @@ proptest! {
             prop_assert_eq!(&run[key], &sim[key], "{}", key);
         }
         prop_assert_eq!(service_counts(&run), service_counts(&sim));
+        let services = service_counts(&run).len();
+        prop_assert_eq!(services, if estimator.is_empty() { 5 } else { 6 });
         for file in ["gaps.csv", "ticks.csv"] {
             let read = |d: &Path| std::fs::read_to_string(d.join(file)).unwrap();
             prop_assert_eq!(read(&run_dir), read(&sim_dir), "{}", file);
         }
         std::fs::remove_dir_all(dir).unwrap();
     }
+}
+
+/// The estimator refuses a bad measured pose and publishes its prediction in its place: the
+/// controller still commands the robot on those ticks (only the measurement is missing from
+/// the log), where without it the command is lost too.
+#[test]
+fn the_estimator_drives_the_controller_through_refused_measurements() {
+    let dir = scratch_dir("estimator-faults");
+    let faults = "[[disturbance.data_faults]]\nsignal = \"pose\"\nkind = \"nan\"\nfrom_tick = 100\nticks = 3\n\n\
+                  [[disturbance.data_faults]]\nsignal = \"pose\"\nkind = \"out-of-range\"\nfrom_tick = 250\n";
+    let mut missing = Vec::new();
+    for estimator in ["", "[estimator]\n"] {
+        let config = dir.join(format!("faults-{}.toml", estimator.len()));
+        std::fs::write(&config, format!("{}\n{estimator}{faults}", star(600))).unwrap();
+        let out = dir.join(format!("sim-{}", estimator.len()));
+        let sim = crate::cli::stdout_json(&crate::cli::it2track(&[
+            "sim",
+            "--config",
+            config.to_str().unwrap(),
+            "--json",
+            "--no-plots",
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        let listed = gaps(&out);
+        assert_eq!(
+            listed.iter().map(|g| g.0).collect::<Vec<_>>(),
+            [100, 101, 102, 250]
+        );
+        missing.push(listed[0].1.clone());
+        let rejected = |name: &str| {
+            service_counts(&sim)
+                .into_iter()
+                .find(|s| s.0 == name)
+                .map(|s| s.1)
+        };
+        if estimator.is_empty() {
+            assert_eq!(rejected("controller"), Some(4));
+            assert_eq!(rejected("estimator"), None);
+        } else {
+            assert_eq!(rejected("controller"), Some(0));
+            assert_eq!(rejected("estimator"), Some(4));
+        }
+    }
+    assert_eq!(missing, ["measured_pose control wheels", "measured_pose"]);
+    std::fs::remove_dir_all(dir).unwrap();
 }

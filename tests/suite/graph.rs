@@ -1,7 +1,9 @@
 //! The service graph as data: its consistency, the wire form of its samples, the topic table
 //! of docs/interfaces.md, and the layering the crates and modules keep.
 
-use it2track_types::graph::{participants, publishers, subscribers, Sample, Service, Topic, Wakes};
+use it2track_types::graph::{
+    participants, publishers, subscribers, subscribers_among, Sample, Service, Topic, Wakes,
+};
 use it2track_types::messages::PoseMsg;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -12,8 +14,16 @@ fn every_topic_has_a_publisher_and_a_subscriber() {
         assert!(publishers(topic).count() > 0, "{topic:?}");
         assert!(subscribers(topic) > 0, "{topic:?}");
     }
-    assert_eq!(subscribers(Topic::Tick), 5);
+    assert_eq!(subscribers(Topic::Tick), 6);
     assert_eq!(subscribers(Topic::Wheels), 2);
+    // Without the optional estimator, nobody is left waiting for its subscriptions.
+    let required: Vec<Service> = Service::ALL
+        .into_iter()
+        .filter(|s| !s.wiring().optional)
+        .collect();
+    assert_eq!(required.len(), 5);
+    assert_eq!(subscribers_among(Topic::MeasuredPose, &required), 2);
+    assert_eq!(subscribers_among(Topic::MeasuredPose, &Service::ALL), 3);
     // A transport may read the episode input only when a reset or join tick came: the tick
     // input is read first.
     for w in participants() {
@@ -57,13 +67,15 @@ fn samples_travel_as_their_bytes() {
 
 #[test]
 fn the_five_services_keep_their_heartbeat_numbers() {
-    // Fixed on the wire: drivers in other languages send them (docs/interfaces.md).
+    // Fixed on the wire: drivers in other languages send them (docs/interfaces.md); the
+    // estimator, added later between the disturbance and the controller, takes the next.
     let numbers = [
         ("reference", 0),
         ("plant", 1),
         ("disturbance", 2),
         ("controller", 3),
         ("logger", 4),
+        ("estimator", 5),
     ];
     for (name, number) in numbers {
         let service = Service::from_name(name).unwrap();

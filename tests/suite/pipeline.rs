@@ -83,21 +83,23 @@ fn assert_same_results(run: &Value, sim: &Value) {
 }
 
 #[test]
-fn pipeline_is_bit_identical_to_the_simulator_on_every_paper_config() {
-    for name in [
-        "star",
-        "infinity",
-        "infinity-aligned",
-        "star-robust",
-        "infinity-robust",
+fn pipeline_is_bit_identical_to_the_simulator_on_every_paper_config_and_with_the_estimator() {
+    for config in [
+        "paper/star",
+        "paper/infinity",
+        "paper/infinity-aligned",
+        "paper/star-robust",
+        "paper/infinity-robust",
+        "estimator/star-robust-noisy",
+        "estimator/infinity-robust-noisy",
     ] {
+        let name = config.replace('/', "-");
         let dir = scratch_dir(&format!("bits-{name}"));
         let (run_dir, sim_dir) = (dir.join("run"), dir.join("sim"));
-        let config = format!("paper/{name}");
         let run = json_of(&it2track(&[
             "run",
             "--config",
-            &config,
+            config,
             "--json",
             "--out",
             run_dir.to_str().unwrap(),
@@ -105,13 +107,25 @@ fn pipeline_is_bit_identical_to_the_simulator_on_every_paper_config() {
         let sim = json_of(&it2track(&[
             "sim",
             "--config",
-            &config,
+            config,
             "--json",
             "--out",
             sim_dir.to_str().unwrap(),
         ]));
         assert_same_results(&run, &sim);
         assert_eq!(run["clock"]["mode"], "lockstep");
+        // The estimator runs only when the scenario asks for it.
+        let services: Vec<&str> = run["supervision"]["services"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            services.contains(&"estimator"),
+            config.starts_with("estimator/"),
+            "{services:?}"
+        );
         let run_csv = std::fs::read(run_dir.join("ticks.csv")).unwrap();
         assert_eq!(
             run_csv,

@@ -15,11 +15,16 @@ fn sim_and_pipeline_logs_are_reproduced_bit_for_bit() {
     for (command, config) in [
         ("sim", "paper/star-robust"),
         ("run", "paper/infinity-robust"),
+        ("run", "estimator/star-robust-noisy"),
     ] {
         let out = dir.join(command);
         episode_into(command, config, &out);
         let json = stdout_json(&replay(&out));
         assert_eq!(json["reproduced"], true, "{json}");
+        // The estimator's poses are not logged: its replay feeds the controller's.
+        let estimating = config.starts_with("estimator/");
+        assert_eq!(json["services"]["estimator"]["checked"] == 0, estimating);
+        assert_eq!(json["services"]["estimator"].is_null(), !estimating);
         for service in ["reference", "plant", "disturbance", "controller", "logger"] {
             assert!(
                 json["services"][service]["checked"].as_u64().unwrap() > 0,
@@ -31,7 +36,7 @@ fn sim_and_pipeline_logs_are_reproduced_bit_for_bit() {
         assert_eq!(json["ticks"], rows.len());
         assert_eq!(json["complete"], true);
         assert_eq!(log.end.map(|e| e.ticks), Some(rows.len() as u64));
-        assert_eq!(header.scenario, config.trim_start_matches("paper/"));
+        assert_eq!(Some(header.scenario.as_str()), config.split('/').nth(1));
         // The binary log holds exactly what the CSV holds.
         let csv = std::fs::read_to_string(out.join("ticks.csv")).unwrap();
         assert_eq!(csv.lines().count(), rows.len() + 1);

@@ -63,13 +63,7 @@ pub fn plan_of(source: &EpisodeSource) -> Result<Plan> {
             let gains = source.gains.as_ref().map(PathBuf::from);
             Plan::single(load_scenario(config, gains.as_ref())?)
         }
-        (None, Some(tuning)) => Plan {
-            scenarios: Tuning::load(tuning)?
-                .objective
-                .scenarios()
-                .cloned()
-                .collect(),
-        },
+        (None, Some(tuning)) => Tuning::load(tuning)?.objective.plan(),
         (None, None) => bail!("neither a scenario nor a tuner config is named"),
     })
 }

@@ -116,12 +116,15 @@ impl RecordSink for Captured {
 }
 
 /// One service's node run through the logged episode: each tick's clock and the logged
-/// samples it subscribes to go in, in their order, and what it publishes that the log holds
-/// is compared with the log.
+/// samples it subscribes to go in, in their order, then those of earlier services' replays
+/// that the log does not hold (the estimator's poses); what it publishes that the log holds is
+/// compared with the log, and the rest is handed on.
 struct Replay<'a> {
     clock: EpisodeClock,
     reset: EpisodeReset,
     rows: &'a [TickRecord],
+    /// Per tick, the unlogged samples replayed so far.
+    unlogged: &'a mut [Vec<Sample>],
 }
 
 impl NodeVisitor for Replay<'_> {
@@ -138,13 +141,14 @@ impl NodeVisitor for Replay<'_> {
             runner.deliver(&sample)?;
         }
         runner.wake(&mut out)?;
-        for row in self.rows {
+        for (row, unlogged) in self.rows.iter().zip(self.unlogged.iter_mut()) {
             let k = row.tick;
             out.0.clear();
             runner.deliver(&Sample::Tick(self.clock.tick(k)))?;
             runner.wake(&mut out)?;
             let logged = logged_samples(self.reset.episode, row);
-            for sample in logged.iter().filter(|s| wiring.input(s.topic()).is_some()) {
+            let inputs = logged.iter().chain(unlogged.iter());
+            for sample in inputs.filter(|s| wiring.input(s.topic()).is_some()) {
                 runner.deliver(sample)?;
                 runner.wake(&mut out)?;
             }
@@ -160,6 +164,8 @@ impl NodeVisitor for Replay<'_> {
                     (sample.bytes(), sample),
                 );
             }
+            let is_logged = |s: &Sample| logged.iter().any(|l| l.topic() == s.topic());
+            unlogged.extend(out.0.drain(..).filter(|s| !is_logged(s)));
         }
         Ok(check)
     }
@@ -208,8 +214,8 @@ fn replayable(log: &BinaryLog, dir: &Path, prefix: bool) -> Result<()> {
     Ok(())
 }
 
-/// Every service's node through the log, its checks in graph order.
-fn replay_services(log: &BinaryLog) -> Result<Vec<Check>> {
+/// Every service's node the logged run ran through the log, its checks in graph order.
+fn replay_services(log: &BinaryLog) -> Result<Vec<(Service, Check)>> {
     let (header, rows) = (&log.header, &log.records);
     let source = &header.source;
     let plan =
@@ -220,11 +226,13 @@ fn replay_services(log: &BinaryLog) -> Result<Vec<Check>> {
     let steps = plan.scenario(&reset)?.steps;
     let records = Captured::default();
     let mut checks = Vec::with_capacity(Service::COUNT);
-    for service in Service::ALL {
+    let mut unlogged = vec![Vec::new(); rows.len()];
+    for service in plan.services() {
         let replay = Replay {
             clock: EpisodeClock::new(&reset, steps),
             reset,
             rows,
+            unlogged: &mut unlogged,
         };
         let sink = Records {
             sink: records.clone(),
@@ -233,10 +241,13 @@ fn replay_services(log: &BinaryLog) -> Result<Vec<Check>> {
         let check = with_node(service, plan.clone(), sink, replay)
             .and_then(|replayed| replayed)
             .map_err(|e| anyhow!("replaying {}: {e}", service.name()))?;
-        checks.push(check);
+        checks.push((service, check));
     }
     // The logger's outputs are the records themselves.
-    let logger = &mut checks[Service::Logger.position()];
+    let (_, logger) = checks
+        .iter_mut()
+        .find(|(s, _)| *s == Service::Logger)
+        .ok_or_else(|| anyhow!("no logger in the run"))?;
     let recorded = records.0.borrow();
     let bytes = |r: &TickRecord| -> Vec<u8> {
         r.error
@@ -261,9 +272,9 @@ fn replay_services(log: &BinaryLog) -> Result<Vec<Check>> {
 }
 
 /// Prints the checks; true if the log is reproduced.
-fn report(path: &Path, log: &BinaryLog, checks: &[Check], json_output: bool) -> bool {
+fn report(path: &Path, log: &BinaryLog, checks: &[(Service, Check)], json_output: bool) -> bool {
     let (header, rows) = (&log.header, &log.records);
-    let checks: Vec<(&str, &Check)> = Service::ALL.iter().map(|s| s.name()).zip(checks).collect();
+    let checks: Vec<(&str, &Check)> = checks.iter().map(|(s, c)| (s.name(), c)).collect();
     let reproduced = checks.iter().all(|(_, c)| c.mismatches == 0);
     if json_output {
         let services: serde_json::Map<String, Value> = checks

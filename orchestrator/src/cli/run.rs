@@ -6,6 +6,7 @@ use crate::supervisor::Pipeline;
 use anyhow::Result;
 use it2track_services::config::resolved::resolved_json;
 use it2track_services::config::scenario::Scenario;
+use it2track_services::node::plan::Plan;
 use it2track_types::messages::EpisodeReset;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -44,6 +45,7 @@ fn launch(options: &RunOptions, scenario: &Scenario) -> Launch {
         config: Some(config),
         scenario_json: Some(resolved_json(scenario).to_string()),
         services: scenario.services.clone(),
+        running: Plan::single(scenario.clone()).services(),
         source: scenario.source.clone(),
     }
 }

@@ -17,7 +17,7 @@ pub fn sim_to_dir(
     scenario: &Scenario,
     source: EpisodeSource,
     dir: &Path,
-) -> Result<(EpisodeResult, [(Service, Counts); Service::COUNT])> {
+) -> Result<(EpisodeResult, Vec<(Service, Counts)>)> {
     let done = simulate_into(scenario, dir, source)?;
     crate::output::mcap_log::write(dir)?;
     Ok(done)

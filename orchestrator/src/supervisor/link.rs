@@ -84,7 +84,9 @@ impl Supervisor {
                 external.join(", ")
             )
         };
-        while let Some((topic, have, need)) = self.ports.missing_subscribers()? {
+        while let Some((topic, have, need)) =
+            self.ports.missing_subscribers(&self.services.running())?
+        {
             if self.ports.should_stop() {
                 return Err(anyhow!("interrupted during start-up{waiting}").into());
             }

@@ -124,7 +124,12 @@ impl Supervisor {
                     self.services.count_restart(r.slot);
                     *started = true;
                 }
-                if !*started || self.ports.missing_subscribers()?.is_some() {
+                if !*started
+                    || self
+                        .ports
+                        .missing_subscribers(&self.services.running())?
+                        .is_some()
+                {
                     return Ok(Some(r));
                 }
                 self.ports.send(&Sample::Episode(Box::new(reset)))?;

@@ -28,6 +28,8 @@ pub struct Launch {
     pub scenario_json: Option<String>,
     /// Services started from another command, or external.
     pub services: BTreeMap<String, ServiceSpec>,
+    /// The services the run's episodes need (`Plan::services`).
+    pub running: Vec<Service>,
     /// The config the services come from, for errors.
     pub source: String,
 }
@@ -39,7 +41,19 @@ impl Launch {
             config: None,
             scenario_json: None,
             services: BTreeMap::new(),
+            running: Service::ALL
+                .into_iter()
+                .filter(|s| !s.wiring().optional)
+                .collect(),
             source: String::new(),
+        }
+    }
+
+    /// The same, running `services`.
+    pub fn running(self, services: Vec<Service>) -> Launch {
+        Launch {
+            running: services,
+            ..self
         }
     }
 
@@ -163,8 +177,10 @@ impl Services {
             }
         }
         let mut services = Services {
-            slots: Service::names()
-                .into_iter()
+            slots: launch
+                .running
+                .iter()
+                .map(|service| service.name())
                 .map(|name| Slot {
                     name,
                     spec: launch.services.get(name).cloned().unwrap_or_default(),
@@ -259,6 +275,14 @@ impl Services {
         slot.child.as_ref().map(Child::id).or(slot.external_pid)
     }
 
+    /// The services of the run, in graph order.
+    pub fn running(&self) -> Vec<Service> {
+        self.slots
+            .iter()
+            .filter_map(|s| Service::from_name(s.name))
+            .collect()
+    }
+
     pub fn index(&self, name: &str) -> Option<usize> {
         self.slots.iter().position(|s| s.name == name)
     }
@@ -266,8 +290,8 @@ impl Services {
     /// Notes the heartbeats of the current processes (an external service's, whatever its pid).
     pub fn note_heartbeats(&mut self, beats: &[Heartbeat]) {
         for b in beats {
-            let slot =
-                Service::from_wire_number(b.service).and_then(|s| self.slots.get_mut(s.position()));
+            let slot = Service::from_wire_number(b.service)
+                .and_then(|s| self.slots.iter_mut().find(|slot| slot.name == s.name()));
             let Some(slot) = slot else {
                 continue;
             };

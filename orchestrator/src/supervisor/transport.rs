@@ -4,7 +4,7 @@
 
 use anyhow::Result;
 use it2track_iceoryx2::{missing_subscribers, node_states, Ports};
-use it2track_types::graph::{Sample, Topic};
+use it2track_types::graph::{Sample, Service, Topic};
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -19,7 +19,7 @@ pub trait RunTransport {
     /// True once a signal asked the run to stop.
     fn should_stop(&self) -> bool;
     /// The first topic still short of its subscribers: (topic, have, need).
-    fn missing_subscribers(&self) -> Result<Option<(Topic, usize, usize)>>;
+    fn missing_subscribers(&self, services: &[Service]) -> Result<Option<(Topic, usize, usize)>>;
     /// Each participant's state as the transport sees it, by name: alive, dead or
     /// inaccessible.
     fn participants(&self) -> BTreeMap<String, &'static str>;
@@ -48,8 +48,8 @@ impl RunTransport for Ports {
         self.runtime().should_stop()
     }
 
-    fn missing_subscribers(&self) -> Result<Option<(Topic, usize, usize)>> {
-        Ok(missing_subscribers(self.runtime())?)
+    fn missing_subscribers(&self, services: &[Service]) -> Result<Option<(Topic, usize, usize)>> {
+        Ok(missing_subscribers(self.runtime(), services)?)
     }
 
     fn participants(&self) -> BTreeMap<String, &'static str> {

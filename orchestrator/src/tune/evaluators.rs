@@ -40,7 +40,8 @@ pub fn local(
                 &crate::supervisor::services::Launch::plan(vec![
                     "--tuning".to_string(),
                     crate::cli::run::absolute_arg(config_source),
-                ]),
+                ])
+                .running(objective.plan().services()),
                 pipeline_dir,
                 crate::supervisor::START_TIMEOUT,
             )?,

@@ -11,7 +11,7 @@ use sha2::{Digest, Sha256};
 pub fn resolved_json(scenario: &Scenario) -> Value {
     let p = scenario.initial_pose;
     let robot = scenario.plant.robot();
-    json!({
+    let mut resolved = json!({
         "name": scenario.name,
         "period": scenario.period,
         "steps": scenario.steps,
@@ -20,7 +20,11 @@ pub fn resolved_json(scenario: &Scenario) -> Value {
         "robot": robot,
         "robot_shape": RobotShape::of(&robot, scenario.plant.half_wheelbase),
         "limits": scenario.limits,
-    })
+    });
+    if let Some(estimator) = scenario.estimator {
+        resolved["estimator"] = json!(estimator);
+    }
+    resolved
 }
 
 /// SHA-256 (hex) of a resolved scenario's JSON text.

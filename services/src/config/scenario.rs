@@ -10,6 +10,7 @@ use crate::model::controller::{
     tracking_error, Controller, DerivativeStart, HeadingError, It2Pid, Law,
 };
 use crate::model::disturbance::{DisturbanceConfig, DATA_FAULT_TICKS, DELAY_TICKS};
+use crate::model::estimator::EstimatorConfig;
 use crate::model::fuzzy::{FisConfig, GRID_POINTS};
 use crate::model::gains::{Gains, KanayamaGains, GAIN_NAMES, KANAYAMA_GAIN_NAMES};
 use crate::model::limits::Limits;
@@ -267,6 +268,7 @@ struct ScenarioFile {
     disturbance: DisturbanceConfig,
     #[serde(default)]
     limits: Limits,
+    estimator: Option<EstimatorConfig>,
     paper: Option<PaperValues>,
     #[serde(default)]
     services: BTreeMap<String, ServiceSpec>,
@@ -313,6 +315,8 @@ pub struct Scenario {
     pub actuator: ActuatorConfig,
     pub disturbance: DisturbanceConfig,
     pub limits: Limits,
+    /// The pose estimator between the measured pose and the controller, if any.
+    pub estimator: Option<EstimatorConfig>,
     pub paper: Option<PaperValues>,
     /// The reducer recorded in the gain file's provenance, if any.
     pub gains_reducer: Option<String>,
@@ -549,6 +553,9 @@ impl Scenario {
         file.limits
             .validate()
             .map_err(|(k, p)| fail(&format!("limits.{k}"), p))?;
+        if let Some(Err((k, p))) = file.estimator.map(|e| e.validate()) {
+            return Err(fail(&format!("estimator.{k}"), p));
+        }
         let actuator = file.controller.actuator.unwrap_or_default();
         actuator
             .validate()
@@ -563,7 +570,7 @@ impl Scenario {
             &label,
         )?;
         let [x, y, theta] = s.initial_pose;
-        Ok(Scenario {
+        let scenario = Scenario {
             name: s.name.clone(),
             source: label,
             steps: s.steps,
@@ -581,12 +588,43 @@ impl Scenario {
             actuator,
             disturbance: file.disturbance,
             limits: file.limits,
+            estimator: file.estimator,
             paper: file.paper,
             gains_reducer,
             services: file.services,
             faults: file.faults,
             zenoh: file.zenoh,
-        })
+        };
+        scenario.services_named_run()?;
+        Ok(scenario)
+    }
+
+    /// Refuses a service entry or a fault naming an optional service it does not run.
+    fn services_named_run(&self) -> Result<(), ConfigError> {
+        let entries = self.services.keys().map(|n| (format!("services.{n}"), n));
+        let faults = self.faults.iter().enumerate();
+        let faults = faults.map(|(i, f)| (format!("faults[{i}].service"), &f.service));
+        for (key, name) in entries.chain(faults) {
+            if let Some(s) = Service::from_name(name).filter(|s| !self.asks_for(*s)) {
+                return Err(ConfigError::new(
+                    &self.source,
+                    &key,
+                    format!(
+                        "the {name} does not run in this scenario: it runs with [{}]",
+                        s.name()
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether its episodes need `service`: an optional one only when configured.
+    pub fn asks_for(&self, service: Service) -> bool {
+        match service {
+            Service::Estimator => self.estimator.is_some(),
+            _ => !service.wiring().optional,
+        }
     }
 
     /// Replaces the controller's gains with a gain file's (from `--gains`): the 24 IT2

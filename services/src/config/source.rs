@@ -56,7 +56,7 @@ pub struct Catalogue {
     pub entries: &'static [(&'static str, &'static str)],
 }
 
-const SCENARIO_ENTRIES: [(&str, &str); 21] = {
+const SCENARIO_ENTRIES: [(&str, &str); 23] = {
     let [a, b, c, d, e] = embed_configs!("paper": "star", "infinity", "infinity-aligned", "star-robust", "infinity-robust");
     let [f, g, h, i] =
         embed_configs!("feedforward": "star", "star-robust", "infinity-aligned", "infinity-robust");
@@ -65,8 +65,9 @@ const SCENARIO_ENTRIES: [(&str, &str); 21] = {
         embed_configs!("type1": "star", "star-robust", "infinity-aligned", "infinity-robust");
     let [r, s, t, u] =
         embed_configs!("dynamic": "star", "star-robust", "infinity", "infinity-robust");
+    let [v, w] = embed_configs!("estimator": "star-robust-noisy", "infinity-robust-noisy");
     [
-        a, b, c, d, e, f, g, h, i, j, k, l, m, n, o, p, q, r, s, t, u,
+        a, b, c, d, e, f, g, h, i, j, k, l, m, n, o, p, q, r, s, t, u, v, w,
     ]
 };
 

@@ -5,6 +5,7 @@ pub mod actuator;
 pub mod controller;
 pub mod disturbance;
 pub mod dynamics;
+pub mod estimator;
 pub mod fuzzy;
 pub mod gains;
 pub mod limits;

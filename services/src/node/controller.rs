@@ -1,23 +1,23 @@
-//! The controller: the IT2 PID (or Kanayama's) on each tick's reference and measured pose.
+//! The controller: the IT2 PID (or Kanayama's) on each tick's reference and measured pose, or
+//! the estimator's pose when the scenario has an `[estimator]`.
 
 use super::inbox::{EpisodeInput, Inbox};
 use super::plan::Plan;
-use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
+use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::model::controller::Controller;
 use crate::model::limits::Limits;
-use crate::record::RecordSink;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{ControlMsg, EpisodeReset, PoseMsg, ReferenceMsg};
 use std::collections::VecDeque;
 use std::sync::Arc;
 
-/// The controller's inputs of one episode: references and valid measured poses, each in the
-/// order of their ticks (their inboxes admit them so).
+/// The controller's inputs of one episode: references and valid poses (measured or estimated),
+/// each in the order of their ticks (their inboxes admit them so).
 #[derive(Default)]
 struct ControllerInputs {
     references: VecDeque<ReferenceMsg>,
     poses: VecDeque<PoseMsg>,
-    /// The latest tick of any measured pose admitted, valid or not.
+    /// The latest tick of any pose admitted, valid or not.
     poses_through: Option<u64>,
     /// The latest tick of any reference admitted.
     references_through: Option<u64>,
@@ -59,16 +59,19 @@ impl ControllerInputs {
 struct ControllerEpisode {
     controller: Controller,
     limits: Limits,
+    /// Whether it steps on the estimator's pose rather than the measured one.
+    estimated: bool,
 }
 
 /// The measured pose wakes the controller: the reference of the same tick went out at the
 /// tick itself, so it is normally here already; if not, the controller asks to be woken by
-/// it too.
+/// it too. With an estimator, its pose of the tick wakes the controller as well.
 pub struct ControllerNode {
     plan: Arc<Plan>,
     state: Option<ControllerEpisode>,
     references: Inbox<ReferenceMsg>,
     poses: Inbox<PoseMsg>,
+    estimates: Inbox<PoseMsg>,
     inputs: ControllerInputs,
 }
 
@@ -79,14 +82,9 @@ impl ControllerNode {
             state: None,
             references: Inbox::new(Self::SERVICE, Topic::Reference),
             poses: Inbox::new(Self::SERVICE, Topic::MeasuredPose),
+            estimates: Inbox::new(Self::SERVICE, Topic::PoseEstimate),
             inputs: ControllerInputs::default(),
         }
-    }
-}
-
-impl<S: RecordSink> Build<S> for ControllerNode {
-    fn build(plan: Arc<Plan>, _: &mut Option<Records<S>>) -> Result<Self, NodeError> {
-        Ok(ControllerNode::new(plan))
     }
 }
 
@@ -98,13 +96,14 @@ impl Node for ControllerNode {
         self.state = Some(ControllerEpisode {
             controller: scenario.controller().map_err(|e| NodeError::Plan(e.0))?,
             limits: scenario.limits,
+            estimated: scenario.estimator.is_some(),
         });
         self.inputs = ControllerInputs::default();
         Ok(())
     }
 
     fn inboxes(&mut self) -> Vec<&mut dyn EpisodeInput> {
-        vec![&mut self.references, &mut self.poses]
+        vec![&mut self.references, &mut self.poses, &mut self.estimates]
     }
 
     #[inline(always)]
@@ -117,12 +116,28 @@ impl Node for ControllerNode {
                     inputs.references.push_back(r);
                 }
             }
-            Sample::MeasuredPose(p) => {
-                if let Some(p) = self.poses.admit(p, counts)? {
-                    inputs.poses_through = Some(p.tick);
-                    match &self.state {
-                        Some(e) if e.limits.pose_ok(&p.pose) => inputs.poses.push_back(p),
-                        _ => counts.rejected += 1,
+            Sample::MeasuredPose(p) | Sample::PoseEstimate(p) => {
+                let estimate = matches!(sample, Sample::PoseEstimate(_));
+                let inbox = if estimate {
+                    &mut self.estimates
+                } else {
+                    &mut self.poses
+                };
+                // The stream the episode does not step on is kept in order, uncounted.
+                let used = self.state.as_ref().is_none_or(|e| e.estimated == estimate);
+                let mut unused = Counts::default();
+                let admitted = inbox.admit(p, if used { counts } else { &mut unused })?;
+                let Some(p) = admitted.filter(|_| used) else {
+                    return Ok(());
+                };
+                match &self.state {
+                    Some(e) if e.limits.pose_ok(&p.pose) => {
+                        inputs.poses_through = Some(p.tick);
+                        inputs.poses.push_back(p);
+                    }
+                    _ => {
+                        inputs.poses_through = Some(p.tick);
+                        counts.rejected += 1;
                     }
                 }
             }

@@ -3,10 +3,9 @@
 
 use super::inbox::{EpisodeInput, Inbox};
 use super::plan::Plan;
-use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
+use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::model::disturbance::Disturbance;
 use crate::model::limits::Limits;
-use crate::record::RecordSink;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{ControlMsg, EpisodeReset, PoseMsg, WheelMsg};
 use std::sync::Arc;
@@ -32,12 +31,6 @@ impl DisturbanceNode {
             poses: Inbox::new(Self::SERVICE, Topic::Pose),
             commands: Inbox::new(Self::SERVICE, Topic::Control),
         }
-    }
-}
-
-impl<S: RecordSink> Build<S> for DisturbanceNode {
-    fn build(plan: Arc<Plan>, _: &mut Option<Records<S>>) -> Result<Self, NodeError> {
-        Ok(DisturbanceNode::new(plan))
     }
 }
 

@@ -5,6 +5,7 @@
 
 pub mod controller;
 pub mod disturbance;
+pub mod estimator;
 pub mod host;
 pub mod inbox;
 pub mod logger;
@@ -16,6 +17,7 @@ pub mod runner;
 use crate::record::{EpisodeSource, LogError, RecordSink};
 use controller::ControllerNode;
 use disturbance::DisturbanceNode;
+use estimator::EstimatorNode;
 use inbox::EpisodeInput;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{EpisodeReset, Tick};
@@ -112,6 +114,25 @@ pub struct Records<S: RecordSink> {
 pub trait Build<S: RecordSink>: Node + Sized {
     fn build(plan: Arc<Plan>, records: &mut Option<Records<S>>) -> Result<Self, NodeError>;
 }
+
+/// The nodes made from the plan alone.
+macro_rules! built_from_the_plan {
+    ($($node:ty),*) => {$(
+        impl<S: RecordSink> Build<S> for $node {
+            fn build(plan: Arc<Plan>, _: &mut Option<Records<S>>) -> Result<Self, NodeError> {
+                Ok(<$node>::new(plan))
+            }
+        }
+    )*};
+}
+
+built_from_the_plan!(
+    ReferenceNode,
+    PlantNode,
+    DisturbanceNode,
+    EstimatorNode,
+    ControllerNode
+);
 
 /// Code that runs one service's node: [`with_node`] calls it with that node.
 pub trait NodeVisitor {

@@ -3,6 +3,7 @@
 
 use super::NodeError;
 use crate::config::scenario::Scenario;
+use it2track_types::graph::Service;
 use it2track_types::messages::EpisodeReset;
 
 /// The scenarios of a run: one for `it2track run`, the objective's terms for a tuning run.
@@ -16,6 +17,15 @@ impl Plan {
         Plan {
             scenarios: vec![scenario],
         }
+    }
+
+    /// The services the run's episodes need: every one but an optional one that no scenario
+    /// asks for.
+    pub fn services(&self) -> Vec<Service> {
+        Service::ALL
+            .into_iter()
+            .filter(|s| !s.wiring().optional || self.scenarios.iter().any(|c| c.asks_for(*s)))
+            .collect()
     }
 
     /// The scenario an episode reset asks for.

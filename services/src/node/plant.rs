@@ -4,10 +4,9 @@
 
 use super::inbox::{EpisodeInput, Inbox};
 use super::plan::Plan;
-use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
+use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::config::scenario::Scenario;
 use crate::model::plant::{PlantState, Watchdog};
-use crate::record::RecordSink;
 use it2track_types::graph::{Sample, Service, Topic};
 use it2track_types::messages::{EpisodeReset, PoseMsg, Tick, TickKind, WheelMsg};
 use it2track_types::{Pose, WheelCommand};
@@ -92,12 +91,6 @@ impl<B: Body> PlantNode<B> {
             wheels: Inbox::new(Service::Plant, Topic::Wheels),
             body,
         }
-    }
-}
-
-impl<S: RecordSink> Build<S> for PlantNode {
-    fn build(plan: Arc<Plan>, _: &mut Option<Records<S>>) -> Result<Self, NodeError> {
-        Ok(PlantNode::new(plan))
     }
 }
 

@@ -1,9 +1,8 @@
 //! The reference generator: the reference sample of each tick.
 
 use super::plan::Plan;
-use super::{unexpected, Build, Counts, Io, Node, NodeError, Outbox, Records, Wake};
+use super::{unexpected, Counts, Io, Node, NodeError, Outbox, Wake};
 use crate::model::trajectory::Reference;
-use crate::record::RecordSink;
 use it2track_types::graph::{Sample, Service};
 use it2track_types::messages::{EpisodeReset, ReferenceMsg, Tick};
 use std::sync::Arc;
@@ -19,12 +18,6 @@ impl ReferenceNode {
             plan,
             reference: None,
         }
-    }
-}
-
-impl<S: RecordSink> Build<S> for ReferenceNode {
-    fn build(plan: Arc<Plan>, _: &mut Option<Records<S>>) -> Result<Self, NodeError> {
-        Ok(ReferenceNode::new(plan))
     }
 }
 

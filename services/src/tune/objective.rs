@@ -5,6 +5,7 @@ use crate::config::gain_file::GainFile;
 use crate::config::scenario::Scenario;
 use crate::episode_clock::MAX_CONSECUTIVE_LOST;
 use crate::model::metrics::EpisodeMetrics;
+use crate::node::plan::Plan;
 use crate::node::NodeError;
 use crate::record::EpisodeResult;
 use crate::sim::simulate;
@@ -115,6 +116,13 @@ impl Objective {
     pub fn scenarios(&self) -> impl Iterator<Item = &Scenario> {
         let draws = self.monte_carlo.iter().flat_map(|m| m.draws.iter());
         self.terms.iter().map(|(s, _)| s).chain(draws)
+    }
+
+    /// Its scenarios as a run's plan.
+    pub fn plan(&self) -> Plan {
+        Plan {
+            scenarios: self.scenarios().cloned().collect(),
+        }
     }
 
     /// Episode `index` of [`Objective::scenarios`] with the candidate's parameters.

@@ -8,7 +8,9 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use it2track_services::node::host::{serve, Transport};
 use it2track_services::node::{Node, NodeError, Outbox};
-use it2track_types::graph::{subscribers, Payload, Sample, Topic, TopicVisitor, Wakes, Wiring};
+use it2track_types::graph::{
+    subscribers_among, Payload, Sample, Service, Topic, TopicVisitor, Wakes, Wiring,
+};
 use it2track_types::messages::TickKind;
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -297,7 +299,10 @@ fn attached<R>(
 
 /// The first topic still short of its subscribers: (topic, have, need); `None` once every
 /// topic has all of them, after which no sample is lost.
-pub fn missing_subscribers(rt: &Runtime) -> Result<Option<(Topic, usize, usize)>, TransportError> {
+pub fn missing_subscribers(
+    rt: &Runtime,
+    services: &[Service],
+) -> Result<Option<(Topic, usize, usize)>, TransportError> {
     struct Count<'a>(&'a Runtime);
     impl TopicVisitor for Count<'_> {
         type Output = Result<usize, TransportError>;
@@ -307,7 +312,7 @@ pub fn missing_subscribers(rt: &Runtime) -> Result<Option<(Topic, usize, usize)>
         }
     }
     for topic in Topic::ALL {
-        let (have, need) = (topic.visit(Count(rt))?, subscribers(topic));
+        let (have, need) = (topic.visit(Count(rt))?, subscribers_among(topic, services));
         if have < need {
             return Ok(Some((topic, have, need)));
         }
