@@ -25,7 +25,7 @@ pub fn assert_figure(dir: &Path, name: &str) {
     let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
     let height = u32::from_be_bytes(png[20..24].try_into().unwrap());
     assert_eq!(width, 1000, "{name}.png");
-    assert!((700..=1200).contains(&height), "{name}.png height {height}");
+    assert!((700..=1440).contains(&height), "{name}.png height {height}");
     assert!(png.len() > 20_000, "{name}.png is only {} bytes", png.len());
 }
 

@@ -168,14 +168,27 @@ fn the_it2_against_type1_study_is_seeded_and_sweeps_every_condition() {
     };
     let (json, csv) = run("1", "a");
     let conditions = json["conditions"].as_array().unwrap();
-    assert_eq!(conditions.len(), 10);
+    assert_eq!(conditions.len(), 13);
     for c in conditions {
         let medians = c["median_mse_path"].as_array().unwrap();
         assert_eq!(medians.len(), 4);
         assert!(medians.iter().all(|m| m.as_f64().unwrap() > 0.0));
         assert!(c["it2_tuned_better"].as_u64().unwrap() <= 3);
     }
-    assert_eq!(csv.lines().count(), 1 + 10 * 4 * 3);
+    assert_eq!(csv.lines().count(), 1 + 13 * 4 * 3);
+    // With the estimator, 1 cm of pose noise harms the tuned sets less (about 5x over 200
+    // draws).
+    let median = |label: &str, contender: usize| {
+        let c = conditions.iter().find(|c| c["condition"] == label).unwrap();
+        c["median_mse_path"][contender].as_f64().unwrap()
+    };
+    for contender in 0..2 {
+        assert!(
+            median("pose noise std 0.01, estimator", contender)
+                < median("pose noise std 0.01", contender),
+            "contender {contender}"
+        );
+    }
     assert_eq!(run("1", "b").1, csv, "the same seed gives the same draws");
     assert_ne!(run("2", "c").1, csv, "another seed gives other draws");
     assert_figure(&dir.join("a/plots"), "it2-vs-type1");

@@ -7,6 +7,7 @@ use crate::output::plot::{self, Panel};
 use crate::output::report::{StudyOutcome, Table};
 use anyhow::{bail, Result};
 use it2track_services::config::scenario::Scenario;
+use it2track_services::model::estimator::EstimatorConfig;
 use it2track_services::sim::simulate;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -56,18 +57,21 @@ const CONTENDERS: [Contender; 4] = [
 
 /// What is changed on top of each contender's scenario (the paper's perturbed start and
 /// 0.1 sin(2t) on both wheels).
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, PartialEq)]
 enum Condition {
     Paper,
     /// Gaussian noise of this standard deviation on the measured x, y (m) and theta (rad).
     SensorNoise(f64),
+    /// The same noise, with the estimator between the measurement and the controller: its
+    /// measurement noise the same, its process noise 5 mm and 5 mrad per period.
+    FilteredNoise(f64),
     /// The right wheel's radius is `1 + d` times the model's, the left one's `1 - d`.
     WheelRadius(f64),
     /// The robot's half wheelbase is `1 + d` times the controller's model.
     Wheelbase(f64),
 }
 
-const CONDITIONS: [Condition; 10] = [
+const CONDITIONS: [Condition; 13] = [
     Condition::Paper,
     Condition::SensorNoise(0.002),
     Condition::SensorNoise(0.005),
@@ -78,13 +82,30 @@ const CONDITIONS: [Condition; 10] = [
     Condition::Wheelbase(-0.2),
     Condition::Wheelbase(0.2),
     Condition::Wheelbase(0.5),
+    Condition::FilteredNoise(0.002),
+    Condition::FilteredNoise(0.005),
+    Condition::FilteredNoise(0.01),
 ];
 
 impl Condition {
+    /// The row whose draws (noise seeds, phases) this condition's are: with the estimator, the
+    /// same noise without it, so that the two rows compare the same draws.
+    fn draws(self) -> usize {
+        let unfiltered = match self {
+            Condition::FilteredNoise(std) => Condition::SensorNoise(std),
+            other => other,
+        };
+        CONDITIONS
+            .iter()
+            .position(|&c| c == unfiltered)
+            .expect("every filtered noise level has its unfiltered row")
+    }
+
     fn label(self) -> String {
         match self {
             Condition::Paper => "paper disturbance only".into(),
             Condition::SensorNoise(s) => format!("pose noise std {s}"),
+            Condition::FilteredNoise(s) => format!("pose noise std {s}, estimator"),
             Condition::WheelRadius(d) => format!("wheel radii x(1{:+}, 1{:+})", d, -d),
             Condition::Wheelbase(d) => format!("wheelbase x(1{d:+})"),
         }
@@ -94,6 +115,13 @@ impl Condition {
         match self {
             Condition::Paper => {}
             Condition::SensorNoise(std) => s.disturbance.pose_noise_std = [std; 3],
+            Condition::FilteredNoise(std) => {
+                s.disturbance.pose_noise_std = [std; 3];
+                s.estimator = Some(EstimatorConfig {
+                    process_noise_std: [0.005; 3],
+                    measurement_noise_std: [std; 3],
+                });
+            }
             Condition::WheelRadius(d) => s.plant.wheel_scale = [1.0 + d, 1.0 - d],
             Condition::Wheelbase(d) => s.plant.half_wheelbase *= 1.0 + d,
         }
@@ -132,13 +160,21 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
     let dir = args.output.dir("study-it2-vs-type1")?;
     // mse[condition][contender][draw]
     let mut mse = Vec::new();
-    for (c, &condition) in CONDITIONS.iter().enumerate() {
+    for &condition in &CONDITIONS {
         let per_contender = bases
             .iter()
             .map(|base| {
                 (0..args.runs)
                     .into_par_iter()
-                    .map(|i| simulate(&draw(base, condition, args.output.seed, c, i)))
+                    .map(|i| {
+                        simulate(&draw(
+                            base,
+                            condition,
+                            args.output.seed,
+                            condition.draws(),
+                            i,
+                        ))
+                    })
                     .map(|r| r.map(|r| (r.metrics.mse.path, r.diverged)))
                     .collect::<Result<Vec<(f64, bool)>, _>>()
             })
@@ -190,7 +226,8 @@ pub fn run(args: &Type1Args) -> Result<StudyOutcome> {
         title: "IT2 against type-1".into(),
         setup: format!(
             "Star path from the paper's perturbed start with 0.1 sin(2t) on both wheels (random \
-             phase), plus one condition per row; {} draws per condition, the same for every \
+             phase), plus one condition per row (with the estimator: a Kalman filter between \
+             the measurement and the controller, configs/estimator); {} draws per condition, the same for every \
              controller. Type-1 is the IT2 controller with zero footprint (type1/star-robust). \
              The tuned sets come from tune/star-monte-carlo and tune/type1-star-monte-carlo: \
              the same objective (with 32 random starts), algorithm, seed and budget \
@@ -267,6 +304,10 @@ fn figure(runs: u64, medians: &[Vec<f64>]) -> plot::Figure {
         panels: vec![
             sweep("pose noise std (m, m, rad)", &|c| match c {
                 Condition::SensorNoise(s) => Some(s),
+                _ => None,
+            }),
+            sweep("pose noise std, estimator on", &|c| match c {
+                Condition::FilteredNoise(s) => Some(s),
                 _ => None,
             }),
             sweep(
