@@ -410,3 +410,54 @@ fn mujocos_wheel_commands_drive_the_dynamic_plant_and_replay_py_open_loop() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// `study physics` from the repository root, as a user runs it: every controller on every
+/// robot, both paths, nominal and robust starts, on MuJoCo and the dynamic plant beside it. The
+/// set tuned for the robot holds where the kinematic Monte Carlo set leaves the robot.
+#[test]
+fn the_physics_study_runs_every_case_on_both_engines_and_the_physics_set_holds() {
+    let dir = scratch_dir("study-physics");
+    let output = Command::new(env!("CARGO_BIN_EXE_it2track"))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .args(["study", "physics", "--json", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let json = crate::cli::stdout_json(&output);
+    let runs = json["runs"].as_array().unwrap();
+    // 4 scenarios x 4 robots x 6 controllers.
+    assert_eq!(runs.len(), 96);
+    let tracked = |controller: &str| {
+        runs.iter()
+            .filter(|r| r["controller"] == controller && r["diverged"] == false)
+            .count()
+    };
+    for row in json["summary"].as_array().unwrap() {
+        let controller = row[0].as_str().unwrap();
+        assert_eq!(
+            row[1],
+            format!("{} of 16", tracked(controller)),
+            "{controller}"
+        );
+    }
+    assert!(tracked("IT2, tuned-*-physics, actuator-aware") >= 14);
+    assert!(tracked("IT2, tuned-*-monte-carlo") <= 2);
+    assert_eq!(tracked("Kanayama, kanayama-*-physics, actuator-aware"), 16);
+    for run in runs {
+        // Agreement: both diverge, or both track within 25%.
+        let (mse, dynamic) = (
+            run["mse_path"].as_f64(),
+            run["dynamic"]["mse_path"].as_f64(),
+        );
+        let close = mse
+            .zip(dynamic)
+            .is_some_and(|(m, d)| (d - m).abs() <= 0.25 * m);
+        let agrees =
+            run["diverged"] == run["dynamic"]["diverged"] && (run["diverged"] == true || close);
+        assert_eq!(run["dynamic"]["agrees"], agrees, "{run}");
+    }
+    for name in ["physics-star", "physics-star-robust", "physics-infinity"] {
+        crate::plots::assert_figure(&dir.join("plots"), name);
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -10,7 +10,7 @@ use crate::output::report::{StudyOutcome, Table};
 use crate::supervisor::child_run::{run_scenario, Outcome};
 use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
-use serde_json::json;
+use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -259,6 +259,143 @@ fn summary(results: &[Row]) -> Table {
     table
 }
 
+/// One case of the study: a scenario, a robot and a contender, as a MuJoCo and a dynamic-plant
+/// scenario text.
+type Case = (&'static str, usize, usize, [String; 2]);
+
+/// Every case, from the scenarios in `configs`.
+fn cases(configs: &Path) -> Result<Vec<Case>> {
+    let mut cases = Vec::new();
+    for scenario in SCENARIOS {
+        let path = configs.join(format!("{scenario}.toml"));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        for (r, robot) in ROBOTS.iter().enumerate() {
+            for (c, contender) in CONTENDERS.iter().enumerate() {
+                let texts = [Engine::Mujoco, Engine::Dynamic]
+                    .map(|engine| variant(&text, robot, contender, engine));
+                let [mujoco, dynamic] = texts;
+                cases.push((scenario, r, c, [mujoco?, dynamic?]));
+            }
+        }
+    }
+    Ok(cases)
+}
+
+/// Runs every case on both engines, `jobs` at a time.
+fn run_cases(cases: &[Case], dir: &Path, jobs: usize) -> Result<Vec<Result<[Outcome; 2]>>> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
+    Ok(pool.install(|| {
+        cases
+            .par_iter()
+            .map(|(scenario, r, c, [mujoco, dynamic])| {
+                let gains = CONTENDERS[*c].gains_on(scenario);
+                let case = format!("{scenario}-robot{r}-{c}-{gains}");
+                let options = ["--gains".to_string(), gains];
+                let limit = Duration::from_secs(600);
+                let dynamic_dir = dir.join(format!("{case}-dynamic"));
+                Ok([
+                    run_scenario(mujoco, &dir.join(&case), &options, limit)?,
+                    run_scenario(dynamic, &dynamic_dir, &options, limit)?,
+                ])
+            })
+            .collect()
+    }))
+}
+
+/// A run's MSE_path and whether it diverged; an error naming the case if it gave no result.
+fn result_of(outcome: &Outcome, scenario: &str, c: usize) -> Result<(Option<f64>, bool)> {
+    match &outcome.json {
+        Some(result) => Ok((
+            result["mse"]["path"].as_f64(),
+            result["diverged"].as_bool().unwrap_or(true),
+        )),
+        None => bail!(
+            "{scenario} with {} failed: {}",
+            CONTENDERS[c].gains_on(scenario),
+            outcome.error.as_deref().unwrap_or("no result")
+        ),
+    }
+}
+
+/// One case's row of the table, its JSON, and its outcome for the summary.
+fn case_row(case: &Case, [outcome, dynamic]: &[Outcome; 2]) -> Result<(Vec<String>, Value, Row)> {
+    let (scenario, r, c, _) = *case;
+    let (mse, diverged) = result_of(outcome, scenario, c)?;
+    let (dynamic_mse, dynamic_diverged) = result_of(dynamic, scenario, c)?;
+    let agrees = diverged == dynamic_diverged
+        && (diverged
+            || matches!((mse, dynamic_mse),
+                        (Some(m), Some(d)) if (d - m).abs() <= AGREEMENT * m));
+    let stats = actuators(&outcome.run_dir).unwrap_or_default();
+    let peak = stats["peak_command_wheel_speed"].as_f64();
+    let saturated = stats["saturated_ticks"].as_u64();
+    let show = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("-".into(), f);
+    let yes_no = |b: bool| if b { "yes" } else { "no" }.to_string();
+    let dynamic_text = show(dynamic_mse, &|v| format!("{v:.3e}"));
+    let text = vec![
+        scenario.to_string(),
+        ROBOTS[r].label.to_string(),
+        CONTENDERS[c].label.to_string(),
+        show(mse, &|v| format!("{v:.3e}")),
+        show(peak, &|v| format!("{v:.2}")),
+        saturated.map_or("-".into(), |s| s.to_string()),
+        yes_no(diverged),
+        if dynamic_diverged {
+            format!("{dynamic_text} (diverged)")
+        } else {
+            dynamic_text
+        },
+        yes_no(agrees),
+    ];
+    let json = json!({"scenario": scenario, "robot": ROBOTS[r].label,
+                      "controller": CONTENDERS[c].label,
+                      "gains": CONTENDERS[c].gains_on(scenario),
+                      "actuator_aware": CONTENDERS[c].actuator_aware,
+                      "mse_path": mse, "diverged": diverged, "actuators": stats,
+                      "dynamic": {"mse_path": dynamic_mse, "diverged": dynamic_diverged,
+                                  "agrees": agrees,
+                                  "run_dir": dynamic.run_dir.display().to_string()},
+                      "run_dir": outcome.run_dir.display().to_string()});
+    let row = Row {
+        scenario,
+        robot: r,
+        contender: c,
+        mse: mse.filter(|_| !diverged),
+        dynamic_mse: dynamic_mse.filter(|_| !dynamic_diverged),
+        agrees,
+    };
+    Ok((text, json, row))
+}
+
+/// Per scenario, the paths on the first robot: the reference and each contender's.
+fn path_figures(cases: &[Case], outcomes: &[[Outcome; 2]], dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut curves: Vec<Vec<plot::Series>> = SCENARIOS.iter().map(|_| Vec::new()).collect();
+    for ((scenario, r, c, _), [outcome, _]) in cases.iter().zip(outcomes) {
+        let Some((reference, path)) = paths(&outcome.run_dir).filter(|_| *r == 0) else {
+            continue;
+        };
+        let s = SCENARIOS.iter().position(|n| n == scenario).unwrap_or(0);
+        if curves[s].is_empty() {
+            curves[s].push(plot::line("reference", PALETTE[0], reference));
+        }
+        curves[s].push(plot::line(CONTENDERS[*c].label, PALETTE[c + 1], path));
+    }
+    let mut figures = Vec::new();
+    for ((scenario, series), name) in SCENARIOS.iter().zip(curves).zip(FIGURES) {
+        let figure = plot::Figure {
+            name,
+            title: format!("{scenario}: paths on the MuJoCo robot that grips"),
+            panels: vec![Panel {
+                ..plot::panel("x (m)", "y (m)", series)
+            }],
+        };
+        let [_, png] = plot::save(&figure, &dir.join("plots"))?;
+        figures.push(png);
+    }
+    Ok(figures)
+}
+
 pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
     let driver = Path::new("examples/mujoco/plant_driver.py");
     if !driver.is_file() || !args.configs.is_dir() {
@@ -269,42 +406,10 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
         );
     }
     let dir = args.output.dir("study-physics")?;
-    let mut runs = Vec::new();
-    for scenario in SCENARIOS {
-        let path = args.configs.join(format!("{scenario}.toml"));
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        for (r, robot) in ROBOTS.iter().enumerate() {
-            for (c, contender) in CONTENDERS.iter().enumerate() {
-                let texts = [Engine::Mujoco, Engine::Dynamic]
-                    .map(|engine| variant(&text, robot, contender, engine));
-                let [mujoco, dynamic] = texts;
-                runs.push((scenario, r, c, [mujoco?, dynamic?]));
-            }
-        }
-    }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.jobs as usize)
-        .build()?;
-    let outcomes: Vec<Result<[Outcome; 2]>> = pool.install(|| {
-        runs.par_iter()
-            .map(|(scenario, r, c, [mujoco, dynamic])| {
-                let gains = CONTENDERS[*c].gains_on(scenario);
-                let case = format!("{scenario}-robot{r}-{c}-{gains}");
-                let options = ["--gains".to_string(), gains];
-                let limit = Duration::from_secs(600);
-                Ok([
-                    run_scenario(mujoco, &dir.join(&case), &options, limit)?,
-                    run_scenario(
-                        dynamic,
-                        &dir.join(format!("{case}-dynamic")),
-                        &options,
-                        limit,
-                    )?,
-                ])
-            })
-            .collect()
-    });
+    let cases = cases(&args.configs)?;
+    let outcomes = run_cases(&cases, &dir, args.jobs as usize)?
+        .into_iter()
+        .collect::<Result<Vec<_>>>()?;
     let mut table = Table::new(&[
         "scenario",
         "robot",
@@ -316,91 +421,14 @@ pub fn run(args: &PhysicsArgs) -> Result<StudyOutcome> {
         "dynamic plant: MSE_path",
         "agrees",
     ]);
-    let mut rows = Vec::new();
-    let mut results = Vec::new();
-    let mut figures = Vec::new();
-    let mut curves: Vec<Vec<plot::Series>> = SCENARIOS.iter().map(|_| Vec::new()).collect();
-    for ((scenario, r, c, _), outcome) in runs.iter().zip(outcomes) {
-        let [outcome, dynamic] = outcome?;
-        let result = |outcome: &Outcome| match &outcome.json {
-            Some(result) => Ok((
-                result["mse"]["path"].as_f64(),
-                result["diverged"].as_bool().unwrap_or(true),
-            )),
-            None => bail!(
-                "{scenario} with {} failed: {}",
-                CONTENDERS[*c].gains_on(scenario),
-                outcome.error.as_deref().unwrap_or("no result")
-            ),
-        };
-        let (mse, diverged) = result(&outcome)?;
-        let (dynamic_mse, dynamic_diverged) = result(&dynamic)?;
-        let agrees = diverged == dynamic_diverged
-            && (diverged
-                || matches!((mse, dynamic_mse),
-                            (Some(m), Some(d)) if (d - m).abs() <= AGREEMENT * m));
-        results.push(Row {
-            scenario,
-            robot: *r,
-            contender: *c,
-            mse: mse.filter(|_| !diverged),
-            dynamic_mse: dynamic_mse.filter(|_| !dynamic_diverged),
-            agrees,
-        });
-        let stats = actuators(&outcome.run_dir).unwrap_or_default();
-        let peak = stats["peak_command_wheel_speed"].as_f64();
-        let saturated = stats["saturated_ticks"].as_u64();
-        let show = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("-".into(), f);
-        let yes_no = |b: bool| if b { "yes" } else { "no" }.to_string();
-        let mse_text = |mse: Option<f64>, diverged: bool| {
-            let text = show(mse, &|v| format!("{v:.3e}"));
-            if diverged {
-                format!("{text} (diverged)")
-            } else {
-                text
-            }
-        };
-        table.rows.push(vec![
-            scenario.to_string(),
-            ROBOTS[*r].label.to_string(),
-            CONTENDERS[*c].label.to_string(),
-            show(mse, &|v| format!("{v:.3e}")),
-            show(peak, &|v| format!("{v:.2}")),
-            saturated.map_or("-".into(), |s| s.to_string()),
-            yes_no(diverged),
-            mse_text(dynamic_mse, dynamic_diverged),
-            yes_no(agrees),
-        ]);
-        rows.push(json!({"scenario": scenario, "robot": ROBOTS[*r].label,
-                         "controller": CONTENDERS[*c].label,
-                         "gains": CONTENDERS[*c].gains_on(scenario),
-                         "actuator_aware": CONTENDERS[*c].actuator_aware,
-                         "mse_path": mse, "diverged": diverged, "actuators": stats,
-                         "dynamic": {"mse_path": dynamic_mse, "diverged": dynamic_diverged,
-                                     "agrees": agrees,
-                                     "run_dir": dynamic.run_dir.display().to_string()},
-                         "run_dir": outcome.run_dir.display().to_string()}));
-        if *r == 0 {
-            if let Some((reference, path)) = paths(&outcome.run_dir) {
-                let s = SCENARIOS.iter().position(|n| n == scenario).unwrap_or(0);
-                if curves[s].is_empty() {
-                    curves[s].push(plot::line("reference", PALETTE[0], reference));
-                }
-                curves[s].push(plot::line(CONTENDERS[*c].label, PALETTE[c + 1], path));
-            }
-        }
+    let (mut rows, mut results) = (Vec::new(), Vec::new());
+    for (case, outcome) in cases.iter().zip(&outcomes) {
+        let (text, json, row) = case_row(case, outcome)?;
+        table.rows.push(text);
+        rows.push(json);
+        results.push(row);
     }
-    for (scenario, series) in SCENARIOS.iter().zip(curves) {
-        let figure = plot::Figure {
-            name: FIGURES[SCENARIOS.iter().position(|n| n == scenario).unwrap_or(0)],
-            title: format!("{scenario}: paths on the MuJoCo robot that grips"),
-            panels: vec![Panel {
-                ..plot::panel("x (m)", "y (m)", series)
-            }],
-        };
-        let [_, png] = plot::save(&figure, &dir.join("plots"))?;
-        figures.push(png);
-    }
+    let figures = path_figures(&cases, &outcomes, &dir)?;
     let summary = summary(&results);
     Ok(StudyOutcome {
         title: "Physics-engine plant".into(),
