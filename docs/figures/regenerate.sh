@@ -26,5 +26,6 @@ cp "$work/mc/plots/monte-carlo.png" "$out/star-robust-monte-carlo.png"
 cp "$work/t1/plots/it2-vs-type1.png" "$out/star-robust-it2-vs-type1.png"
 "$bin" study physics --out "$work/physics" >/dev/null
 cp "$work/physics/plots/physics-star.png" "$out/physics-star.png"
+cp "$work/physics/plots/physics-star-robust.png" "$out/physics-star-robust.png"
 "$bin" study tuners --config tune/paper-star --seeds 5 --out "$work/tuners" >/dev/null
 cp "$work/tuners/plots/study-tuners.png" "$out/study-tuners.png"

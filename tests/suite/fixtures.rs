@@ -1,6 +1,6 @@
 //! The reconstruction's numeric fixtures (shared/paper/RECONSTRUCTION.md).
 
-use it2track_services::config::scenario::Scenario;
+use it2track_services::config::scenario::{ControllerSpec, Scenario};
 use it2track_services::model::fuzzy::FisConfig;
 use it2track_services::sim::simulate;
 
@@ -81,6 +81,23 @@ fn mse_with(scenario: &str, gains: &str) -> f64 {
         .unwrap()
         .with_gains_arg(&format!("../configs/gains/{gains}.toml"))
         .unwrap();
+    mse_of(scenario)
+}
+
+/// [`mse_with`] with every block's footprint set to zero, as a type-1 set's tuner had it.
+fn type1_mse_with(scenario: &str, gains: &str) -> f64 {
+    let mut scenario = Scenario::load(scenario)
+        .unwrap()
+        .with_gains_arg(&format!("../configs/gains/{gains}.toml"))
+        .unwrap();
+    match &mut scenario.controller {
+        ControllerSpec::It2Pid { fis, .. } => fis.centre_spread = 0.0,
+        ControllerSpec::Kanayama(_) => panic!("{gains} is not a PID set"),
+    }
+    mse_of(scenario)
+}
+
+fn mse_of(scenario: Scenario) -> f64 {
     let result = simulate(&scenario).unwrap();
     assert!(!result.diverged);
     result.metrics.mse.path
@@ -253,7 +270,7 @@ fn the_physics_sets_reproduce_their_provenance_and_hold_the_papers_cases_on_the_
     // (gain set, the scenarios its tuner recorded, kinematic cases and the MSE_path each stays
     // below: the paper's, except the nominal star, which stays below Table II's 6.1557e-5 and
     // misses the paper's 3.0401e-5 by 8%: docs/physics.md)
-    let cases: [(&str, [&str; 3], KinematicBounds); 4] = [
+    let cases: [(&str, [&str; 3], KinematicBounds); 6] = [
         (
             "tuned-star-physics",
             star,
@@ -269,8 +286,15 @@ fn the_physics_sets_reproduce_their_provenance_and_hold_the_papers_cases_on_the_
         ),
         ("kanayama-star-physics", star, &[]),
         ("kanayama-infinity-physics", infinity, &[]),
+        ("type1-star-physics", star, &[]),
+        ("type1-infinity-physics", infinity, &[]),
     ];
     for (gains, recorded_on, bounds) in cases {
+        let mse_with = if gains.starts_with("type1-") {
+            type1_mse_with
+        } else {
+            mse_with
+        };
         let text = std::fs::read_to_string(format!("../configs/gains/{gains}.toml")).unwrap();
         let recorded: toml::Table = toml::from_str(&text).unwrap();
         let mse = recorded["provenance"]["mse_path"].as_table().unwrap();

@@ -425,8 +425,8 @@ fn the_physics_study_runs_every_case_on_both_engines_and_the_physics_set_holds()
         .unwrap();
     let json = crate::cli::stdout_json(&output);
     let runs = json["runs"].as_array().unwrap();
-    // 4 scenarios x 4 robots x 6 controllers.
-    assert_eq!(runs.len(), 96);
+    // 4 scenarios x 4 robots x 7 controllers.
+    assert_eq!(runs.len(), 112);
     let tracked = |controller: &str| {
         runs.iter()
             .filter(|r| r["controller"] == controller && r["diverged"] == false)

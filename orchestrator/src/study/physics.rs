@@ -33,6 +33,8 @@ struct Contender {
     label: &'static str,
     gains: &'static str,
     actuator_aware: bool,
+    /// Every block's footprint set to zero: the type-1 controller.
+    type1: bool,
 }
 
 impl Contender {
@@ -47,36 +49,48 @@ impl Contender {
 /// ramped at 5 m/s^2, about half what friction 1 gives, with conditional integration.
 const ACTUATOR_AWARE: (f64, &str) = (5.0, "conditional");
 
-const CONTENDERS: [Contender; 6] = [
+const CONTENDERS: [Contender; 7] = [
     Contender {
         label: "IT2, Table II",
         gains: "table2",
         actuator_aware: false,
+        type1: false,
     },
     Contender {
         label: "IT2, Table II, actuator-aware",
         gains: "table2",
         actuator_aware: true,
+        type1: false,
     },
     Contender {
         label: "IT2, tuned-*-monte-carlo",
         gains: "tuned-{path}-monte-carlo",
         actuator_aware: false,
+        type1: false,
     },
     Contender {
         label: "IT2, tuned-*-physics, actuator-aware",
         gains: "tuned-{path}-physics",
         actuator_aware: true,
+        type1: false,
+    },
+    Contender {
+        label: "type-1, type1-*-physics, actuator-aware",
+        gains: "type1-{path}-physics",
+        actuator_aware: true,
+        type1: true,
     },
     Contender {
         label: "Kanayama, kanayama-*-monte-carlo",
         gains: "kanayama-{path}-monte-carlo",
         actuator_aware: false,
+        type1: false,
     },
     Contender {
         label: "Kanayama, kanayama-*-physics, actuator-aware",
         gains: "kanayama-{path}-physics",
         actuator_aware: true,
+        type1: false,
     },
 ];
 
@@ -171,6 +185,14 @@ fn variant(text: &str, robot: &Robot, contender: &Contender, engine: Engine) -> 
         actuator.insert("max_wheel_acceleration".into(), acceleration.into());
         actuator.insert("anti_windup".into(), anti_windup.into());
         controller.insert("actuator".into(), actuator.into());
+    }
+    if contender.type1 {
+        let fis = controller
+            .entry("fis")
+            .or_insert_with(|| toml::Table::new().into());
+        fis.as_table_mut()
+            .context("the scenario's controller.fis is not a table")?
+            .insert("centre_spread".into(), 0.0.into());
     }
     Ok(toml::to_string(&table)?)
 }
