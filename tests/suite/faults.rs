@@ -153,6 +153,57 @@ fn every_service_killed_at_a_random_tick_is_restarted_in_both_clock_modes() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// The optional sixth service under the same policy: in lockstep the episode runs again and
+/// equals an undisturbed one; paced, a replacement rejoins, and the ticks without an estimate
+/// are lost (the plant's watchdog holds the robot meanwhile).
+#[test]
+fn a_killed_estimator_is_restarted_in_both_clock_modes() {
+    let dir = scratch_dir("faults-estimator");
+    let estimating = "[estimator]\nmeasurement_noise_std = [0.005, 0.005, 0.005]\n";
+    let nominal_config = scenario(&dir, "nominal", estimating);
+    let nominal = sim_json(&dir, &nominal_config, None);
+    for (mode, clock) in [("lockstep", &[][..]), ("paced", &["--tick-ms", "2"][..])] {
+        let kill = format!("{estimating}{}", kill_at("estimator", 100));
+        let config = scenario(&dir, mode, &kill);
+        let out = dir.join(mode);
+        let run = run_json(&config, &out, clock);
+        assert_eq!(run["completed"], true, "{mode}");
+        for other in [
+            "reference",
+            "plant",
+            "disturbance",
+            "estimator",
+            "controller",
+            "logger",
+        ] {
+            let expected = u64::from(other == "estimator");
+            assert_eq!(
+                service(&run, other)["restarts"],
+                expected,
+                "{mode}: {other}"
+            );
+        }
+        let fault = &run["supervision"]["faults"][0];
+        assert_eq!(fault["service"], "estimator", "{mode}");
+        let action = fault["action"].as_str().unwrap();
+        if mode == "paced" {
+            assert!(action.contains("rejoined the episode at tick"), "{action}");
+            let lost = fault["ticks_lost"].as_u64().unwrap();
+            assert!(lost >= 1, "{mode}");
+            assert_eq!(run["lost_ticks"], lost, "{mode}");
+        } else {
+            assert!(
+                action.contains("the episode runs again from tick 0"),
+                "{action}"
+            );
+            assert_eq!(run["mse"], nominal["mse"], "{mode}");
+            assert_eq!(fault["ticks_lost"], 100, "{mode}");
+        }
+        assert_nothing_left(orchestrator_pid(&out));
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 #[test]
 fn a_stopped_service_is_found_by_its_deadline_and_replaced() {
     let dir = scratch_dir("faults-stop");
