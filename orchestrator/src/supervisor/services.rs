@@ -290,11 +290,11 @@ impl Services {
     /// Notes the heartbeats of the current processes (an external service's, whatever its pid).
     pub fn note_heartbeats(&mut self, beats: &[Heartbeat]) {
         for b in beats {
-            let slot = Service::from_wire_number(b.service)
-                .and_then(|s| self.slots.iter_mut().find(|slot| slot.name == s.name()));
-            let Some(slot) = slot else {
+            let Some(i) = Service::from_wire_number(b.service).and_then(|s| self.index(s.name()))
+            else {
                 continue;
             };
+            let slot = &mut self.slots[i];
             let current = match (&slot.child, slot.spec.external) {
                 (Some(child), _) => child.id() == b.pid,
                 (None, true) => {

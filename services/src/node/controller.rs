@@ -130,15 +130,10 @@ impl Node for ControllerNode {
                 let Some(p) = admitted.filter(|_| used) else {
                     return Ok(());
                 };
+                inputs.poses_through = Some(p.tick);
                 match &self.state {
-                    Some(e) if e.limits.pose_ok(&p.pose) => {
-                        inputs.poses_through = Some(p.tick);
-                        inputs.poses.push_back(p);
-                    }
-                    _ => {
-                        inputs.poses_through = Some(p.tick);
-                        counts.rejected += 1;
-                    }
+                    Some(e) if e.limits.pose_ok(&p.pose) => inputs.poses.push_back(p),
+                    _ => counts.rejected += 1,
                 }
             }
             ref other => return Err(unexpected(Self::SERVICE, other)),
