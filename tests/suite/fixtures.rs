@@ -84,15 +84,25 @@ fn mse_with(scenario: &str, gains: &str) -> f64 {
     mse_of(scenario)
 }
 
-/// [`mse_with`] with every block's footprint set to zero, as a type-1 set's tuner had it.
-fn type1_mse_with(scenario: &str, gains: &str) -> f64 {
+/// [`mse_with`] with the controller its tuner scored: every block's footprint at zero for a
+/// type-1 set (`type1-*`), reference feed-forward on for a feed-forward set (`*-ff`).
+fn mse_as_tuned(scenario: &str, gains: &str) -> f64 {
     let mut scenario = Scenario::load(scenario)
         .unwrap()
         .with_gains_arg(&format!("../configs/gains/{gains}.toml"))
         .unwrap();
     match &mut scenario.controller {
-        ControllerSpec::It2Pid { fis, .. } => fis.centre_spread = 0.0,
-        ControllerSpec::Kanayama(_) => panic!("{gains} is not a PID set"),
+        ControllerSpec::It2Pid {
+            fis, feed_forward, ..
+        } => {
+            if gains.starts_with("type1-") {
+                fis.centre_spread = 0.0;
+            }
+            if gains.ends_with("-ff") {
+                *feed_forward = true;
+            }
+        }
+        ControllerSpec::Kanayama(_) => {}
     }
     mse_of(scenario)
 }
@@ -268,9 +278,18 @@ fn the_physics_sets_reproduce_their_provenance_and_hold_the_papers_cases_on_the_
         "paper/infinity-aligned",
     ];
     // (gain set, the scenarios its tuner recorded, kinematic cases and the MSE_path each stays
-    // below: the paper's, except the nominal star, which stays below Table II's 6.1557e-5 and
-    // misses the paper's 3.0401e-5 by 8%: docs/physics.md)
-    let cases: [(&str, [&str; 3], KinematicBounds); 6] = [
+    // below: the paper's, except the nominal star of `tuned-star-physics`, which stays below
+    // Table II's 6.1557e-5 and misses the paper's 3.0401e-5 by 8%: docs/physics.md; the
+    // feed-forward sets on the paper's cases with feed-forward on, configs/feedforward)
+    let star_ff: KinematicBounds = &[
+        ("feedforward/star", 3.0401e-5),
+        ("feedforward/star-robust", 4.135e-3),
+    ];
+    let infinity_ff: KinematicBounds = &[
+        ("feedforward/infinity-aligned", 5.0333e-7),
+        ("feedforward/infinity-robust", 1.793e-3),
+    ];
+    let cases: [(&str, [&str; 3], KinematicBounds); 10] = [
         (
             "tuned-star-physics",
             star,
@@ -284,30 +303,29 @@ fn the_physics_sets_reproduce_their_provenance_and_hold_the_papers_cases_on_the_
                 ("paper/infinity-robust", 1.793e-3),
             ],
         ),
+        ("tuned-star-physics-ff", star, star_ff),
+        ("tuned-infinity-physics-ff", infinity, infinity_ff),
+        ("type1-star-physics-ff", star, star_ff),
+        ("type1-infinity-physics-ff", infinity, infinity_ff),
         ("kanayama-star-physics", star, &[]),
         ("kanayama-infinity-physics", infinity, &[]),
         ("type1-star-physics", star, &[]),
         ("type1-infinity-physics", infinity, &[]),
     ];
     for (gains, recorded_on, bounds) in cases {
-        let mse_with = if gains.starts_with("type1-") {
-            type1_mse_with
-        } else {
-            mse_with
-        };
         let text = std::fs::read_to_string(format!("../configs/gains/{gains}.toml")).unwrap();
         let recorded: toml::Table = toml::from_str(&text).unwrap();
         let mse = recorded["provenance"]["mse_path"].as_table().unwrap();
         for scenario in recorded_on {
             let name = Scenario::load(scenario).unwrap().name;
             assert_eq!(
-                mse_with(scenario, gains),
+                mse_as_tuned(scenario, gains),
                 mse[&name].as_float().unwrap(),
                 "{gains} on {scenario}"
             );
         }
         for &(scenario, bound) in bounds {
-            let ours = mse_with(scenario, gains);
+            let ours = mse_as_tuned(scenario, gains);
             assert!(ours < bound, "{gains} on {scenario}: {ours} vs {bound}");
         }
     }
@@ -364,32 +382,58 @@ fn the_monte_carlo_tuned_sets_hold_up_on_draws_they_were_not_tuned_on() {
 #[test]
 fn the_physics_sets_hold_up_on_a_kinematic_monte_carlo_they_were_not_tuned_on() {
     // Tuned on the dynamic plant (draws of seed 1, validated on seed 2); here the kinematic
-    // plant on 200 draws of seed 3, both controllers with the same `[controller] actuator` as
-    // in the tuning (and the star also without): no worse than Table II in p95 and max, none
-    // diverged. Without the actuator table the infinity set's p95 is 5x Table II's
-    // (docs/physics.md).
+    // plant on 200 draws of seed 3: no worse than Table II (without feed-forward, as in the
+    // paper) in p95 and max, none diverged. Per case: the set with the `[controller] actuator`
+    // it was tuned with or without it, and Table II with it or without (the paper's).
+    // Without the actuator table the infinity sets' p95 is 5x (tuned-infinity-physics) and
+    // 1.06x (tuned-infinity-physics-ff) Table II's (docs/physics.md).
     let actuator = "gains = \"table2\"\nactuator = { max_wheel_acceleration = 5.0, anti_windup = \"conditional\" }";
-    for (tuned, scenario, actuator_aware) in [
-        ("tuned-star-physics", "star-robust", false),
-        ("tuned-star-physics", "star-robust", true),
-        ("tuned-infinity-physics", "infinity-robust", true),
+    for (tuned, scenario, actuator_aware, table2_actuator_aware) in [
+        ("tuned-star-physics", "star-robust", false, false),
+        ("tuned-star-physics", "star-robust", true, true),
+        ("tuned-infinity-physics", "infinity-robust", true, true),
+        ("tuned-star-physics-ff", "star-robust", false, false),
+        ("tuned-star-physics-ff", "star-robust", true, false),
+        ("tuned-infinity-physics-ff", "infinity-robust", true, false),
     ] {
         let dir = crate::cli::scratch_dir("held-out-physics");
-        let text = std::fs::read_to_string(format!("../configs/paper/{scenario}.toml")).unwrap();
-        let text = if actuator_aware {
-            text.replace("gains = \"table2\"", actuator)
-        } else {
-            text
+        let paper = std::fs::read_to_string(format!("../configs/paper/{scenario}.toml")).unwrap();
+        let with_actuator = |on: bool| {
+            if on {
+                paper.replace("gains = \"table2\"", actuator)
+            } else {
+                paper.clone()
+            }
         };
-        let config = dir.join("scenario.toml");
-        std::fs::write(&config, text).unwrap();
-        let json = held_out_against_table2(config.to_str().unwrap(), tuned, &dir);
-        let [table2, tuned_set] = [0, 1].map(|i| json["sets"][i].clone());
+        let tuned_text = with_actuator(actuator_aware);
+        let tuned_text = if tuned.ends_with("-ff") {
+            tuned_text.replace(
+                "gains = \"table2\"",
+                "gains = \"table2\"\nfeed_forward = true",
+            )
+        } else {
+            tuned_text
+        };
+        let runs = [
+            ("table2", with_actuator(table2_actuator_aware)),
+            (tuned, tuned_text),
+        ];
+        let [table2, tuned_set] = runs.map(|(set, text)| {
+            let config = dir.join(format!("{set}.toml"));
+            std::fs::write(&config, text).unwrap();
+            held_out(config.to_str().unwrap(), &[set], 3, &dir)["sets"][0].clone()
+        });
         let q = |set: &serde_json::Value, k: &str| set["mse_path"][k].as_f64().unwrap();
         let case = format!("{tuned} on {scenario}, actuator-aware {actuator_aware}");
-        assert_eq!(tuned_set["diverged"], 0, "{case}: {json}");
-        assert!(q(&tuned_set, "p95") <= q(&table2, "p95"), "{case}: {json}");
-        assert!(q(&tuned_set, "max") <= q(&table2, "max"), "{case}: {json}");
+        assert_eq!(tuned_set["diverged"], 0, "{case}: {tuned_set}");
+        assert!(
+            q(&tuned_set, "p95") <= q(&table2, "p95"),
+            "{case}: {tuned_set} {table2}"
+        );
+        assert!(
+            q(&tuned_set, "max") <= q(&table2, "max"),
+            "{case}: {tuned_set} {table2}"
+        );
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -425,8 +425,8 @@ fn the_physics_study_runs_every_case_on_both_engines_and_the_physics_set_holds()
         .unwrap();
     let json = crate::cli::stdout_json(&output);
     let runs = json["runs"].as_array().unwrap();
-    // 4 scenarios x 4 robots x 7 controllers.
-    assert_eq!(runs.len(), 112);
+    // 4 scenarios x 4 robots x 9 controllers.
+    assert_eq!(runs.len(), 144);
     let tracked = |controller: &str| {
         runs.iter()
             .filter(|r| r["controller"] == controller && r["diverged"] == false)
@@ -441,6 +441,23 @@ fn the_physics_study_runs_every_case_on_both_engines_and_the_physics_set_holds()
         );
     }
     assert!(tracked("IT2, tuned-*-physics, actuator-aware") >= 14);
+    // The feed-forward IT2 set tracks every row within 2x of the better Kanayama set there.
+    let feed_forward = "IT2 + feed-forward, tuned-*-physics-ff, actuator-aware";
+    assert_eq!(tracked(feed_forward), 16);
+    for run in runs.iter().filter(|r| r["controller"] == feed_forward) {
+        let best_kanayama = runs
+            .iter()
+            .filter(|k| k["scenario"] == run["scenario"] && k["robot"] == run["robot"])
+            .filter(|k| k["controller"].as_str().unwrap().starts_with("Kanayama"))
+            .filter(|k| k["diverged"] == false)
+            .filter_map(|k| k["mse_path"].as_f64())
+            .fold(f64::INFINITY, f64::min);
+        let mse = run["mse_path"].as_f64().unwrap();
+        assert!(
+            mse <= 2.0 * best_kanayama,
+            "{run}: Kanayama {best_kanayama}"
+        );
+    }
     assert!(tracked("IT2, tuned-*-monte-carlo") <= 2);
     assert_eq!(tracked("Kanayama, kanayama-*-physics, actuator-aware"), 16);
     for run in runs {

@@ -537,6 +537,30 @@ fn the_objective_can_replace_every_scenarios_fuzzy_options() {
 }
 
 #[test]
+fn the_objective_can_turn_on_every_scenarios_feed_forward() {
+    let text = "[tuner]\nname = \"ff\"\n[objective]\nfeed_forward = true\n\
+                [[objective.scenario]]\nconfig = \"paper/star\"\n";
+    let tuning = it2track_services::tune::config::Tuning::from_toml(text, "ff.toml").unwrap();
+    let table2 = it2track_services::model::gains::TABLE_II.to_vec();
+    let cost = tuning.objective.evaluate(&table2).unwrap().cost;
+    let with_ff = it2track_services::config::scenario::Scenario::load("feedforward/star").unwrap();
+    let expected = it2track_services::sim::simulate(&with_ff).unwrap();
+    assert_eq!(cost, expected.metrics.mse.path);
+    let paper = it2track_services::config::scenario::Scenario::load("paper/star").unwrap();
+    assert_ne!(
+        cost,
+        it2track_services::sim::simulate(&paper)
+            .unwrap()
+            .metrics
+            .mse
+            .path
+    );
+    let kanayama = text.replace("[objective]\n", "[objective]\ncontroller = \"kanayama\"\n");
+    let e = it2track_services::tune::config::Tuning::from_toml(&kanayama, "ff.toml").unwrap_err();
+    assert!(e.to_string().contains("objective.feed_forward"), "{e}");
+}
+
+#[test]
 fn evaluate_measures_a_committed_set_on_its_tuning_objective() {
     let json = stdout_json(&it2track(&[
         "tune",

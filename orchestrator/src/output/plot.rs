@@ -18,7 +18,7 @@ const BLUE_: RGBColor = RGBColor(0, 90, 181);
 const RED_: RGBColor = RGBColor(220, 50, 32);
 const GREEN_: RGBColor = RGBColor(0, 140, 70);
 const ORANGE_: RGBColor = RGBColor(230, 130, 0);
-pub const PALETTE: [RGBColor; 8] = [
+pub const PALETTE: [RGBColor; 10] = [
     BLUE_,
     RED_,
     GREEN_,
@@ -27,6 +27,8 @@ pub const PALETTE: [RGBColor; 8] = [
     RGBColor(100, 100, 100),
     RGBColor(0, 160, 200),
     RGBColor(170, 120, 0),
+    RGBColor(220, 0, 140),
+    RGBColor(0, 120, 110),
 ];
 
 /// One curve, or a shaded band between two curves.

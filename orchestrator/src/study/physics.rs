@@ -28,13 +28,15 @@ pub struct PhysicsArgs {
 }
 
 /// A controller: a gain set (`{path}` stands for the scenario's path, star or infinity),
-/// with or without [`ACTUATOR_AWARE`] limits.
+/// with or without [`ACTUATOR_AWARE`] limits and reference feed-forward.
 struct Contender {
     label: &'static str,
     gains: &'static str,
     actuator_aware: bool,
     /// Every block's footprint set to zero: the type-1 controller.
     type1: bool,
+    /// `[controller] feed_forward = true`.
+    feed_forward: bool,
 }
 
 impl Contender {
@@ -49,48 +51,69 @@ impl Contender {
 /// ramped at 5 m/s^2, about half what friction 1 gives, with conditional integration.
 const ACTUATOR_AWARE: (f64, &str) = (5.0, "conditional");
 
-const CONTENDERS: [Contender; 7] = [
+const CONTENDERS: [Contender; 9] = [
     Contender {
         label: "IT2, Table II",
         gains: "table2",
         actuator_aware: false,
         type1: false,
+        feed_forward: false,
     },
     Contender {
         label: "IT2, Table II, actuator-aware",
         gains: "table2",
         actuator_aware: true,
         type1: false,
+        feed_forward: false,
     },
     Contender {
         label: "IT2, tuned-*-monte-carlo",
         gains: "tuned-{path}-monte-carlo",
         actuator_aware: false,
         type1: false,
+        feed_forward: false,
     },
     Contender {
         label: "IT2, tuned-*-physics, actuator-aware",
         gains: "tuned-{path}-physics",
         actuator_aware: true,
         type1: false,
+        feed_forward: false,
+    },
+    Contender {
+        label: "IT2 + feed-forward, tuned-*-physics-ff, actuator-aware",
+        gains: "tuned-{path}-physics-ff",
+        actuator_aware: true,
+        type1: false,
+        feed_forward: true,
     },
     Contender {
         label: "type-1, type1-*-physics, actuator-aware",
         gains: "type1-{path}-physics",
         actuator_aware: true,
         type1: true,
+        feed_forward: false,
+    },
+    Contender {
+        label: "type-1 + feed-forward, type1-*-physics-ff, actuator-aware",
+        gains: "type1-{path}-physics-ff",
+        actuator_aware: true,
+        type1: true,
+        feed_forward: true,
     },
     Contender {
         label: "Kanayama, kanayama-*-monte-carlo",
         gains: "kanayama-{path}-monte-carlo",
         actuator_aware: false,
         type1: false,
+        feed_forward: false,
     },
     Contender {
         label: "Kanayama, kanayama-*-physics, actuator-aware",
         gains: "kanayama-{path}-physics",
         actuator_aware: true,
         type1: false,
+        feed_forward: false,
     },
 ];
 
@@ -185,6 +208,9 @@ fn variant(text: &str, robot: &Robot, contender: &Contender, engine: Engine) -> 
         actuator.insert("max_wheel_acceleration".into(), acceleration.into());
         actuator.insert("anti_windup".into(), anti_windup.into());
         controller.insert("actuator".into(), actuator.into());
+    }
+    if contender.feed_forward {
+        controller.insert("feed_forward".into(), true.into());
     }
     if contender.type1 {
         let fis = controller

@@ -71,28 +71,31 @@ const SCENARIO_ENTRIES: [(&str, &str); 23] = {
     ]
 };
 
-const GAIN_ENTRIES: [(&str, &str); 27] = embed_configs!("gains":
+const GAIN_ENTRIES: [(&str, &str); 31] = embed_configs!("gains":
     "table2", "tuned-star", "tuned-star-robust", "tuned-star-monte-carlo", "tuned-star-ff",
-    "tuned-star-physics", "tuned-star-held-out", "tuned-infinity", "tuned-infinity-monte-carlo",
-    "tuned-infinity-ff", "tuned-infinity-physics", "tuned-infinity-held-out",
+    "tuned-star-physics", "tuned-star-physics-ff", "tuned-star-held-out",
+    "tuned-infinity", "tuned-infinity-monte-carlo", "tuned-infinity-ff", "tuned-infinity-physics",
+    "tuned-infinity-physics-ff", "tuned-infinity-held-out",
     "type1-star-robust", "type1-star-monte-carlo", "type1-infinity-monte-carlo",
     "type1-star-held-out", "type1-infinity-held-out", "type1-star-physics", "type1-infinity-physics",
+    "type1-star-physics-ff", "type1-infinity-physics-ff",
     "kanayama-star", "kanayama-star-monte-carlo", "kanayama-star-physics", "kanayama-star-held-out",
     "kanayama-infinity", "kanayama-infinity-monte-carlo", "kanayama-infinity-physics",
     "kanayama-infinity-held-out",
 );
 
-const TUNER_ENTRIES: [(&str, &str); 34] = embed_configs!("tune":
+const TUNER_ENTRIES: [(&str, &str); 38] = embed_configs!("tune":
     "star", "star-de", "star-cma-es", "star-ff", "star-robust", "star-monte-carlo", "star-physics",
-    "star-held-out",
+    "star-held-out", "star-physics-ff",
     "infinity", "infinity-de", "infinity-cma-es", "infinity-ff", "infinity-monte-carlo", "infinity-physics",
-    "infinity-held-out",
+    "infinity-held-out", "infinity-physics-ff",
     "kanayama-star", "kanayama-star-monte-carlo", "kanayama-star-physics", "kanayama-star-held-out",
     "kanayama-infinity", "kanayama-infinity-monte-carlo", "kanayama-infinity-physics",
     "kanayama-infinity-held-out",
     "paper-star", "paper-star-pairwise", "paper-star-de", "paper-star-random",
     "type1-star-robust", "type1-star-monte-carlo", "type1-infinity-monte-carlo",
     "type1-star-held-out", "type1-infinity-held-out", "type1-star-physics", "type1-infinity-physics",
+    "type1-star-physics-ff", "type1-infinity-physics-ff",
 );
 
 const CAMPAIGN_ENTRIES: [(&str, &str); 3] =

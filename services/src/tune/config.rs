@@ -120,6 +120,8 @@ pub struct ObjectiveSection {
     /// Replaces the fuzzy-block options of every scenario's IT2 PID (for example
     /// `centre_spread = 0` to tune the type-1 controller on the same scenarios).
     pub fis: Option<FisConfig>,
+    /// Sets `[controller] feed_forward` of every scenario's IT2 PID.
+    pub feed_forward: Option<bool>,
     pub scenario: Vec<ObjectiveTerm>,
     /// Random draws around one scenario, summed up into one weighted term.
     pub monte_carlo: Option<MonteCarloSection>,
@@ -427,8 +429,8 @@ fn start_points(
     Ok(start)
 }
 
-/// Scenario `name` of the objective as it scores it: its fuzzy options and controller
-/// replaced; one that sets external services is refused.
+/// Scenario `name` of the objective as it scores it: its fuzzy options, feed-forward and
+/// controller replaced; one that sets external services is refused.
 fn objective_scenario(
     o: &ObjectiveSection,
     name: &str,
@@ -451,6 +453,11 @@ fn objective_scenario(
     if let (Some(options), ControllerSpec::It2Pid { fis, .. }) = (o.fis, &mut scenario.controller) {
         options.build().map_err(|p| fail("objective.fis", p.0))?;
         *fis = options;
+    }
+    if let (Some(on), ControllerSpec::It2Pid { feed_forward, .. }) =
+        (o.feed_forward, &mut scenario.controller)
+    {
+        *feed_forward = on;
     }
     match (o.controller, &scenario.controller) {
         (TunedController::Kanayama, _) => Ok(scenario.with_kanayama()),
@@ -519,6 +526,19 @@ impl Tuning {
                     "objective.wheel_limit",
                     format!("speed must be positive and weight >= 0, both finite (got {w:?})"),
                 ));
+            }
+        }
+        if o.controller == TunedController::Kanayama {
+            for (key, set) in [
+                ("objective.fis", o.fis.is_some()),
+                ("objective.feed_forward", o.feed_forward.is_some()),
+            ] {
+                if set {
+                    return Err(fail(
+                        key,
+                        "applies to the IT2 PID, not to objective.controller = \"kanayama\"".into(),
+                    ));
+                }
             }
         }
         let prepare = |name: &str, key: &str| objective_scenario(o, name, key, origin);
