@@ -499,10 +499,11 @@ def run():
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
 
-    ports = PlantPorts()
-    # The model after the ports: a restarted plant connects sooner (importing mujoco takes
-    # 0.3 s); ticks wait in the subscriber's buffer meanwhile.
+    # The model before the ports: the orchestrator starts the clock once the plant has
+    # subscribed, and a lockstep tick 0 that waits for the model (importing mujoco and
+    # settling take 0.5 s or more on a loaded machine) passes its deadline and runs on.
     robot = MujocoPlant(plant["robot"], plant["shape"], plant["half_wheelbase"], period)
+    ports = PlantPorts()
     stats = Stats(plant, robot)
 
     episode = None  # current episode, None before the first reset
