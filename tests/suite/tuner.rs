@@ -521,16 +521,28 @@ fn bad_tuner_configs_are_rejected_clearly() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// Table II's cost on the tuner objective `text`.
+fn table2_cost(text: &str) -> f64 {
+    let tuning = it2track_services::tune::config::Tuning::from_toml(text, "t.toml").unwrap();
+    let table2 = it2track_services::model::gains::TABLE_II.to_vec();
+    tuning.objective.evaluate(&table2).unwrap().cost
+}
+
+/// The simulated MSE_path of scenario `name`.
+fn simulated_mse(name: &str) -> f64 {
+    let scenario = it2track_services::config::scenario::Scenario::load(name).unwrap();
+    it2track_services::sim::simulate(&scenario)
+        .unwrap()
+        .metrics
+        .mse
+        .path
+}
+
 #[test]
 fn the_objective_can_replace_every_scenarios_fuzzy_options() {
     let text = "[tuner]\nname = \"t1\"\n[objective]\nfis = { centre_spread = 0.0 }\n\
                 [[objective.scenario]]\nconfig = \"paper/star\"\n";
-    let tuning = it2track_services::tune::config::Tuning::from_toml(text, "t1.toml").unwrap();
-    let table2 = it2track_services::model::gains::TABLE_II.to_vec();
-    let cost = tuning.objective.evaluate(&table2).unwrap().cost;
-    let type1 = it2track_services::config::scenario::Scenario::load("type1/star").unwrap();
-    let expected = it2track_services::sim::simulate(&type1).unwrap();
-    assert_eq!(cost, expected.metrics.mse.path);
+    assert_eq!(table2_cost(text), simulated_mse("type1/star"));
     let bad = text.replace("centre_spread = 0.0", "grid_points = 1");
     let e = it2track_services::tune::config::Tuning::from_toml(&bad, "t1.toml").unwrap_err();
     assert!(e.to_string().contains("objective.fis"), "{e}");
@@ -540,21 +552,9 @@ fn the_objective_can_replace_every_scenarios_fuzzy_options() {
 fn the_objective_can_turn_on_every_scenarios_feed_forward() {
     let text = "[tuner]\nname = \"ff\"\n[objective]\nfeed_forward = true\n\
                 [[objective.scenario]]\nconfig = \"paper/star\"\n";
-    let tuning = it2track_services::tune::config::Tuning::from_toml(text, "ff.toml").unwrap();
-    let table2 = it2track_services::model::gains::TABLE_II.to_vec();
-    let cost = tuning.objective.evaluate(&table2).unwrap().cost;
-    let with_ff = it2track_services::config::scenario::Scenario::load("feedforward/star").unwrap();
-    let expected = it2track_services::sim::simulate(&with_ff).unwrap();
-    assert_eq!(cost, expected.metrics.mse.path);
-    let paper = it2track_services::config::scenario::Scenario::load("paper/star").unwrap();
-    assert_ne!(
-        cost,
-        it2track_services::sim::simulate(&paper)
-            .unwrap()
-            .metrics
-            .mse
-            .path
-    );
+    let cost = table2_cost(text);
+    assert_eq!(cost, simulated_mse("feedforward/star"));
+    assert_ne!(cost, simulated_mse("paper/star"));
     let kanayama = text.replace("[objective]\n", "[objective]\ncontroller = \"kanayama\"\n");
     let e = it2track_services::tune::config::Tuning::from_toml(&kanayama, "ff.toml").unwrap_err();
     assert!(e.to_string().contains("objective.feed_forward"), "{e}");

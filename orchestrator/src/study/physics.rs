@@ -51,48 +51,51 @@ impl Contender {
 /// ramped at 5 m/s^2, about half what friction 1 gives, with conditional integration.
 const ACTUATOR_AWARE: (f64, &str) = (5.0, "conditional");
 
+/// A contender without actuator limits, footprint or feed-forward changed.
+const PLAIN: Contender = Contender {
+    label: "",
+    gains: "",
+    actuator_aware: false,
+    type1: false,
+    feed_forward: false,
+};
+
 const CONTENDERS: [Contender; 9] = [
     Contender {
         label: "IT2, Table II",
         gains: "table2",
-        actuator_aware: false,
-        type1: false,
-        feed_forward: false,
+        ..PLAIN
     },
     Contender {
         label: "IT2, Table II, actuator-aware",
         gains: "table2",
         actuator_aware: true,
-        type1: false,
-        feed_forward: false,
+        ..PLAIN
     },
     Contender {
         label: "IT2, tuned-*-monte-carlo",
         gains: "tuned-{path}-monte-carlo",
-        actuator_aware: false,
-        type1: false,
-        feed_forward: false,
+        ..PLAIN
     },
     Contender {
         label: "IT2, tuned-*-physics, actuator-aware",
         gains: "tuned-{path}-physics",
         actuator_aware: true,
-        type1: false,
-        feed_forward: false,
+        ..PLAIN
     },
     Contender {
         label: "IT2 + feed-forward, tuned-*-physics-ff, actuator-aware",
         gains: "tuned-{path}-physics-ff",
         actuator_aware: true,
-        type1: false,
         feed_forward: true,
+        ..PLAIN
     },
     Contender {
         label: "type-1, type1-*-physics, actuator-aware",
         gains: "type1-{path}-physics",
         actuator_aware: true,
         type1: true,
-        feed_forward: false,
+        ..PLAIN
     },
     Contender {
         label: "type-1 + feed-forward, type1-*-physics-ff, actuator-aware",
@@ -104,16 +107,13 @@ const CONTENDERS: [Contender; 9] = [
     Contender {
         label: "Kanayama, kanayama-*-monte-carlo",
         gains: "kanayama-{path}-monte-carlo",
-        actuator_aware: false,
-        type1: false,
-        feed_forward: false,
+        ..PLAIN
     },
     Contender {
         label: "Kanayama, kanayama-*-physics, actuator-aware",
         gains: "kanayama-{path}-physics",
         actuator_aware: true,
-        type1: false,
-        feed_forward: false,
+        ..PLAIN
     },
 ];
 
